@@ -1,0 +1,151 @@
+# pitmill — build, test, demo, install.
+#
+# Layout drives the build, so adding a file never means editing this one:
+#   common/*.c            -> libcommon.a      shared helpers (cleanup, atomic files, log)
+#   planner/*.c *.cpp     -> libplanner.a     image -> pits -> order -> G-code
+#   protocol/*.c          -> libprotocol.a    wire protocol shared by daemon and client
+#   drivers/*.c           -> libdrivers.a     mill, spindle and USB drivers
+#   drivers/sim/main.c    -> pitmill-sim      (other drivers/sim/*.c -> libsim.a)
+#   daemon/main.c         -> pitmilld         (other daemon/*.c      -> libdaemon.a)
+#   client/main.c         -> pitmill          (other client/*.c      -> libclient.a)
+#   tests/unit/test_*.c   -> one test program each, run by tests/run
+#   bench/*.c             -> one benchmark program each, run by `make bench`
+#
+# `make SANITIZE=1 ...` builds everything with ASan+UBSan into build-san/;
+# `make WERROR=1` turns warnings into errors (CI does).
+
+PREFIX   ?= /usr/local
+DESTDIR  ?=
+SYSCONFDIR ?= /etc
+CC       ?= cc
+CXX      ?= c++
+
+ifeq ($(SANITIZE),1)
+BUILD    ?= build-san
+SANFLAGS := -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined
+OPT      ?= -O1
+else
+BUILD    ?= build
+SANFLAGS :=
+OPT      ?= -O2
+endif
+
+PKGS := OpenImageIO libmodbus libusb-1.0 libsystemd jansson inih eigen3
+PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
+PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lgmp -lmpfr -lm -lpthread
+
+CPPFLAGS += -I. -D_GNU_SOURCE -DPITMILL_SYSCONFDIR='"$(SYSCONFDIR)/pitmill"' \
+            -DPITMILL_DATADIR='"$(PREFIX)/share/pitmill"'
+WARN     := -Wall -Wextra -Wno-unused-parameter
+CFLAGS   += -std=c11 $(OPT) -g $(WARN) $(SANFLAGS) -MMD -MP
+CXXFLAGS += -std=c++17 $(OPT) -g $(WARN) $(SANFLAGS) -MMD -MP -frounding-math
+LDFLAGS  += $(SANFLAGS) -Wl,--as-needed
+ifeq ($(WERROR),1)
+CFLAGS   += -Werror
+CXXFLAGS += -Werror
+endif
+
+# ---------------------------------------------------------------- sources
+lib_srcs = $(filter-out $(2),$(wildcard $(1)/*.c) $(wildcard $(1)/*.cpp))
+obj_of   = $(patsubst %,$(BUILD)/%.o,$(basename $(1)))
+
+COMMON_SRC   := $(call lib_srcs,common)
+PLANNER_SRC  := $(call lib_srcs,planner)
+PROTOCOL_SRC := $(call lib_srcs,protocol)
+DRIVERS_SRC  := $(call lib_srcs,drivers)
+SIM_SRC      := $(call lib_srcs,drivers/sim,drivers/sim/main.c)
+DAEMON_SRC   := $(call lib_srcs,daemon,daemon/main.c)
+CLIENT_SRC   := $(call lib_srcs,client,client/main.c)
+
+LIBNAMES := client daemon sim protocol drivers planner common
+LIBS     := $(foreach l,$(LIBNAMES),$(BUILD)/lib$(l).a)
+LINK_LIBS = -Wl,--start-group $(LIBS) -Wl,--end-group $(PKG_LIBS)
+
+PROGRAMS := $(BUILD)/pitmill $(BUILD)/pitmilld $(BUILD)/pitmill-sim
+
+TEST_SRC := $(wildcard tests/unit/test_*.c)
+TESTS    := $(patsubst tests/unit/%.c,$(BUILD)/tests/%,$(TEST_SRC))
+HARNESS  := $(BUILD)/tests/harness.o
+
+BENCH_SRC := $(wildcard bench/*.c)
+BENCHES   := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
+
+ALL_SRC := $(COMMON_SRC) $(PLANNER_SRC) $(PROTOCOL_SRC) $(DRIVERS_SRC) $(SIM_SRC) \
+           $(DAEMON_SRC) $(CLIENT_SRC) daemon/main.c client/main.c drivers/sim/main.c \
+           $(TEST_SRC) tests/harness.c $(BENCH_SRC)
+
+.PHONY: all test bench demo deps install clean check-warnings
+.DEFAULT_GOAL := all
+
+all: $(PROGRAMS) $(TESTS) $(BENCHES)
+
+# ---------------------------------------------------------------- rules
+$(BUILD)/%.o: %.c
+	@mkdir -p $(dir $@)
+	$(CC) $(CPPFLAGS) $(PKG_CFLAGS) $(CFLAGS) -c $< -o $@
+
+$(BUILD)/%.o: %.cpp
+	@mkdir -p $(dir $@)
+	$(CXX) $(CPPFLAGS) $(PKG_CFLAGS) $(CXXFLAGS) -c $< -o $@
+
+define static_lib
+$(BUILD)/lib$(1).a: $(call obj_of,$(2))
+	@mkdir -p $$(dir $$@)
+	@rm -f $$@
+	$$(AR) rcs $$@ $$^
+endef
+$(eval $(call static_lib,common,$(COMMON_SRC)))
+$(eval $(call static_lib,planner,$(PLANNER_SRC)))
+$(eval $(call static_lib,protocol,$(PROTOCOL_SRC)))
+$(eval $(call static_lib,drivers,$(DRIVERS_SRC)))
+$(eval $(call static_lib,sim,$(SIM_SRC)))
+$(eval $(call static_lib,daemon,$(DAEMON_SRC)))
+$(eval $(call static_lib,client,$(CLIENT_SRC)))
+
+$(BUILD)/pitmill: $(BUILD)/client/main.o $(LIBS)
+	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
+$(BUILD)/pitmilld: $(BUILD)/daemon/main.o $(LIBS)
+	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
+$(BUILD)/pitmill-sim: $(BUILD)/drivers/sim/main.o $(LIBS)
+	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
+
+$(BUILD)/tests/%: $(BUILD)/tests/unit/%.o $(HARNESS) $(LIBS)
+	$(CXX) $(LDFLAGS) $< $(HARNESS) $(LINK_LIBS) -o $@
+
+$(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIBS)
+	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
+
+-include $(patsubst %.o,%.d,$(call obj_of,$(ALL_SRC)))
+
+# ---------------------------------------------------------------- targets
+deps:
+	@tools/install-deps
+
+test: all
+	@tests/run $(BUILD)
+
+bench: all
+	@for b in $(BENCHES); do echo "== $$b"; $$b || exit 1; done
+
+demo: deps all
+	@tools/demo $(BUILD)
+
+install: $(BUILD)/pitmill $(BUILD)/pitmilld $(BUILD)/pitmill-sim
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/sbin
+	install -m 0755 $(BUILD)/pitmill $(BUILD)/pitmill-sim $(DESTDIR)$(PREFIX)/bin/
+	install -m 0755 $(BUILD)/pitmilld $(DESTDIR)$(PREFIX)/sbin/
+	install -d $(DESTDIR)$(SYSCONFDIR)/pitmill
+	@if [ -f etc/pitmill.conf ]; then install -m 0644 etc/pitmill.conf $(DESTDIR)$(SYSCONFDIR)/pitmill/pitmill.conf.sample; fi
+	install -d $(DESTDIR)$(PREFIX)/share/pitmill/materials $(DESTDIR)$(PREFIX)/share/pitmill/machines
+	@for f in etc/materials/*.material; do [ -e "$$f" ] && install -m 0644 "$$f" $(DESTDIR)$(PREFIX)/share/pitmill/materials/; done; true
+	@for f in etc/machines/*.machine; do [ -e "$$f" ] && install -m 0644 "$$f" $(DESTDIR)$(PREFIX)/share/pitmill/machines/; done; true
+	install -d $(DESTDIR)$(PREFIX)/lib/systemd/system $(DESTDIR)$(PREFIX)/lib/sysusers.d $(DESTDIR)$(PREFIX)/lib/tmpfiles.d
+	@for f in systemd/*.service systemd/*.socket; do [ -e "$$f" ] && install -m 0644 "$$f" $(DESTDIR)$(PREFIX)/lib/systemd/system/; done; true
+	@[ -e systemd/pitmill.sysusers ] && install -m 0644 systemd/pitmill.sysusers $(DESTDIR)$(PREFIX)/lib/sysusers.d/pitmill.conf; true
+	@[ -e systemd/pitmill.tmpfiles ] && install -m 0644 systemd/pitmill.tmpfiles $(DESTDIR)$(PREFIX)/lib/tmpfiles.d/pitmill.conf; true
+	@for f in docs/man/*.[1-8]; do [ -e "$$f" ] || continue; s=$${f##*.}; \
+		install -d $(DESTDIR)$(PREFIX)/share/man/man$$s; \
+		install -m 0644 "$$f" $(DESTDIR)$(PREFIX)/share/man/man$$s/; done; true
+
+clean:
+	rm -rf build build-san

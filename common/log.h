@@ -1,0 +1,27 @@
+/*
+ * log.h — levelled logging to stderr.
+ *
+ * Under systemd stderr goes to the journal, which understands the "<N>"
+ * syslog prefix; on a terminal the prefix is a word instead. Every program
+ * (daemon, client, simulator) logs through here so the format is one thing.
+ */
+#ifndef PITMILL_COMMON_LOG_H
+#define PITMILL_COMMON_LOG_H
+
+#include "common/macro.h"
+
+enum log_level { LOG_LEVEL_ERR = 3, LOG_LEVEL_WARNING = 4, LOG_LEVEL_NOTICE = 5,
+                 LOG_LEVEL_INFO = 6, LOG_LEVEL_DEBUG = 7 };
+
+void log_set_max_level(enum log_level level);
+void log_set_ident(const char *ident);
+/* Logs and returns `error` (a negative errno) so callers can `return log_error(r, ...)`. */
+int log_at(enum log_level level, int error, const char *fmt, ...) _printf_(3, 4);
+
+#define log_error(r, ...)   log_at(LOG_LEVEL_ERR, (r), __VA_ARGS__)
+#define log_warning(r, ...) log_at(LOG_LEVEL_WARNING, (r), __VA_ARGS__)
+#define log_notice(...)     log_at(LOG_LEVEL_NOTICE, 0, __VA_ARGS__)
+#define log_info(...)       log_at(LOG_LEVEL_INFO, 0, __VA_ARGS__)
+#define log_debug(...)      log_at(LOG_LEVEL_DEBUG, 0, __VA_ARGS__)
+
+#endif

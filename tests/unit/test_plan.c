@@ -1,0 +1,131 @@
+/*
+ * test_plan.c — PLAN.json round trip, field validation, the
+ * manufacturability check, and atomic file writes.
+ */
+#include "common/fileio.h"
+#include "planner/plan.h"
+#include "tests/harness.h"
+
+#include <stdlib.h>
+
+static void make_grid_plan(plan_t *plan, int nx, int ny, double pitch)
+{
+	static const double depth[] = { 0, 1, 2 }, albedo[] = { 0.5, 0.35, 0.25 };
+	plan_init(plan);
+	plan->width = nx * pitch + 2;
+	plan->height = ny * pitch + 2;
+	plan->margin = 1;
+	plan->diameter = 0.8;
+	plan->wall = 0.2;
+	strcpy(plan->material, "wood");
+	plan->cell_area = 1.0;
+	plan->max_depth = 2;
+	plan_set_table(plan, depth, albedo, 3);
+	plan->n_pits = (size_t)(nx * ny);
+	plan->pits = calloc(plan->n_pits, sizeof *plan->pits);
+	for (int j = 0; j < ny; j++)
+		for (int i = 0; i < nx; i++) {
+			pit_t *p = &plan->pits[j * nx + i];
+			p->x = 1 + pitch * (i + 0.5);
+			p->y = 1 + pitch * (j + 0.5);
+			p->depth = 0.1 * ((i + j) % 20);
+			p->albedo = 0.3;
+			p->area = pitch * pitch;
+		}
+}
+
+TEST(plan_json_round_trip)
+{
+	_cleanup_plan_ plan_t a, b;
+	make_grid_plan(&a, 7, 5, 1.25);
+	a.metrics_json = strdup("{\"rmse\": 0.5}");
+	char *text = NULL, err[256];
+	ASSERT_OK(plan_to_json(&a, &text));
+	int r = plan_from_json(&b, text, strlen(text), err, sizeof err);
+	free(text);
+	EXPECT_MSG(r == 0, "parse failed: %s", err);
+	ASSERT(r == 0);
+	EXPECT_INT_EQ(b.n_pits, a.n_pits);
+	EXPECT_INT_EQ(b.n_table, 3);
+	EXPECT_STR_EQ(b.material, "wood");
+	for (size_t i = 0; i < a.n_pits; i++) {
+		EXPECT_NEAR(b.pits[i].x, a.pits[i].x, 1e-9);
+		EXPECT_NEAR(b.pits[i].depth, a.pits[i].depth, 1e-9);
+	}
+	EXPECT(b.metrics_json && strstr(b.metrics_json, "rmse"));
+}
+
+TEST(plan_json_rejects_bad_fields_by_name)
+{
+	static const struct { const char *json, *needle; } cases[] = {
+		{ "[1]", "top level" },
+		{ "{\"version\": 2}", "version" },
+		{ "{\"version\":1,\"plate\":{\"width\":-5,\"height\":10,\"margin\":1},\"pit\":{\"diameter\":1,\"wall\":0},"
+		  "\"material\":{\"name\":\"w\",\"table\":[[0,0.5],[1,0.3]],\"cell_area\":1,\"max_depth\":1},"
+		  "\"method\":\"hex\",\"pits\":[]}", "plate.width" },
+		{ "{\"version\":1,\"plate\":{\"width\":5,\"height\":10,\"margin\":1},\"pit\":{\"diameter\":1,\"wall\":0},"
+		  "\"material\":{\"name\":\"w\",\"table\":[[0,0.5],[1,0.3]],\"cell_area\":1,\"max_depth\":1},"
+		  "\"method\":\"hex\",\"pits\":[{\"x\":1,\"y\":\"a\",\"depth\":0}]}", "pits[0].y" },
+		{ "{\"version\":1,\"plate\":{\"width\":5,\"height\":10,\"margin\":1},\"pit\":{\"diameter\":1,\"wall\":0},"
+		  "\"material\":{\"name\":\"w\",\"table\":[[1,0.5],[0.5,0.3]],\"cell_area\":1,\"max_depth\":1},"
+		  "\"method\":\"hex\",\"pits\":[]}", "depths must increase" },
+		{ "{not json", "not valid JSON" },
+	};
+	for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+		plan_t p;
+		char err[256] = "";
+		int r = plan_from_json(&p, cases[i].json, strlen(cases[i].json), err, sizeof err);
+		EXPECT_MSG(r == -EINVAL, "case %zu: expected -EINVAL, got %d", i, r);
+		EXPECT_MSG(strstr(err, cases[i].needle), "case %zu: error \"%s\" does not name \"%s\"", i, err,
+			   cases[i].needle);
+	}
+}
+
+TEST(manufacturable_accepts_grid_and_catches_each_violation)
+{
+	_cleanup_plan_ plan_t p;
+	char err[256];
+	make_grid_plan(&p, 30, 20, 1.0);
+	EXPECT_INT_EQ(plan_check_manufacturable(&p, err, sizeof err), 0);
+
+	p.pits[37].x = p.pits[36].x + 0.99; /* closer than diameter + wall = 1.0 */
+	EXPECT_INT_EQ(plan_check_manufacturable(&p, err, sizeof err), -EDOM);
+	EXPECT(strstr(err, "apart"));
+	p.pits[37].x = p.pits[36].x + 1.0;
+
+	p.pits[0].x = 1.3; /* disc reaches into the margin: centre must be >= 1.4 */
+	EXPECT_INT_EQ(plan_check_manufacturable(&p, err, sizeof err), -EDOM);
+	EXPECT(strstr(err, "outside"));
+	p.pits[0].x = 1.5;
+
+	p.pits[5].depth = 2.01;
+	EXPECT_INT_EQ(plan_check_manufacturable(&p, err, sizeof err), -EDOM);
+	EXPECT(strstr(err, "deep"));
+}
+
+TEST(plan_save_is_atomic_and_loads_back)
+{
+	_cleanup_plan_ plan_t a, b;
+	char path[512], err[256];
+	make_grid_plan(&a, 3, 3, 2);
+	snprintf(path, sizeof path, "%s/plan.json", harness_tmpdir());
+	ASSERT_OK(plan_save(&a, path));
+	ASSERT_OK(plan_load(&b, path, err, sizeof err));
+	EXPECT_INT_EQ(b.n_pits, 9);
+	/* a failed load names the file */
+	EXPECT(plan_load(&b, "/nonexistent/plan.json", err, sizeof err) == -ENOENT);
+	EXPECT(strstr(err, "/nonexistent/plan.json"));
+}
+
+TEST(read_file_full_enforces_its_cap)
+{
+	char path[512], *buf = NULL;
+	size_t len;
+	snprintf(path, sizeof path, "%s/f", harness_tmpdir());
+	ASSERT_OK(write_file_atomic(path, "0123456789", 10, 0600));
+	EXPECT_INT_EQ(read_file_full(path, 9, &buf, &len), -EFBIG);
+	ASSERT_OK(read_file_full(path, 10, &buf, &len));
+	EXPECT_INT_EQ(len, 10);
+	EXPECT_STR_EQ(buf, "0123456789");
+	free(buf);
+}
