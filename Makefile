@@ -76,6 +76,7 @@ ALL_SRC := $(COMMON_SRC) $(PLANNER_SRC) $(PROTOCOL_SRC) $(DRIVERS_SRC) $(SIM_SRC
 
 .PHONY: all test bench demo deps install clean check-warnings
 .DEFAULT_GOAL := all
+.SECONDARY:
 
 all: $(PROGRAMS) $(TESTS) $(BENCHES)
 
