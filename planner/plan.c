@@ -5,7 +5,8 @@
  * The JSON layout (docs/plan-format.md):
  *   { "version": 1,
  *     "plate": {"width", "height", "margin"}, "pit": {"diameter", "wall"},
- *     "material": {"name", "table": [[depth, albedo], ...], "cell_area", "max_depth"},
+ *     "material": {"name", "table": [[depth, albedo], ...], "cell_area", "max_depth",
+ *                  "plunge_feed", "spindle_rpm"},
  *     "method", "lambda", "seed", "order",
  *     "pits": [{"x", "y", "depth", "weight", "area", "albedo"}, ...],
  *     "metrics": {...} }
@@ -213,6 +214,8 @@ static int plan_from_root(plan_t *plan, json_t *root, char *err, size_t errsz)
 	    (r = get_string(mat, "material", "name", plan->material, sizeof plan->material, true, err, errsz)) < 0 ||
 	    (r = get_number(mat, "material", "cell_area", 1e-9, 1e9, true, &plan->cell_area, err, errsz)) < 0 ||
 	    (r = get_number(mat, "material", "max_depth", 0, 1e3, true, &plan->max_depth, err, errsz)) < 0 ||
+	    (r = get_number(mat, "material", "plunge_feed", 0, 1e5, false, &plan->plunge_feed, err, errsz)) < 0 ||
+	    (r = get_number(mat, "material", "spindle_rpm", 0, 1e6, false, &plan->spindle_rpm, err, errsz)) < 0 ||
 	    (r = get_string(root, "plan", "method", plan->method, sizeof plan->method, true, err, errsz)) < 0 ||
 	    (r = get_string(root, "plan", "order", plan->order, sizeof plan->order, false, err, errsz)) < 0 ||
 	    (r = get_number(root, "plan", "lambda", 0, 1e9, false, &plan->lambda, err, errsz)) < 0 ||
@@ -283,8 +286,9 @@ int plan_to_json(const plan_t *plan, char **ret_text)
 	json_object_set_new(root, "plate", json_pack("{sfsfsf}", "width", plan->width, "height", plan->height,
 						     "margin", plan->margin));
 	json_object_set_new(root, "pit", json_pack("{sfsf}", "diameter", plan->diameter, "wall", plan->wall));
-	json_object_set_new(root, "material", json_pack("{sssOsfsf}", "name", plan->material, "table", table,
-							"cell_area", plan->cell_area, "max_depth", plan->max_depth));
+	json_object_set_new(root, "material", json_pack("{sssOsfsfsfsf}", "name", plan->material, "table", table,
+							"cell_area", plan->cell_area, "max_depth", plan->max_depth,
+							"plunge_feed", plan->plunge_feed, "spindle_rpm", plan->spindle_rpm));
 	json_object_set_new(root, "method", json_string(plan->method));
 	json_object_set_new(root, "lambda", json_real(plan->lambda));
 	json_object_set_new(root, "seed", json_integer((json_int_t)plan->seed));

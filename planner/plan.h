@@ -36,6 +36,8 @@ typedef struct plan {
 	double *table_depth, *table_albedo;
 	double cell_area;                  /* mm^2 of the calibration cell the table was measured on */
 	double max_depth;                  /* the material's maximum pit depth, mm */
+	double plunge_feed;                /* the material's plunge feed, mm/min (0: not given) */
+	double spindle_rpm;                /* the material's spindle speed, rpm (0: not given) */
 
 	char method[16];                   /* placement: "hex", "paper", "ccpd" */
 	double lambda;
