@@ -103,8 +103,10 @@ $(eval $(call static_lib,sim,$(SIM_SRC)))
 $(eval $(call static_lib,daemon,$(DAEMON_SRC)))
 $(eval $(call static_lib,client,$(CLIENT_SRC)))
 
+# The client's commands are weak references from main.c, which never pull a
+# member out of an archive: libclient.a goes in whole.
 $(BUILD)/pitmill: $(BUILD)/client/main.o $(LIBS)
-	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
+	$(CXX) $(LDFLAGS) $< -Wl,--whole-archive $(BUILD)/libclient.a -Wl,--no-whole-archive $(LINK_LIBS) -o $@
 $(BUILD)/pitmilld: $(BUILD)/daemon/main.o $(LIBS)
 	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
 $(BUILD)/pitmill-sim: $(BUILD)/drivers/sim/main.o $(LIBS)

@@ -1,0 +1,615 @@
+/*
+ * cmd_daemon.c — the commands that talk to pitmilld: submit, jobs, job,
+ * status, watch, hold, resume, cancel, approve, move, preview.
+ *
+ * Each one is a request and its reply (docs/protocol.md); --json prints the
+ * reply as the daemon sent it, for scripts, otherwise the command prints a
+ * short human form. `submit --wait` and `watch` follow events; on a
+ * terminal a wait draws a progress bar. Exit statuses are those of
+ * client/commands.h, documented in pitmill(1).
+ */
+#include "client/commands.h"
+#include "client/daemon_conn.h"
+#include "client/progress.h"
+#include "common/fileio.h"
+#include "common/macro.h"
+#include "daemon/params.h"
+#include "protocol/base64.h"
+
+#include <fcntl.h>
+#include <getopt.h>
+#include <signal.h>
+#include <string.h>
+#include <time.h>
+
+/* Options every daemon command takes. */
+typedef struct common_opts {
+	const char *socket;
+	bool json;
+} common_opts_t;
+
+enum { OPT_SOCKET = 0x100, OPT_JSON, OPT_WAIT, OPT_NAME, OPT_INLINE, OPT_PARAM };
+
+#define COMMON_OPTIONS                                                  \
+	{ "socket", required_argument, NULL, OPT_SOCKET },              \
+	{ "json", no_argument, NULL, OPT_JSON },                        \
+	{ "help", no_argument, NULL, 'h' }
+
+static volatile sig_atomic_t interrupted;
+static void on_interrupt(int sig) { interrupted = 1; }
+
+/* Ctrl-C interrupts a wait without killing the process mid-write. */
+static void catch_interrupts(void)
+{
+	struct sigaction sa = { .sa_handler = on_interrupt };
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+}
+
+static int usage_error(const char *cmd, const char *usage)
+{
+	fprintf(stderr, "usage: pitmill %s %s\n       (--socket PATH, --json; pitmill(1))\n", cmd, usage);
+	return EXIT_USAGE;
+}
+
+/* Parses the common options; returns -1 to go on, or an exit status. */
+static int parse_common(int argc, char **argv, const char *usage, common_opts_t *o)
+{
+	static const struct option options[] = { COMMON_OPTIONS, { 0 } };
+	*o = (common_opts_t){ 0 };
+	optind = 1;
+	for (int c; (c = getopt_long(argc, argv, "h", options, NULL)) != -1;) {
+		if (c == OPT_SOCKET)
+			o->socket = optarg;
+		else if (c == OPT_JSON)
+			o->json = true;
+		else if (c == 'h') {
+			printf("usage: pitmill %s %s\n  --socket PATH   pitmilld's socket (or $PITMILL_SOCKET)\n"
+			       "  --json          print the daemon's reply as JSON\n", argv[0], usage);
+			return EXIT_OK;
+		} else
+			return usage_error(argv[0], usage);
+	}
+	return -1;
+}
+
+static int parse_id(const char *s, json_int_t *ret)
+{
+	uint64_t v;
+	if (parse_uint64(s, 1, UINT32_MAX, &v) < 0) {
+		fprintf(stderr, "pitmill: '%s' is not a job id (a positive integer)\n", s);
+		return EXIT_USAGE;
+	}
+	*ret = (json_int_t)v;
+	return -1;
+}
+
+static void print_json(const json_t *j)
+{
+	char *s = json_dumps(j, JSON_COMPACT);
+	if (s)
+		puts(s);
+	free(s);
+}
+
+/* One request on a fresh connection; prints errors. Returns -1 with the
+ * reply in *ret on success, else the exit status. */
+static int call(const common_opts_t *o, const char *cmd, json_t *args, int fd, json_t **ret)
+{
+	daemon_conn_t c;
+	int r = daemon_conn_open(&c, o->socket);
+	if (r != 0) {
+		json_decref(args);
+		return r;
+	}
+	json_t *reply;
+	r = daemon_conn_call(&c, cmd, args, fd, &reply);
+	daemon_conn_close(&c);
+	if (r < 0) {
+		fprintf(stderr, "pitmill: lost the connection to pitmilld: %s\n", strerror(-r));
+		return EXIT_NO_DAEMON;
+	}
+	if (!json_is_true(json_object_get(reply, "ok"))) {
+		if (o->json)
+			print_json(reply);
+		r = daemon_conn_report_error(reply);
+		json_decref(reply);
+		return r;
+	}
+	*ret = reply;
+	return -1;
+}
+
+/* A command that is one request whose success says nothing more than "done". */
+static int simple(int argc, char **argv, const char *cmd, const char *usage, int n_ids, bool id_optional)
+{
+	common_opts_t o;
+	int r = parse_common(argc, argv, usage, &o);
+	if (r >= 0)
+		return r;
+	int left = argc - optind;
+	if (left > n_ids || (!id_optional && left < n_ids))
+		return usage_error(argv[0], usage);
+	json_t *args = json_object();
+	json_int_t id;
+	if (left >= 1) {
+		if ((r = parse_id(argv[optind], &id)) >= 0)
+			return json_decref(args), r;
+		json_object_set_new(args, "job", json_integer(id));
+	}
+	if (left >= 2) {
+		uint64_t pos;
+		if (parse_uint64(argv[optind + 1], 1, UINT32_MAX, &pos) < 0) {
+			json_decref(args);
+			fprintf(stderr, "pitmill: '%s' is not a queue position (1 is first)\n", argv[optind + 1]);
+			return EXIT_USAGE;
+		}
+		json_object_set_new(args, "position", json_integer((json_int_t)pos));
+	}
+	json_t *reply;
+	if ((r = call(&o, cmd, args, -1, &reply)) >= 0)
+		return r;
+	if (o.json)
+		print_json(reply);
+	else {
+		json_t *job = json_object_get(reply, "job");
+		json_t *pos = json_object_get(reply, "position");
+		printf("%s%s", cmd, job ? "" : "\n");
+		if (job)
+			printf(": job %lld%s", (long long)json_integer_value(job), pos ? "" : "\n");
+		if (pos)
+			printf(" is now at position %lld\n", (long long)json_integer_value(pos));
+	}
+	json_decref(reply);
+	return EXIT_OK;
+}
+
+int cmd_hold(int argc, char **argv) { return simple(argc, argv, "hold", "[ID]", 1, true); }
+int cmd_resume(int argc, char **argv) { return simple(argc, argv, "resume", "[ID]", 1, true); }
+int cmd_cancel(int argc, char **argv) { return simple(argc, argv, "cancel", "ID", 1, false); }
+int cmd_approve(int argc, char **argv) { return simple(argc, argv, "approve", "ID", 1, false); }
+int cmd_move(int argc, char **argv) { return simple(argc, argv, "move", "ID POSITION", 2, false); }
+
+/* A command without arguments: options, the call, the reply. Returns -1
+ * with the reply in *ret, else the exit status. */
+static int call_without_args(int argc, char **argv, const char *cmd, common_opts_t *o, json_t **ret)
+{
+	int r = parse_common(argc, argv, "", o);
+	if (r >= 0)
+		return r;
+	if (optind != argc)
+		return usage_error(argv[0], "");
+	return call(o, cmd, NULL, -1, ret);
+}
+
+static const char *str(const json_t *o, const char *key)
+{
+	const char *s = json_string_value(json_object_get(o, key));
+	return s ? s : "";
+}
+
+static void progress_text(const json_t *progress, char *buf, size_t bufsz)
+{
+	json_t *fraction = json_object_get(progress, "fraction");
+	if (fraction)
+		snprintf(buf, bufsz, "%s %.0f%%", str(progress, "stage"), 100 * json_number_value(fraction));
+	else
+		snprintf(buf, bufsz, "%lld/%lld", (long long)json_integer_value(json_object_get(progress, "pits_done")),
+			 (long long)json_integer_value(json_object_get(progress, "pits_total")));
+}
+
+int cmd_jobs(int argc, char **argv)
+{
+	common_opts_t o;
+	json_t *reply;
+	int r = call_without_args(argc, argv, "jobs", &o, &reply);
+	if (r >= 0)
+		return r;
+	if (o.json) {
+		print_json(reply);
+	} else {
+		json_t *jobs = json_object_get(reply, "jobs"), *j;
+		size_t i;
+		printf("%-6s %-18s %-4s %-14s %s\n", "ID", "STATE", "POS", "PITS", "NAME");
+		json_array_foreach(jobs, i, j) {
+			char pits[64], pos[24] = "-";
+			progress_text(json_object_get(j, "progress"), pits, sizeof pits);
+			json_int_t p = json_integer_value(json_object_get(j, "position"));
+			if (p > 0)
+				snprintf(pos, sizeof pos, "%lld", (long long)p);
+			printf("%-6lld %-18s %-4s %-14s %s\n", (long long)json_integer_value(json_object_get(j, "id")),
+			       str(j, "state"), pos, pits, str(j, "name"));
+		}
+	}
+	json_decref(reply);
+	return EXIT_OK;
+}
+
+int cmd_job(int argc, char **argv)
+{
+	common_opts_t o;
+	int r = parse_common(argc, argv, "ID", &o);
+	if (r >= 0)
+		return r;
+	if (argc - optind != 1)
+		return usage_error(argv[0], "ID");
+	json_int_t id;
+	if ((r = parse_id(argv[optind], &id)) >= 0)
+		return r;
+	json_t *reply;
+	if ((r = call(&o, "job", json_pack("{s:I}", "job", id), -1, &reply)) >= 0)
+		return r;
+	json_t *j = json_object_get(reply, "job");
+	if (o.json) {
+		print_json(reply);
+	} else {
+		char progress[64];
+		progress_text(json_object_get(j, "progress"), progress, sizeof progress);
+		json_t *params = json_object_get(j, "params");
+		printf("job %lld%s%s\n  state     %s%s%s\n  progress  %s\n  params    material %s, size %s mm, %lld pits, "
+		       "lambda %g, %s\n",
+		       (long long)id, *str(j, "name") ? " " : "", str(j, "name"), str(j, "state"),
+		       *str(j, "reason") ? ": " : "", str(j, "reason"), progress, str(params, "material"),
+		       str(params, "size"), (long long)json_integer_value(json_object_get(params, "pits")),
+		       json_number_value(json_object_get(params, "lambda")), str(params, "method"));
+		double est = json_number_value(json_object_get(j, "estimate_seconds"));
+		if (est > 0) {
+			char t[32];
+			format_duration(est, t, sizeof t);
+			printf("  estimate  %s\n", t);
+		}
+		printf("  spool     %s\n", str(j, "spool"));
+		json_t *metrics = json_object_get(j, "metrics");
+		if (metrics) {
+			char *m = json_dumps(metrics, JSON_COMPACT);
+			printf("  metrics   %s\n", m ? m : "");
+			free(m);
+		}
+	}
+	json_decref(reply);
+	return EXIT_OK;
+}
+
+static void print_status(const json_t *s)
+{
+	json_t *m = json_object_get(s, "machine"), *q = json_object_get(s, "queue"), *j = json_object_get(s, "job");
+	printf("machine   %s%s%s\n", str(m, "state"), *str(m, "device") ? " on " : "", str(m, "device"));
+	if (json_is_object(j)) {
+		char p[64];
+		progress_text(json_object_get(j, "progress"), p, sizeof p);
+		printf("job       %lld %s (%s pits)%s%s\n", (long long)json_integer_value(json_object_get(j, "id")),
+		       str(j, "state"), p, *str(j, "reason") ? ": " : "", str(j, "reason"));
+		json_t *eta = json_object_get(json_object_get(j, "progress"), "eta_seconds");
+		if (eta) {
+			char t[32];
+			format_duration(json_number_value(eta), t, sizeof t);
+			printf("eta       %s\n", t);
+		}
+	} else {
+		printf("job       none\n");
+	}
+	json_t *planning = json_object_get(s, "planning");
+	if (json_is_integer(planning))
+		printf("planning  job %lld\n", (long long)json_integer_value(planning));
+	printf("queue     %lld waiting%s%s%s\n", (long long)json_integer_value(json_object_get(q, "waiting")),
+	       json_is_true(json_object_get(q, "paused")) ? ", paused: " : "", str(q, "reason"),
+	       json_is_true(json_object_get(q, "autostart")) ? "" : " (autostart off)");
+	json_t *spindle = json_object_get(s, "spindle");
+	if (json_is_object(spindle))
+		printf("spindle   %s\n", str(spindle, "state"));
+}
+
+int cmd_status(int argc, char **argv)
+{
+	common_opts_t o;
+	json_t *reply;
+	int r = call_without_args(argc, argv, "status", &o, &reply);
+	if (r >= 0)
+		return r;
+	if (o.json)
+		print_json(reply);
+	else
+		print_status(reply);
+	json_decref(reply);
+	return EXIT_OK;
+}
+
+static void print_event(const json_t *ev)
+{
+	const char *name = str(ev, "event");
+	json_t *job = json_object_get(ev, "job");
+	if (!strcmp(name, "job")) {
+		printf("job %lld: %s%s%s\n", (long long)json_integer_value(json_object_get(job, "id")), str(job, "state"),
+		       *str(job, "reason") ? ": " : "", str(job, "reason"));
+	} else if (!strcmp(name, "progress")) {
+		char p[64];
+		progress_text(json_object_get(ev, "progress"), p, sizeof p);
+		printf("job %lld: %s %s\n", (long long)json_integer_value(job), str(ev, "state"), p);
+	} else {
+		char *s = json_dumps(ev, JSON_COMPACT);
+		printf("%s: %s\n", name, s ? s : "");
+		free(s);
+	}
+	fflush(stdout);
+}
+
+/* Follows events until the job (0 = none: forever) finishes or the user
+ * interrupts. Returns the exit status. */
+static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, const char *job_state)
+{
+	progress_bar_t bar;
+	progress_init(&bar);
+	bool quiet_bar = o->json || !job_id;
+	char final[32] = "";
+	if (job_state && (!strcmp(job_state, "completed") || !strcmp(job_state, "failed") ||
+			  !strcmp(job_state, "cancelled")))
+		snprintf(final, sizeof final, "%s", job_state);
+	while (!final[0] && !interrupted) {
+		json_t *ev;
+		int r = daemon_conn_next_event(c, -1, &ev);
+		if (r == -EINTR)
+			continue;
+		if (r < 0) {
+			progress_finish(&bar);
+			fprintf(stderr, "pitmill: lost the connection to pitmilld: %s\n", strerror(-r));
+			return EXIT_NO_DAEMON;
+		}
+		if (o->json) {
+			print_json(ev);
+			fflush(stdout);
+		} else if (!job_id) {
+			print_event(ev);
+		}
+		const char *name = str(ev, "event");
+		json_t *job = json_object_get(ev, "job");
+		if (job_id && !strcmp(name, "job") && json_integer_value(json_object_get(job, "id")) == job_id) {
+			const char *state = str(job, "state");
+			if (!strcmp(state, "completed") || !strcmp(state, "failed") || !strcmp(state, "cancelled"))
+				snprintf(final, sizeof final, "%s", state);
+			if (!quiet_bar)
+				progress_draw(&bar, (unsigned)job_id, state, json_object_get(ev, "progress"));
+			if (final[0] && !o->json) {
+				progress_finish(&bar);
+				printf("job %lld: %s%s%s\n", (long long)job_id, state, *str(job, "reason") ? ": " : "",
+				       str(job, "reason"));
+			}
+		} else if (job_id && !strcmp(name, "progress") && json_integer_value(job) == job_id && !quiet_bar) {
+			progress_draw(&bar, (unsigned)job_id, str(ev, "state"), json_object_get(ev, "progress"));
+		}
+		json_decref(ev);
+	}
+	progress_finish(&bar);
+	if (interrupted && !final[0]) {
+		fprintf(stderr, "pitmill: stopped waiting%s\n", job_id ? "; the job goes on in pitmilld" : "");
+		return EXIT_INTERRUPTED;
+	}
+	return !final[0] || !strcmp(final, "completed") ? EXIT_OK : EXIT_JOB_FAILED;
+}
+
+int cmd_watch(int argc, char **argv)
+{
+	common_opts_t o;
+	int r = parse_common(argc, argv, "", &o);
+	if (r >= 0)
+		return r;
+	if (optind != argc)
+		return usage_error(argv[0], "");
+	daemon_conn_t c;
+	if ((r = daemon_conn_open(&c, o.socket)) != 0)
+		return r;
+	catch_interrupts();
+	json_t *reply;
+	r = daemon_conn_call(&c, "watch", NULL, -1, &reply);
+	if (r < 0 || !json_is_true(json_object_get(reply, "ok"))) {
+		r = r < 0 ? EXIT_NO_DAEMON : daemon_conn_report_error(reply);
+		json_decref(reply);
+		daemon_conn_close(&c);
+		return r;
+	}
+	if (o.json)
+		print_json(reply);
+	else
+		print_status(json_object_get(reply, "status"));
+	json_decref(reply);
+	r = follow(&c, &o, 0, NULL);
+	daemon_conn_close(&c);
+	return r == EXIT_INTERRUPTED ? EXIT_OK : r;
+}
+
+static const char submit_usage[] =
+	"IMAGE [--name NAME] [--material M] [--size WxH] [--pits N] [--lambda L] [--method hex|paper|ccpd] [--seed S] "
+	"[--inline] [--wait]";
+
+int cmd_submit(int argc, char **argv)
+{
+	static const struct option options[] = {
+		COMMON_OPTIONS,
+		{ "wait", no_argument, NULL, OPT_WAIT },
+		{ "name", required_argument, NULL, OPT_NAME },
+		{ "inline", no_argument, NULL, OPT_INLINE },
+		{ "material", required_argument, NULL, OPT_PARAM },
+		{ "size", required_argument, NULL, OPT_PARAM },
+		{ "pits", required_argument, NULL, OPT_PARAM },
+		{ "lambda", required_argument, NULL, OPT_PARAM },
+		{ "method", required_argument, NULL, OPT_PARAM },
+		{ "seed", required_argument, NULL, OPT_PARAM },
+		{ 0 },
+	};
+	common_opts_t o = { 0 };
+	bool wait = false, inline_image = false;
+	json_t *args = json_object();
+	optind = 1;
+	int idx;
+	for (int c; (c = getopt_long(argc, argv, "h", options, &idx)) != -1;) {
+		switch (c) {
+		case OPT_SOCKET: o.socket = optarg; break;
+		case OPT_JSON: o.json = true; break;
+		case OPT_WAIT: wait = true; break;
+		case OPT_INLINE: inline_image = true; break;
+		case OPT_NAME: json_object_set_new(args, "name", json_string(optarg)); break;
+		case OPT_PARAM: {
+			/* Checked here with the daemon's own parser for a quick, local
+			 * message; the daemon checks again. */
+			job_params_t p;
+			char err[256];
+			params_defaults(&p);
+			if (params_set(&p, options[idx].name, optarg, err, sizeof err) < 0) {
+				fprintf(stderr, "pitmill: --%s\n", err);
+				json_decref(args);
+				return EXIT_USAGE;
+			}
+			json_object_set_new(args, options[idx].name, json_string(optarg));
+			break;
+		}
+		case 'h':
+			printf("usage: pitmill submit %s\n", submit_usage);
+			json_decref(args);
+			return EXIT_OK;
+		default:
+			json_decref(args);
+			return usage_error("submit", submit_usage);
+		}
+	}
+	if (argc - optind != 1) {
+		json_decref(args);
+		return usage_error("submit", submit_usage);
+	}
+	const char *path = argv[optind];
+	_cleanup_close_ int fd = open(path, O_RDONLY | O_CLOEXEC);
+	if (fd < 0) {
+		fprintf(stderr, "pitmill: cannot open %s: %s\n", path, strerror(errno));
+		json_decref(args);
+		return EXIT_FAILED;
+	}
+	if (!json_object_get(args, "name")) {
+		const char *base = strrchr(path, '/');
+		json_object_set_new(args, "name", json_string(base ? base + 1 : path));
+	}
+	if (inline_image) {
+		_cleanup_free_ char *data = NULL, *b64 = NULL;
+		size_t len;
+		int r = read_fd_full(fd, 1u << 30, &data, &len);
+		if (r < 0 || base64_encode(data, len, &b64, NULL) < 0) {
+			fprintf(stderr, "pitmill: cannot read %s: %s\n", path, strerror(r < 0 ? -r : ENOMEM));
+			json_decref(args);
+			return EXIT_FAILED;
+		}
+		json_object_set_new(args, "image_base64", json_string(b64));
+	} else {
+		json_object_set_new(args, "image_fd", json_true());
+	}
+
+	daemon_conn_t c;
+	int r = daemon_conn_open(&c, o.socket);
+	if (r != 0) {
+		json_decref(args);
+		return r;
+	}
+	json_t *reply = NULL;
+	if (wait) {
+		/* Subscribe before submitting so no state change is missed. */
+		r = daemon_conn_call(&c, "watch", NULL, -1, &reply);
+		if (r >= 0 && !json_is_true(json_object_get(reply, "ok"))) {
+			r = daemon_conn_report_error(reply);
+			json_decref(reply);
+			json_decref(args);
+			daemon_conn_close(&c);
+			return r;
+		}
+		json_decref(reply);
+		reply = NULL;
+	}
+	if (r >= 0)
+		r = daemon_conn_call(&c, "submit", args, inline_image ? -1 : fd, &reply);
+	else
+		json_decref(args);
+	if (r < 0) {
+		fprintf(stderr, "pitmill: lost the connection to pitmilld: %s\n", strerror(-r));
+		daemon_conn_close(&c);
+		return EXIT_NO_DAEMON;
+	}
+	if (!json_is_true(json_object_get(reply, "ok"))) {
+		if (o.json)
+			print_json(reply);
+		r = daemon_conn_report_error(reply);
+		json_decref(reply);
+		daemon_conn_close(&c);
+		return r;
+	}
+	json_int_t id = json_integer_value(json_object_get(reply, "job"));
+	if (o.json)
+		print_json(reply);
+	else
+		printf("job %lld submitted\n", (long long)id);
+	json_decref(reply);
+	if (!wait) {
+		daemon_conn_close(&c);
+		return EXIT_OK;
+	}
+	fflush(stdout);
+	catch_interrupts();
+	/* The job may have moved on before the reply: ask where it is now; later
+	 * events on this connection come after this answer. */
+	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);
+	const char *state = NULL;
+	if (r >= 0)
+		state = str(json_object_get(reply, "job"), "state");
+	if (r >= 0 && !o.json && state && !strcmp(state, "completed"))
+		printf("job %lld: completed\n", (long long)id);
+	r = r < 0 ? EXIT_NO_DAEMON : follow(&c, &o, id, state);
+	json_decref(reply);
+	daemon_conn_close(&c);
+	return r;
+}
+
+int cmd_preview(int argc, char **argv)
+{
+	static const struct option options[] = { COMMON_OPTIONS, { "output", required_argument, NULL, 'o' }, { 0 } };
+	common_opts_t o = { 0 };
+	const char *out = NULL;
+	optind = 1;
+	for (int c; (c = getopt_long(argc, argv, "ho:", options, NULL)) != -1;) {
+		if (c == OPT_SOCKET)
+			o.socket = optarg;
+		else if (c == OPT_JSON)
+			o.json = true;
+		else if (c == 'o')
+			out = optarg;
+		else if (c == 'h') {
+			printf("usage: pitmill preview ID -o P.png\n");
+			return EXIT_OK;
+		} else
+			return usage_error("preview", "ID -o P.png");
+	}
+	if (argc - optind != 1 || (!out && !o.json))
+		return usage_error("preview", "ID -o P.png");
+	json_int_t id;
+	int r = parse_id(argv[optind], &id);
+	if (r >= 0)
+		return r;
+	json_t *reply;
+	if ((r = call(&o, "preview", json_pack("{s:I}", "job", id), -1, &reply)) >= 0)
+		return r;
+	const char *b64 = str(reply, "png_base64");
+	_cleanup_free_ void *png = NULL;
+	size_t len, bad;
+	if (base64_decode(b64, strlen(b64), &png, &len, &bad) < 0) {
+		fprintf(stderr, "pitmill: the daemon sent a preview that is not base64\n");
+		json_decref(reply);
+		return EXIT_FAILED;
+	}
+	if (out) {
+		r = write_file_atomic(out, png, len, 0644);
+		if (r < 0) {
+			fprintf(stderr, "pitmill: cannot write %s: %s\n", out, strerror(-r));
+			json_decref(reply);
+			return EXIT_FAILED;
+		}
+	}
+	if (o.json)
+		print_json(reply);
+	else
+		printf("preview of job %lld: %zu bytes written to %s\n", (long long)id, len, out);
+	json_decref(reply);
+	return EXIT_OK;
+}

@@ -1,0 +1,464 @@
+/*
+ * commands.c — the handlers behind every protocol command.
+ *
+ * A handler reads its arguments with the typed getters of
+ * protocol/message.h, acts on the daemon, and either fills `reply` (sent as
+ * {"ok":true,...}) or returns a negative errno with an error code and a
+ * message. Arguments a handler does not know are refused, so a typo in a
+ * client never silently means a default.
+ */
+#include "daemon/commands.h"
+#include "daemon/session.h"
+#include "daemon/spool.h"
+#include "common/log.h"
+#include "common/macro.h"
+#include "protocol/base64.h"
+
+#include <inttypes.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+enum role { ROLE_SUBMIT, ROLE_OPERATE };
+
+typedef struct command_ctx {
+	daemon_t *d;
+	client_t *c;
+	const json_t *args;       /* the request object */
+	json_t *reply;            /* members of the success reply */
+	const char *code;         /* error code on failure */
+	char err[1024];
+} command_ctx_t;
+
+typedef int (*command_fn)(command_ctx_t *ctx);
+
+static int fail(command_ctx_t *ctx, const char *code, const char *fmt, ...) _printf_(3, 4);
+static int fail(command_ctx_t *ctx, const char *code, const char *fmt, ...)
+{
+	/* Through a copy: callers often pass ctx->err itself as the argument. */
+	char msg[sizeof ctx->err];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(msg, sizeof msg, fmt, ap);
+	va_end(ap);
+	ctx->code = code;
+	memcpy(ctx->err, msg, sizeof msg);
+	return -EINVAL;
+}
+
+/* Every member must be one the command knows. */
+static int only_members(command_ctx_t *ctx, const char *const *known)
+{
+	const char *key;
+	json_t *v;
+	json_object_foreach((json_t *)ctx->args, key, v) {
+		if (!strcmp(key, "id") || !strcmp(key, "cmd"))
+			continue;
+		bool ok = false;
+		for (const char *const *k = known; *k && !ok; k++)
+			ok = !strcmp(key, *k);
+		if (!ok)
+			return fail(ctx, PROTO_E_BAD_REQUEST, "unknown member \"%s\" for this command", key);
+	}
+	return 0;
+}
+
+/* The job named by the "job" member. */
+static int get_job(command_ctx_t *ctx, bool required, job_t **ret)
+{
+	uint64_t id;
+	int r = proto_get_uint(ctx->args, "job", required, UINT32_MAX, &id, ctx->err, sizeof ctx->err);
+	if (r < 0)
+		return fail(ctx, PROTO_E_BAD_REQUEST, "%s", ctx->err);
+	if (r > 0) {
+		*ret = NULL;
+		return 0;
+	}
+	*ret = queue_find(&ctx->d->queue, (unsigned)id);
+	if (!*ret)
+		return fail(ctx, PROTO_E_NO_SUCH_JOB, "there is no job %" PRIu64, id);
+	return 0;
+}
+
+/* The members check and the "job" member, the start of most commands. */
+static int job_args(command_ctx_t *ctx, const char *const *known, bool required, job_t **ret)
+{
+	int r = only_members(ctx, known);
+	return r < 0 ? r : get_job(ctx, required, ret);
+}
+
+static int job_or_machine_job(command_ctx_t *ctx, const char *const *known, job_t **ret)
+{
+	int r = job_args(ctx, known, false, ret);
+	if (r < 0)
+		return r;
+	if (!*ret)
+		*ret = queue_on_machine(&ctx->d->queue);
+	if (!*ret)
+		return fail(ctx, PROTO_E_BAD_STATE, "no job is on the machine");
+	return 0;
+}
+
+static int read_passed_image(command_ctx_t *ctx, char **data, size_t *len)
+{
+	_cleanup_close_ int fd = client_take_fd(ctx->c);
+	if (fd < 0)
+		return fail(ctx, PROTO_E_BAD_REQUEST,
+			    "\"image_fd\" is true but no file descriptor came with the request (SCM_RIGHTS)");
+	struct stat st;
+	if (fstat(fd, &st) < 0 || !S_ISREG(st.st_mode))
+		return fail(ctx, PROTO_E_INVALID,
+			    "the passed descriptor is not a regular file; pass an open image file or a memfd");
+	if ((uint64_t)st.st_size > ctx->d->cfg.max_image)
+		return fail(ctx, PROTO_E_INVALID, "the image is %lld bytes; the limit is %" PRIu64 " (max_image)",
+			    (long long)st.st_size, ctx->d->cfg.max_image);
+	/* From offset 0 whatever the sender's file position, never past max_image. */
+	_cleanup_free_ char *buf = malloc((size_t)st.st_size + 1);
+	if (!buf)
+		return fail(ctx, PROTO_E_INTERNAL, "out of memory");
+	size_t got = 0;
+	while (got < (size_t)st.st_size) {
+		ssize_t n = pread(fd, buf + got, (size_t)st.st_size - got, (off_t)got);
+		if (n < 0 && errno == EINTR)
+			continue;
+		if (n < 0)
+			return fail(ctx, PROTO_E_INVALID, "cannot read the passed image: %s", strerror(errno));
+		if (n == 0)
+			break;
+		got += (size_t)n;
+	}
+	*data = TAKE_PTR(buf);
+	*len = got;
+	return 0;
+}
+
+static int read_inline_image(command_ctx_t *ctx, const char *text, char **data, size_t *len)
+{
+	size_t bad_at;
+	void *bytes;
+	int r = base64_decode(text, strlen(text), &bytes, len, &bad_at);
+	if (r == -ENOMEM)
+		return fail(ctx, PROTO_E_INTERNAL, "out of memory");
+	if (r < 0)
+		return fail(ctx, PROTO_E_INVALID, "\"image_base64\" is not valid base64 (at character %zu)", bad_at);
+	if (*len > ctx->d->cfg.max_image) {
+		free(bytes);
+		return fail(ctx, PROTO_E_INVALID, "the image is %zu bytes; the limit is %" PRIu64 " (max_image)", *len,
+			    ctx->d->cfg.max_image);
+	}
+	*data = bytes;
+	return 0;
+}
+
+static uint64_t now_realtime(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_REALTIME, &ts);
+	return (uint64_t)ts.tv_sec * 1000000 + (uint64_t)ts.tv_nsec / 1000;
+}
+
+static int cmd_submit(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "name", "image_fd", "image_base64", "material", "size", "pits",
+					     "lambda", "method", "seed", NULL };
+	daemon_t *d = ctx->d;
+	int r = only_members(ctx, known);
+	if (r < 0)
+		return r;
+	const char *name = "", *inline_image = NULL;
+	bool use_fd = false;
+	if (proto_get_string(ctx->args, "name", false, &name, ctx->err, sizeof ctx->err) < 0 ||
+	    proto_get_bool(ctx->args, "image_fd", false, &use_fd, ctx->err, sizeof ctx->err) < 0 ||
+	    proto_get_string(ctx->args, "image_base64", false, &inline_image, ctx->err, sizeof ctx->err) < 0)
+		return fail(ctx, PROTO_E_BAD_REQUEST, "%s", ctx->err);
+	if (strlen(name) >= sizeof ((job_t *)0)->name)
+		return fail(ctx, PROTO_E_INVALID, "\"name\" is longer than %zu bytes", sizeof ((job_t *)0)->name - 1);
+	if (use_fd == (inline_image != NULL))
+		return fail(ctx, PROTO_E_BAD_REQUEST,
+			    "give the image either as a passed descriptor (\"image_fd\":true) or inline (\"image_base64\"), exactly one");
+	_cleanup_free_ job_t *job = calloc(1, sizeof *job);
+	if (!job)
+		return fail(ctx, PROTO_E_INTERNAL, "out of memory");
+	job->params = d->cfg.job;
+	if (params_from_json(&job->params, ctx->args, ctx->err, sizeof ctx->err) < 0)
+		return fail(ctx, PROTO_E_INVALID, "%s", ctx->err);
+	if (queue_count_unfinished(&d->queue) >= d->cfg.max_queued)
+		return fail(ctx, PROTO_E_BUSY, "%" PRIu64 " jobs are waiting already (max_queued)", d->cfg.max_queued);
+
+	_cleanup_free_ char *image = NULL;
+	size_t image_len = 0;
+	r = use_fd ? read_passed_image(ctx, &image, &image_len) : read_inline_image(ctx, inline_image, &image, &image_len);
+	if (r < 0)
+		return r;
+	if (image_len == 0)
+		return fail(ctx, PROTO_E_INVALID, "the image is empty");
+
+	job->id = d->queue.next_id;
+	snprintf(job->name, sizeof job->name, "%s", name);
+	job->owner = ctx->c->uid;
+	job->state = JOB_QUEUED;
+	job->created_usec = job->updated_usec = now_realtime();
+	r = spool_create_job(d->cfg.spool_dir, job, image, image_len);
+	if (r < 0)
+		return fail(ctx, PROTO_E_INTERNAL, "cannot write the job to the spool: %s", strerror(-r));
+	if (queue_append(&d->queue, job) < 0) {
+		spool_remove_job(d->cfg.spool_dir, job->id);
+		return fail(ctx, PROTO_E_INTERNAL, "out of memory");
+	}
+	job_t *added = TAKE_PTR(job);
+	log_notice("job %u: submitted by uid %u (%zu bytes, %s)", added->id, (unsigned)added->owner, image_len,
+		   use_fd ? "passed descriptor" : "inline");
+	daemon_save_queue(d);
+	json_object_set_new(ctx->reply, "job", json_integer(added->id));
+	daemon_emit(d, "job", json_pack("{s:o}", "job", job_to_json(added)));
+	daemon_schedule(d);
+	return 0;
+}
+
+static json_t *job_summary(daemon_t *d, const job_t *job)
+{
+	json_t *o = job_to_json(job);
+	if (o) {
+		json_object_set_new(o, "position", json_integer((json_int_t)queue_position(&d->queue, job)));
+		json_object_set_new(o, "progress", daemon_job_progress(d, job));
+	}
+	return o;
+}
+
+static int cmd_jobs(command_ctx_t *ctx)
+{
+	static const char *const known[] = { NULL };
+	int r = only_members(ctx, known);
+	if (r < 0)
+		return r;
+	json_t *list = json_array();
+	for (size_t i = 0; i < ctx->d->queue.n; i++)
+		json_array_append_new(list, job_summary(ctx->d, ctx->d->queue.jobs[i]));
+	json_object_set_new(ctx->reply, "jobs", list);
+	return 0;
+}
+
+static int cmd_job(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "job", NULL };
+	job_t *job;
+	int r = job_args(ctx, known, true, &job);
+	if (r < 0)
+		return r;
+	json_t *o = job_summary(ctx->d, job);
+	_cleanup_free_ char *metrics = NULL;
+	size_t len;
+	if (spool_read(ctx->d->cfg.spool_dir, job->id, SPOOL_METRICS, 1 << 20, &metrics, &len) == 0)
+		json_object_set_new(o, "metrics", json_loadb(metrics, len, 0, NULL));
+	/* Where the job's files are, for a person on this machine; clients
+	 * never name paths, the daemon only reports its own. */
+	char dir[4096];
+	if (spool_path(ctx->d->cfg.spool_dir, job->id, NULL, dir, sizeof dir) == 0)
+		json_object_set_new(o, "spool", json_string(dir));
+	json_object_set_new(ctx->reply, "job", o);
+	return 0;
+}
+
+static int cmd_status(command_ctx_t *ctx)
+{
+	static const char *const known[] = { NULL };
+	int r = only_members(ctx, known);
+	if (r < 0)
+		return r;
+	json_object_update_new(ctx->reply, daemon_status(ctx->d));
+	return 0;
+}
+
+static int cmd_watch(command_ctx_t *ctx)
+{
+	static const char *const known[] = { NULL };
+	int r = only_members(ctx, known);
+	if (r < 0)
+		return r;
+	ctx->c->watching = true;
+	json_object_set_new(ctx->reply, "status", daemon_status(ctx->d));
+	return 0;
+}
+
+static int cmd_hold(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "job", NULL };
+	job_t *job;
+	int r = job_or_machine_job(ctx, known, &job);
+	if (r < 0)
+		return r;
+	if (job->state == JOB_HELD)
+		return 0;
+	if (job->state != JOB_RUNNING)
+		return fail(ctx, PROTO_E_BAD_STATE, "job %u is %s; only a running job can be held", job->id,
+			    job_state_name(job->state));
+	r = session_hold(ctx->d, ctx->err, sizeof ctx->err);
+	if (r < 0)
+		return fail(ctx, PROTO_E_BAD_STATE, "%s", ctx->err);
+	json_object_set_new(ctx->reply, "job", json_integer(job->id));
+	return 0;
+}
+
+static int cmd_resume(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "job", NULL };
+	daemon_t *d = ctx->d;
+	job_t *job;
+	int r = job_args(ctx, known, false, &job);
+	if (r < 0)
+		return r;
+	if (!job)
+		job = queue_on_machine(&d->queue);
+	if (job && job->state == JOB_HELD) {
+		if (session_resume(d, ctx->err, sizeof ctx->err) < 0)
+			return fail(ctx, PROTO_E_BAD_STATE, "%s", ctx->err);
+	} else if (job && job->state == JOB_STOPPED) {
+		if (session_restart(d, job, ctx->err, sizeof ctx->err) < 0)
+			return fail(ctx, PROTO_E_BAD_STATE, "%s", ctx->err);
+	} else if (job && job->state != JOB_PLANNED) {
+		return fail(ctx, PROTO_E_BAD_STATE, "job %u is %s; resume applies to a held, stopped or planned job",
+			    job->id, job_state_name(job->state));
+	}
+	/* Resuming also releases a paused queue: the operator has looked. */
+	if (d->queue.paused) {
+		log_notice("queue: resumed by uid %u", (unsigned)ctx->c->uid);
+		d->queue.paused = false;
+		d->queue.pause_reason[0] = 0;
+		daemon_save_queue(d);
+		daemon_emit(d, "queue", json_pack("{s:b}", "paused", 0));
+	}
+	if (!job || job->state == JOB_PLANNED)
+		session_start_next(d, job, true);
+	if (job)
+		json_object_set_new(ctx->reply, "job", json_integer(job->id));
+	return 0;
+}
+
+static int cmd_cancel(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "job", NULL };
+	job_t *job;
+	int r = job_args(ctx, known, true, &job);
+	if (r < 0)
+		return r;
+	if (job_state_finished(job->state))
+		return fail(ctx, PROTO_E_BAD_STATE, "job %u is already %s", job->id, job_state_name(job->state));
+	if (daemon_cancel_job(ctx->d, job, ctx->err, sizeof ctx->err) < 0)
+		return fail(ctx, PROTO_E_BAD_STATE, "%s", ctx->err);
+	json_object_set_new(ctx->reply, "job", json_integer(job->id));
+	json_object_set_new(ctx->reply, "state", json_string(job_state_name(job->state)));
+	return 0;
+}
+
+static int cmd_approve(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "job", NULL };
+	job_t *job;
+	int r = job_args(ctx, known, true, &job);
+	if (r < 0)
+		return r;
+	if (job->state != JOB_AWAITING_APPROVAL)
+		return fail(ctx, PROTO_E_BAD_STATE, "job %u is %s; only a job awaiting approval can be approved",
+			    job->id, job_state_name(job->state));
+	job->approved = true;
+	daemon_set_state(ctx->d, job, JOB_PLANNED, "approved by uid %u", (unsigned)ctx->c->uid);
+	json_object_set_new(ctx->reply, "job", json_integer(job->id));
+	return 0;
+}
+
+static int cmd_move(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "job", "position", NULL };
+	job_t *job;
+	uint64_t pos;
+	int r = job_args(ctx, known, true, &job);
+	if (r < 0)
+		return r;
+	if (proto_get_uint(ctx->args, "position", true, UINT32_MAX, &pos, ctx->err, sizeof ctx->err) < 0)
+		return fail(ctx, PROTO_E_BAD_REQUEST, "%s", ctx->err);
+	if (pos == 0)
+		return fail(ctx, PROTO_E_INVALID, "\"position\" counts from 1");
+	if (job_state_finished(job->state) || job_state_on_machine(job->state))
+		return fail(ctx, PROTO_E_BAD_STATE, "job %u is %s; only waiting jobs can be moved", job->id,
+			    job_state_name(job->state));
+	queue_move(&ctx->d->queue, job, (size_t)pos);
+	daemon_save_queue(ctx->d);
+	size_t now = queue_position(&ctx->d->queue, job);
+	json_object_set_new(ctx->reply, "job", json_integer(job->id));
+	json_object_set_new(ctx->reply, "position", json_integer((json_int_t)now));
+	daemon_emit(ctx->d, "queue", json_pack("{s:b,s:i,s:i}", "paused", ctx->d->queue.paused, "moved",
+					       (json_int_t)job->id, "position", (json_int_t)now));
+	return 0;
+}
+
+static int cmd_preview(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "job", NULL };
+	job_t *job;
+	int r = job_args(ctx, known, true, &job);
+	if (r < 0)
+		return r;
+	_cleanup_free_ char *png = NULL;
+	size_t len;
+	r = spool_read(ctx->d->cfg.spool_dir, job->id, SPOOL_PREVIEW, ctx->d->cfg.max_output / 2, &png, &len);
+	if (r == -ENOENT)
+		return fail(ctx, PROTO_E_BAD_STATE, "job %u has no preview yet (it is %s)", job->id,
+			    job_state_name(job->state));
+	if (r < 0)
+		return fail(ctx, PROTO_E_INTERNAL, "cannot read the preview: %s", strerror(-r));
+	_cleanup_free_ char *b64 = NULL;
+	if (base64_encode(png, len, &b64, NULL) < 0)
+		return fail(ctx, PROTO_E_INTERNAL, "out of memory");
+	json_object_set_new(ctx->reply, "job", json_integer(job->id));
+	json_object_set_new(ctx->reply, "bytes", json_integer((json_int_t)len));
+	json_object_set_new(ctx->reply, "png_base64", json_string(b64));
+	return 0;
+}
+
+static const struct command {
+	const char *name;
+	enum role role;
+	command_fn fn;
+} commands[] = {
+	{ "submit", ROLE_SUBMIT, cmd_submit },   { "jobs", ROLE_SUBMIT, cmd_jobs },
+	{ "job", ROLE_SUBMIT, cmd_job },         { "status", ROLE_SUBMIT, cmd_status },
+	{ "watch", ROLE_SUBMIT, cmd_watch },     { "preview", ROLE_SUBMIT, cmd_preview },
+	{ "hold", ROLE_OPERATE, cmd_hold },      { "resume", ROLE_OPERATE, cmd_resume },
+	{ "cancel", ROLE_OPERATE, cmd_cancel },  { "approve", ROLE_OPERATE, cmd_approve },
+	{ "move", ROLE_OPERATE, cmd_move },
+};
+
+void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
+{
+	const struct command *cmd = NULL;
+	for (size_t i = 0; i < ARRAY_SIZE(commands) && !cmd; i++)
+		if (!strcmp(req->cmd, commands[i].name))
+			cmd = &commands[i];
+	if (!cmd) {
+		log_info("uid %u: unknown command \"%.64s\"", (unsigned)c->uid, req->cmd);
+		client_error(c, req->id, PROTO_E_UNKNOWN_CMD,
+			     "unknown command \"%.64s\"; known: submit, jobs, job, status, watch, hold, resume, cancel, "
+			     "approve, move, preview",
+			     req->cmd);
+		return;
+	}
+	bool allowed = cmd->role == ROLE_OPERATE ? client_may_operate(c, &d->cfg) : client_may_submit(c, &d->cfg);
+	if (!allowed) {
+		const char *group = cmd->role == ROLE_OPERATE ? d->cfg.operator_group : d->cfg.submit_group;
+		log_notice("uid %u: %s refused (not permitted)", (unsigned)c->uid, cmd->name);
+		client_error(c, req->id, PROTO_E_DENIED,
+			     "uid %u may not %s: that needs root or membership of group \"%s\"%s", (unsigned)c->uid,
+			     cmd->name, group, cmd->role == ROLE_OPERATE ? "" : " (or the operator group)");
+		return;
+	}
+	command_ctx_t ctx = { .d = d, .c = c, .args = req->root, .reply = json_object() };
+	int r = ctx.reply ? cmd->fn(&ctx) : fail(&ctx, PROTO_E_INTERNAL, "out of memory");
+	if (r < 0) {
+		log_info("uid %u: %s failed: %s", (unsigned)c->uid, cmd->name, ctx.err);
+		client_error(c, req->id, ctx.code, "%s", ctx.err);
+		json_decref(ctx.reply);
+		return;
+	}
+	log_info("uid %u: %s", (unsigned)c->uid, cmd->name);
+	client_reply(c, req->id, ctx.reply);
+}

@@ -1,0 +1,91 @@
+/*
+ * job.c — see job.h: names of states and the JSON forms of a job.
+ */
+#include "daemon/job.h"
+#include "common/macro.h"
+
+#include <string.h>
+
+static const char *const state_names[_JOB_STATE_MAX] = {
+	[JOB_QUEUED] = "queued",
+	[JOB_PLANNING] = "planning",
+	[JOB_PLANNED] = "planned",
+	[JOB_AWAITING_APPROVAL] = "awaiting_approval",
+	[JOB_RUNNING] = "running",
+	[JOB_HELD] = "held",
+	[JOB_STOPPED] = "stopped",
+	[JOB_COMPLETED] = "completed",
+	[JOB_FAILED] = "failed",
+	[JOB_CANCELLED] = "cancelled",
+};
+
+const char *job_state_name(job_state_t s)
+{
+	return s < _JOB_STATE_MAX ? state_names[s] : "unknown";
+}
+
+int job_state_from_name(const char *name, job_state_t *ret)
+{
+	for (int s = 0; s < _JOB_STATE_MAX; s++)
+		if (!strcmp(name, state_names[s]))
+			return *ret = (job_state_t)s, 0;
+	return -EINVAL;
+}
+
+json_t *job_state_to_json(const job_t *job)
+{
+	return json_pack("{s:i,s:s,s:i,s:s,s:s,s:b,s:I,s:I,s:I,s:I,s:I,s:f}", "id", (json_int_t)job->id, "name",
+			 job->name, "owner", (json_int_t)job->owner, "state", job_state_name(job->state), "reason",
+			 job->reason, "approved", job->approved, "created_usec", (json_int_t)job->created_usec,
+			 "updated_usec", (json_int_t)job->updated_usec, "finished_usec",
+			 (json_int_t)job->finished_usec, "pits_total", (json_int_t)job->pits_total, "pits_done",
+			 (json_int_t)job->pits_done, "estimate_seconds", job->estimate_seconds);
+}
+
+int job_state_from_json(job_t *job, const json_t *obj, char *err, size_t errsz)
+{
+	json_int_t id, owner, created, updated, finished, total, done;
+	const char *name, *state, *reason;
+	int approved;
+	double estimate;
+	json_error_t jerr;
+	if (json_unpack_ex((json_t *)obj, &jerr, 0, "{s:I,s:s,s:I,s:s,s:s,s:b,s:I,s:I,s:I,s:I,s:I,s:F}", "id", &id,
+			   "name", &name, "owner", &owner, "state", &state, "reason", &reason, "approved", &approved,
+			   "created_usec", &created, "updated_usec", &updated, "finished_usec", &finished,
+			   "pits_total", &total, "pits_done", &done, "estimate_seconds", &estimate) < 0) {
+		snprintf(err, errsz, "state.json: %s", jerr.text);
+		return -EINVAL;
+	}
+	if (id <= 0 || id > UINT32_MAX || owner < 0 || total < 0 || done < 0 || done > total) {
+		snprintf(err, errsz, "state.json: id, owner or pit counts out of range");
+		return -EINVAL;
+	}
+	if (job_state_from_name(state, &job->state) < 0) {
+		snprintf(err, errsz, "state.json: unknown state \"%s\"", state);
+		return -EINVAL;
+	}
+	job->id = (unsigned)id;
+	snprintf(job->name, sizeof job->name, "%s", name);
+	job->owner = (uid_t)owner;
+	snprintf(job->reason, sizeof job->reason, "%s", reason);
+	job->approved = approved;
+	job->created_usec = (uint64_t)created;
+	job->updated_usec = (uint64_t)updated;
+	job->finished_usec = (uint64_t)finished;
+	job->pits_total = (size_t)total;
+	job->pits_done = (size_t)done;
+	job->estimate_seconds = estimate;
+	return 0;
+}
+
+json_t *job_to_json(const job_t *job)
+{
+	json_t *o = job_state_to_json(job);
+	if (!o)
+		return NULL;
+	json_object_set_new(o, "params", params_to_json(&job->params));
+	if (job->state == JOB_PLANNING)
+		json_object_set_new(o, "planning", json_pack("{s:s,s:f}", "stage", job->plan_stage, "fraction",
+							      job->plan_fraction));
+	return o;
+}

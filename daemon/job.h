@@ -1,0 +1,82 @@
+/*
+ * job.h — one job: an image, its plan parameters, and where it is on its
+ * way to the mill.
+ *
+ *   queued ─▶ planning ─▶ planned ─▶ running ⇄ held ─▶ completed
+ *                │          │ ▲         │
+ *                │          ▼ │         ▼
+ *                │   awaiting_approval  stopped (the daemon died, or the
+ *                ▼                      machine faulted, while it ran)
+ *              failed | cancelled (from any unfinished state)
+ *
+ * `awaiting_approval` sits between planned and running when approval is
+ * required. `stopped` is a running job that lost its machine session (a
+ * crash, power loss, alarm or pulled cable): it never restarts by itself;
+ * an operator resumes it, and it continues from the first pit not
+ * confirmed as drilled. `planning` does not survive a restart: the job goes
+ * back to queued and is planned again.
+ */
+#ifndef PITMILL_DAEMON_JOB_H
+#define PITMILL_DAEMON_JOB_H
+
+#include "daemon/params.h"
+
+#include <jansson.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <sys/types.h>
+
+typedef enum job_state {
+	JOB_QUEUED,
+	JOB_PLANNING,
+	JOB_PLANNED,
+	JOB_AWAITING_APPROVAL,
+	JOB_RUNNING,
+	JOB_HELD,
+	JOB_STOPPED,
+	JOB_COMPLETED,
+	JOB_FAILED,
+	JOB_CANCELLED,
+	_JOB_STATE_MAX,
+} job_state_t;
+
+const char *job_state_name(job_state_t s);
+int job_state_from_name(const char *name, job_state_t *ret);
+static inline bool job_state_finished(job_state_t s)
+{
+	return s == JOB_COMPLETED || s == JOB_FAILED || s == JOB_CANCELLED;
+}
+/* On the machine: the one job a machine session serves. */
+static inline bool job_state_on_machine(job_state_t s)
+{
+	return s == JOB_RUNNING || s == JOB_HELD || s == JOB_STOPPED;
+}
+
+typedef struct job {
+	unsigned id;
+	char name[128];
+	uid_t owner;
+	job_state_t state;
+	char reason[256];          /* why it failed, stopped or was held; "" otherwise */
+	job_params_t params;
+	bool approved;
+	uint64_t created_usec, updated_usec, finished_usec;  /* CLOCK_REALTIME */
+
+	/* planning */
+	char plan_stage[32];
+	double plan_fraction;      /* 0..1 */
+	/* machine */
+	size_t pits_total, pits_done;
+	double estimate_seconds;   /* whole program, from the planner's estimate; 0 if unknown */
+	uint64_t run_started_usec; /* CLOCK_MONOTONIC, of the current run segment */
+	size_t run_started_pits;
+} job_t;
+
+/* state.json: what changes while the job lives. */
+json_t *job_state_to_json(const job_t *job);
+int job_state_from_json(job_t *job, const json_t *obj, char *err, size_t errsz);
+/* The public view of a job (jobs, job, events). */
+json_t *job_to_json(const job_t *job);
+
+#endif

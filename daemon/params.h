@@ -1,0 +1,45 @@
+/*
+ * params.h — a job's plan parameters: what a submit may set, what [job] in
+ * pitmill.conf gives as defaults, and what a job's params.json holds.
+ *
+ * One parser serves all three so a value means the same wherever it is
+ * written, and every rejection names the parameter, the value and what is
+ * allowed.
+ */
+#ifndef PITMILL_DAEMON_PARAMS_H
+#define PITMILL_DAEMON_PARAMS_H
+
+#include <jansson.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#define PARAMS_MAX_PITS 1000000u
+
+typedef struct job_params {
+	char material[64];
+	double width, height;   /* plate, mm */
+	unsigned pits;          /* target number of pits */
+	double lambda;          /* edge avoidance strength (paper eq. 4) */
+	char method[16];        /* placement: hex | paper | ccpd */
+	uint64_t seed;
+} job_params_t;
+
+void params_defaults(job_params_t *p);
+/* Sets one parameter from text ("size" takes "WxH" in mm). */
+int params_set(job_params_t *p, const char *key, const char *value, char *err, size_t errsz);
+/* Overrides from a JSON object's members of the same names (a submit request
+ * or params.json); members it does not know are left to the caller. */
+int params_from_json(job_params_t *p, const json_t *obj, char *err, size_t errsz);
+json_t *params_to_json(const job_params_t *p);
+
+/* Small text parsers shared with the config file. */
+int parse_bool(const char *s, bool *ret);
+int parse_uint64(const char *s, uint64_t min, uint64_t max, uint64_t *ret);
+int parse_double(const char *s, double min, double max, double *ret);
+/* "1048576", "64K", "512M", "2G" -> bytes. */
+int parse_size(const char *s, uint64_t *ret);
+/* "90", "90s", "15m", "2h", "7d" -> microseconds. */
+int parse_duration(const char *s, uint64_t *ret_usec);
+
+#endif

@@ -1,0 +1,412 @@
+/*
+ * server.c — see server.h.
+ */
+#include "daemon/server.h"
+#include "daemon/commands.h"
+#include "common/log.h"
+#include "common/macro.h"
+
+#include <grp.h>
+#include <stdarg.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <sys/un.h>
+#include <systemd/sd-daemon.h>
+
+struct server {
+	daemon_t *daemon;
+	int listen_fd;
+	bool owns_path;             /* we created the socket file (not systemd) */
+	sd_event_source *listen_source;
+	sd_event_source *reaper;    /* frees dropped clients outside any callback that holds them */
+	client_t *clients;
+	size_t n_clients;
+	unsigned next_serial;
+};
+
+static void client_free(client_t *c)
+{
+	server_t *s = c->server;
+	for (client_t **p = &s->clients; *p; p = &(*p)->next)
+		if (*p == c) {
+			*p = c->next;
+			break;
+		}
+	s->n_clients--;
+	sd_event_source_disable_unref(c->io);
+	close(c->fd);
+	frame_reader_free(&c->in);
+	frame_writer_free(&c->out);
+	free(c->groups);
+	free(c);
+}
+
+static void client_update_events(client_t *c)
+{
+	uint32_t ev = c->closing ? 0 : EPOLLIN;
+	if (frame_pending(&c->out))
+		ev |= EPOLLOUT;
+	sd_event_source_set_io_events(c->io, ev);
+}
+
+/* Writes what the socket takes; closes a client that is done or broken. */
+static int client_flush(client_t *c)
+{
+	int r = frame_flush(&c->out, c->fd);
+	if (r < 0 || (r == 0 && c->closing)) {
+		if (r < 0 && r != -EPIPE && r != -ECONNRESET)
+			log_debug("client %u: write failed: %s", c->serial, strerror(-r));
+		client_free(c);
+		return -1;
+	}
+	client_update_events(c);
+	return 0;
+}
+
+/* Marks a client for freeing by the reaper; it gets nothing more. */
+static void client_kill(client_t *c)
+{
+	c->dead = true;
+	shutdown(c->fd, SHUT_RDWR);
+	sd_event_source_set_enabled(c->io, SD_EVENT_OFF);
+	sd_event_source_set_enabled(c->server->reaper, SD_EVENT_ONESHOT);
+}
+
+static int on_reap(sd_event_source *s, void *userdata)
+{
+	server_t *srv = userdata;
+	for (client_t *c = srv->clients, *next; c; c = next) {
+		next = c->next;
+		if (c->dead)
+			client_free(c);
+	}
+	return 0;
+}
+
+void client_send(client_t *c, char *line)
+{
+	if (c->dead) {
+		free(line);
+		return;
+	}
+	if (!line) {
+		log_error(-ENOMEM, "client %u: out of memory encoding a message", c->serial);
+		return;
+	}
+	int r = frame_queue(&c->out, line, strlen(line));
+	free(line);
+	if (r == -ENOBUFS) {
+		/* The client does not read: dropping it is the only way to keep
+		 * its backlog from growing without bound. */
+		log_warning(0, "client %u (uid %u): dropped, %zu bytes of output unread (max_output)", c->serial,
+			    (unsigned)c->uid, c->out.len);
+		client_kill(c);
+		return;
+	}
+	if (r < 0)
+		log_error(r, "client %u: cannot queue output: %s", c->serial, strerror(-r));
+	/* Flushing later (on EPOLLOUT) keeps the caller's client pointer valid. */
+	client_update_events(c);
+}
+
+void client_reply(client_t *c, const json_t *id, json_t *fields)
+{
+	client_send(c, proto_encode_reply(id, fields));
+}
+
+void client_error(client_t *c, const json_t *id, const char *code, const char *fmt, ...)
+{
+	char msg[1024];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(msg, sizeof msg, fmt, ap);
+	va_end(ap);
+	client_send(c, proto_encode_error(id, code, msg));
+}
+
+void server_broadcast(server_t *s, const char *line)
+{
+	for (client_t *c = s->clients, *next; c; c = next) {
+		next = c->next;
+		if (c->watching && !c->closing && !c->dead)
+			client_send(c, strdup(line));
+	}
+}
+
+int client_take_fd(client_t *c)
+{
+	return frame_take_fd(&c->in);
+}
+
+static bool in_group(const client_t *c, gid_t gid)
+{
+	if (c->gid == gid)
+		return true;
+	for (size_t i = 0; i < c->n_groups; i++)
+		if (c->groups[i] == gid)
+			return true;
+	return false;
+}
+
+bool client_may_operate(const client_t *c, const daemon_config_t *cfg)
+{
+	return c->uid == 0 || c->uid == geteuid() || (cfg->has_operator_gid && in_group(c, cfg->operator_gid));
+}
+
+bool client_may_submit(const client_t *c, const daemon_config_t *cfg)
+{
+	return client_may_operate(c, cfg) || (cfg->has_submit_gid && in_group(c, cfg->submit_gid));
+}
+
+static void client_handle_line(client_t *c, const char *line, size_t len)
+{
+	daemon_t *d = c->server->daemon;
+	proto_request_t req;
+	const char *code;
+	char err[512];
+	int r = proto_decode_request(line, len, d->cfg.max_line, &req, &code, err, sizeof err);
+	if (r < 0) {
+		log_info("client %u (uid %u): rejected request: %s", c->serial, (unsigned)c->uid, err);
+		client_send(c, proto_encode_error(req.id, code, err));
+		if (r == -EMSGSIZE)
+			c->closing = true;
+	} else {
+		commands_dispatch(d, c, &req);
+	}
+	proto_request_done(&req);
+}
+
+static void client_read(client_t *c)
+{
+	for (;;) {
+		int r = frame_read(&c->in, c->fd);
+		if (r == -EAGAIN)
+			break;
+		if (r <= 0) {
+			if (r < 0 && r != -ECONNRESET)
+				log_debug("client %u: read failed: %s", c->serial, strerror(-r));
+			/* End of stream: answer nothing more, but let queued output go. */
+			c->closing = true;
+			break;
+		}
+		char *line;
+		size_t len;
+		while (!c->closing && (r = frame_next_line(&c->in, &line, &len)) == 1)
+			if (len > 0)
+				client_handle_line(c, line, len);
+		if (r == -EMSGSIZE && !c->closing) {
+			log_info("client %u (uid %u): request line over the limit, closing", c->serial,
+				 (unsigned)c->uid);
+			client_error(c, NULL, PROTO_E_TOO_LONG,
+				     "a request line may be at most %llu bytes (%llu with image_base64); closing",
+				     (unsigned long long)c->server->daemon->cfg.max_line,
+				     (unsigned long long)c->server->daemon->cfg.max_inline_line);
+			c->closing = true;
+		}
+		if (c->in.fd_overflow && !c->closing) {
+			client_error(c, NULL, PROTO_E_BAD_REQUEST,
+				     "too many file descriptors passed (at most %d pending); closing", FRAME_MAX_FDS);
+			c->closing = true;
+		}
+		if (c->closing)
+			break;
+	}
+}
+
+static int on_client(sd_event_source *s, int fd, uint32_t revents, void *userdata)
+{
+	client_t *c = userdata;
+	if (c->dead)
+		return 0;
+	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing)
+		client_read(c);
+	client_flush(c);
+	return 0;
+}
+
+static void read_credentials(client_t *c)
+{
+	struct ucred cred;
+	socklen_t len = sizeof cred;
+	if (getsockopt(c->fd, SOL_SOCKET, SO_PEERCRED, &cred, &len) == 0) {
+		c->uid = cred.uid;
+		c->gid = cred.gid;
+		c->pid = cred.pid;
+	} else {
+		c->uid = (uid_t)-1;
+		c->gid = (gid_t)-1;
+	}
+	/* SO_PEERGROUPS reports the supplementary groups the peer had when it
+	 * connected; ERANGE tells how much room they need. */
+	len = 0;
+	if (getsockopt(c->fd, SOL_SOCKET, SO_PEERGROUPS, NULL, &len) < 0 && errno == ERANGE && len > 0) {
+		c->groups = malloc(len);
+		if (c->groups && getsockopt(c->fd, SOL_SOCKET, SO_PEERGROUPS, c->groups, &len) == 0)
+			c->n_groups = len / sizeof(gid_t);
+	}
+}
+
+static void send_hello(client_t *c)
+{
+	const daemon_config_t *cfg = &c->server->daemon->cfg;
+	json_t *roles = json_array();
+	if (client_may_submit(c, cfg))
+		json_array_append_new(roles, json_string("submit"));
+	if (client_may_operate(c, cfg))
+		json_array_append_new(roles, json_string("operate"));
+	client_send(c, proto_encode_hello("pitmilld", json_pack("{s:I,s:I,s:I,s:o}", "max_line",
+								 (json_int_t)cfg->max_line, "max_inline_line",
+								 (json_int_t)cfg->max_inline_line, "uid",
+								 (json_int_t)c->uid, "roles", roles)));
+}
+
+static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userdata)
+{
+	server_t *s = userdata;
+	daemon_t *d = s->daemon;
+	for (;;) {
+		int cfd = accept4(fd, NULL, NULL, SOCK_NONBLOCK | SOCK_CLOEXEC);
+		if (cfd < 0) {
+			if (errno != EAGAIN && errno != EINTR && errno != ECONNABORTED)
+				log_warning(negative_errno(), "accept failed: %m");
+			return 0;
+		}
+		client_t *c = calloc(1, sizeof *c);
+		if (!c) {
+			close(cfd);
+			return 0;
+		}
+		c->server = s;
+		c->fd = cfd;
+		c->serial = ++s->next_serial;
+		frame_reader_init(&c->in, d->cfg.max_line, d->cfg.max_inline_line);
+		frame_writer_init(&c->out, d->cfg.max_output);
+		read_credentials(c);
+		c->next = s->clients;
+		s->clients = c;
+		s->n_clients++;
+		if (sd_event_add_io(d->event, &c->io, cfd, EPOLLIN, on_client, c) < 0) {
+			client_free(c);
+			continue;
+		}
+		if (s->n_clients > d->cfg.max_clients) {
+			log_warning(0, "client %u (uid %u): refused, %u clients connected (max_clients)", c->serial,
+				    (unsigned)c->uid, d->cfg.max_clients);
+			client_error(c, NULL, PROTO_E_BUSY, "pitmilld already serves %u clients (max_clients); try again later",
+				     d->cfg.max_clients);
+			c->closing = true;
+			client_update_events(c);
+			continue;
+		}
+		log_debug("client %u: connected, uid %u pid %d", c->serial, (unsigned)c->uid, (int)c->pid);
+		send_hello(c);
+	}
+}
+
+/* A socket systemd passed, or one we create. Creating one replaces only a
+ * stale socket file, never any other kind of file. */
+static int open_listener(server_t *s, const daemon_config_t *cfg)
+{
+	int n = sd_listen_fds(1);
+	if (n > 1)
+		return log_error(-EINVAL, "systemd passed %d sockets; pitmilld.socket should pass exactly one", n);
+	if (n == 1) {
+		if (sd_is_socket_unix(SD_LISTEN_FDS_START, SOCK_STREAM, 1, NULL, 0) <= 0)
+			return log_error(-EINVAL, "the socket systemd passed is not a listening Unix stream socket");
+		s->listen_fd = SD_LISTEN_FDS_START;
+		log_info("listening on the socket systemd passed");
+		return 0;
+	}
+	struct sockaddr_un sa = { .sun_family = AF_UNIX };
+	if (strlen(cfg->socket_path) >= sizeof sa.sun_path)
+		return log_error(-ENAMETOOLONG, "[daemon] socket = \"%s\" is longer than %zu bytes", cfg->socket_path,
+				 sizeof sa.sun_path - 1);
+	strcpy(sa.sun_path, cfg->socket_path);
+	struct stat st;
+	if (lstat(cfg->socket_path, &st) == 0) {
+		if (!S_ISSOCK(st.st_mode))
+			return log_error(-EEXIST, "%s exists and is not a socket; refusing to replace it", cfg->socket_path);
+		unlink(cfg->socket_path);
+	}
+	int fd = socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+	if (fd < 0)
+		return log_error(negative_errno(), "socket: %m");
+	/* Bind with a restrictive umask, then open to the group: no moment
+	 * exists where the socket is reachable by everyone. */
+	mode_t old = umask(0177);
+	int r = bind(fd, (struct sockaddr *)&sa, sizeof sa);
+	umask(old);
+	if (r < 0) {
+		r = negative_errno();
+		close(fd);
+		return log_error(r, "cannot bind %s: %s", cfg->socket_path, strerror(-r));
+	}
+	if (cfg->has_submit_gid && chown(cfg->socket_path, (uid_t)-1, cfg->submit_gid) < 0)
+		log_warning(negative_errno(), "cannot give %s to group %s: %m", cfg->socket_path, cfg->submit_group);
+	if (chmod(cfg->socket_path, 0660) < 0)
+		log_warning(negative_errno(), "cannot chmod %s: %m", cfg->socket_path);
+	if (listen(fd, SOMAXCONN) < 0) {
+		r = negative_errno();
+		close(fd);
+		return log_error(r, "listen: %m");
+	}
+	s->listen_fd = fd;
+	s->owns_path = true;
+	log_info("listening on %s", cfg->socket_path);
+	return 0;
+}
+
+int server_new(daemon_t *d, server_t **ret)
+{
+	server_t *s = calloc(1, sizeof *s);
+	if (!s)
+		return -ENOMEM;
+	s->daemon = d;
+	s->listen_fd = -1;
+	int r = open_listener(s, &d->cfg);
+	if (r >= 0)
+		r = sd_event_add_io(d->event, &s->listen_source, s->listen_fd, EPOLLIN, on_listen, s);
+	if (r >= 0)
+		r = sd_event_add_defer(d->event, &s->reaper, on_reap, s);
+	if (r >= 0)
+		r = sd_event_source_set_enabled(s->reaper, SD_EVENT_OFF);
+	if (r < 0) {
+		server_free(s);
+		return r;
+	}
+	*ret = s;
+	return 0;
+}
+
+void server_free(server_t *s)
+{
+	if (!s)
+		return;
+	while (s->clients) {
+		client_t *c = s->clients;
+		frame_flush(&c->out, c->fd);
+		client_free(c);
+	}
+	sd_event_source_disable_unref(s->listen_source);
+	sd_event_source_disable_unref(s->reaper);
+	if (s->listen_fd >= 0)
+		close(s->listen_fd);
+	if (s->owns_path)
+		unlink(s->daemon->cfg.socket_path);
+	free(s);
+}
+
+void server_reconfigure(server_t *s)
+{
+	for (client_t *c = s->clients; c; c = c->next) {
+		c->in.max_line = s->daemon->cfg.max_line;
+		c->in.max_inline_line = MAX(s->daemon->cfg.max_line, s->daemon->cfg.max_inline_line);
+		c->out.max_buffer = s->daemon->cfg.max_output;
+	}
+}
+
+size_t server_count_clients(const server_t *s)
+{
+	return s->n_clients;
+}

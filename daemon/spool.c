@@ -1,0 +1,248 @@
+/*
+ * spool.c — see spool.h.
+ */
+#include "daemon/spool.h"
+#include "common/fileio.h"
+#include "common/log.h"
+#include "common/macro.h"
+
+#include <dirent.h>
+#include <limits.h>
+#include <string.h>
+#include <sys/stat.h>
+
+static const char *const spool_files[] = { SPOOL_IMAGE, SPOOL_PARAMS, SPOOL_STATE, SPOOL_PLAN, SPOOL_PROGRAM,
+					   SPOOL_PITMAP, SPOOL_PREVIEW, SPOOL_METRICS, SPOOL_PITLOG };
+
+static int mkdir_exist_ok(const char *path, mode_t mode)
+{
+	if (mkdir(path, mode) == 0 || errno == EEXIST)
+		return 0;
+	return negative_errno();
+}
+
+int spool_prepare(const char *spool, char *err, size_t errsz)
+{
+	char jobs[PATH_MAX];
+	if ((size_t)snprintf(jobs, sizeof jobs, "%s/jobs", spool) >= sizeof jobs)
+		return -ENAMETOOLONG;
+	int r = mkdir_exist_ok(spool, 0750);
+	if (r >= 0)
+		r = mkdir_exist_ok(jobs, 0750);
+	if (r < 0)
+		snprintf(err, errsz, "cannot create the spool %s: %s", jobs, strerror(-r));
+	return r;
+}
+
+int spool_path(const char *spool, unsigned id, const char *name, char *buf, size_t bufsz)
+{
+	int n = name ? snprintf(buf, bufsz, "%s/jobs/%u/%s", spool, id, name)
+		     : snprintf(buf, bufsz, "%s/jobs/%u", spool, id);
+	return n < 0 || (size_t)n >= bufsz ? -ENAMETOOLONG : 0;
+}
+
+static int write_json(const char *spool, unsigned id, const char *name, json_t *obj)
+{
+	if (!obj)
+		return -ENOMEM;
+	_cleanup_free_ char *text = json_dumps(obj, JSON_INDENT(2) | JSON_SORT_KEYS);
+	json_decref(obj);
+	if (!text)
+		return -ENOMEM;
+	return spool_write(spool, id, name, text, strlen(text));
+}
+
+int spool_write(const char *spool, unsigned id, const char *name, const void *data, size_t len)
+{
+	char path[PATH_MAX];
+	int r = spool_path(spool, id, name, path, sizeof path);
+	return r < 0 ? r : write_file_atomic(path, data, len, 0640);
+}
+
+int spool_read(const char *spool, unsigned id, const char *name, size_t max, char **ret, size_t *ret_len)
+{
+	char path[PATH_MAX];
+	int r = spool_path(spool, id, name, path, sizeof path);
+	return r < 0 ? r : read_file_full(path, max, ret, ret_len);
+}
+
+int spool_create_job(const char *spool, const job_t *job, const void *image, size_t image_len)
+{
+	char dir[PATH_MAX];
+	int r = spool_path(spool, job->id, NULL, dir, sizeof dir);
+	if (r < 0)
+		return r;
+	if (mkdir(dir, 0750) < 0)
+		return negative_errno();
+	r = spool_write(spool, job->id, SPOOL_IMAGE, image, image_len);
+	if (r >= 0)
+		r = write_json(spool, job->id, SPOOL_PARAMS, params_to_json(&job->params));
+	if (r >= 0)
+		r = spool_save_state(spool, job);
+	if (r >= 0)
+		r = fsync_parent_dir(dir);
+	if (r < 0)
+		spool_remove_job(spool, job->id);
+	return r;
+}
+
+int spool_save_state(const char *spool, const job_t *job)
+{
+	return write_json(spool, job->id, SPOOL_STATE, job_state_to_json(job));
+}
+
+int spool_remove_job(const char *spool, unsigned id)
+{
+	char path[PATH_MAX];
+	for (size_t i = 0; i < ARRAY_SIZE(spool_files); i++)
+		if (spool_path(spool, id, spool_files[i], path, sizeof path) == 0)
+			(void)unlink(path);
+	int r = spool_path(spool, id, NULL, path, sizeof path);
+	if (r < 0)
+		return r;
+	if (rmdir(path) < 0)
+		return negative_errno();
+	return fsync_parent_dir(path);
+}
+
+static json_t *read_json(const char *spool, unsigned id, const char *name, char *err, size_t errsz)
+{
+	_cleanup_free_ char *text = NULL;
+	size_t len;
+	int r = spool_read(spool, id, name, 1 << 20, &text, &len);
+	if (r < 0) {
+		snprintf(err, errsz, "%s: %s", name, strerror(-r));
+		return NULL;
+	}
+	json_error_t jerr;
+	json_t *obj = json_loadb(text, len, 0, &jerr);
+	if (!obj)
+		snprintf(err, errsz, "%s: %s", name, jerr.text);
+	return obj;
+}
+
+static int load_job(const char *spool, unsigned id, job_t *job, char *err, size_t errsz)
+{
+	json_t *state = read_json(spool, id, SPOOL_STATE, err, errsz);
+	if (!state)
+		return -EINVAL;
+	int r = job_state_from_json(job, state, err, errsz);
+	json_decref(state);
+	if (r < 0)
+		return r;
+	if (job->id != id) {
+		snprintf(err, errsz, "state.json names job %u", job->id);
+		return -EINVAL;
+	}
+	json_t *params = read_json(spool, id, SPOOL_PARAMS, err, errsz);
+	if (!params)
+		return -EINVAL;
+	params_defaults(&job->params);
+	r = params_from_json(&job->params, params, err, errsz);
+	json_decref(params);
+	return r;
+}
+
+int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n)
+{
+	char path[PATH_MAX];
+	if ((size_t)snprintf(path, sizeof path, "%s/jobs", spool) >= sizeof path)
+		return -ENAMETOOLONG;
+	DIR *d = opendir(path);
+	if (!d)
+		return negative_errno();
+	job_t **jobs = NULL;
+	size_t n = 0;
+	int r = 0;
+	for (struct dirent *de; (de = readdir(d));) {
+		char *end;
+		unsigned long id = strtoul(de->d_name, &end, 10);
+		if (de->d_name[0] < '1' || de->d_name[0] > '9' || *end || id > UINT32_MAX)
+			continue;
+		job_t *job = calloc(1, sizeof *job);
+		job_t **grown = job ? realloc(jobs, (n + 1) * sizeof *jobs) : NULL;
+		if (!grown) {
+			free(job);
+			r = -ENOMEM;
+			break;
+		}
+		jobs = grown;
+		char err[256];
+		if (load_job(spool, (unsigned)id, job, err, sizeof err) < 0) {
+			log_warning(0, "spool: skipping job %lu: %s", id, err);
+			free(job);
+			continue;
+		}
+		jobs[n++] = job;
+	}
+	closedir(d);
+	if (r < 0) {
+		for (size_t i = 0; i < n; i++)
+			free(jobs[i]);
+		free(jobs);
+		return r;
+	}
+	*ret = jobs;
+	*ret_n = n;
+	return 0;
+}
+
+int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paused, const char *pause_reason)
+{
+	json_t *order = json_array();
+	for (size_t i = 0; order && i < n; i++)
+		json_array_append_new(order, json_integer(ids[i]));
+	json_t *q = json_pack("{s:o,s:b,s:s}", "order", order, "paused", paused, "pause_reason", pause_reason);
+	if (!q)
+		return -ENOMEM;
+	_cleanup_free_ char *text = json_dumps(q, JSON_INDENT(2));
+	json_decref(q);
+	if (!text)
+		return -ENOMEM;
+	char path[PATH_MAX];
+	if ((size_t)snprintf(path, sizeof path, "%s/queue.json", spool) >= sizeof path)
+		return -ENAMETOOLONG;
+	return write_file_atomic(path, text, strlen(text), 0640);
+}
+
+int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused, char *reason, size_t reasonsz)
+{
+	char path[PATH_MAX];
+	if ((size_t)snprintf(path, sizeof path, "%s/queue.json", spool) >= sizeof path)
+		return -ENAMETOOLONG;
+	*ids = NULL;
+	*n = 0;
+	*paused = false;
+	reason[0] = 0;
+	_cleanup_free_ char *text = NULL;
+	size_t len;
+	int r = read_file_full(path, 16 << 20, &text, &len);
+	if (r == -ENOENT)
+		return 0;
+	if (r < 0)
+		return r;
+	json_t *q = json_loadb(text, len, 0, NULL);
+	json_t *order = json_object_get(q, "order");
+	if (!json_is_array(order)) {
+		json_decref(q);
+		return -EINVAL;
+	}
+	*paused = json_is_true(json_object_get(q, "paused"));
+	const char *why = json_string_value(json_object_get(q, "pause_reason"));
+	snprintf(reason, reasonsz, "%s", why ? why : "");
+	unsigned *list = calloc(json_array_size(order) + 1, sizeof *list);
+	if (!list) {
+		json_decref(q);
+		return -ENOMEM;
+	}
+	size_t k = 0;
+	for (size_t i = 0; i < json_array_size(order); i++) {
+		json_int_t v = json_integer_value(json_array_get(order, i));
+		if (v > 0 && v <= UINT32_MAX)
+			list[k++] = (unsigned)v;
+	}
+	json_decref(q);
+	*ids = list;
+	*n = k;
+	return 0;
+}

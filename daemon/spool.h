@@ -1,0 +1,57 @@
+/*
+ * spool.h — the daemon's durable state: one directory per job under
+ * SPOOL/jobs/ID/, and SPOOL/queue.json for the order of the queue.
+ *
+ *   image         the source image, exactly as submitted
+ *   params.json   the plan parameters (written once)
+ *   state.json    the job's state (rewritten on every change)
+ *   plan.json     PLAN.json of the ordered plan
+ *   program.nc    the G-code streamed to the mill
+ *   pitmap.json   pit index -> the program line that completes it
+ *   preview.png   what the plate will look like
+ *   metrics.json  planner and toolpath figures
+ *   pits.log      one line per pit confirmed as drilled (the journal)
+ *
+ * Every file is written with write_file_atomic (temp, fsync, rename, fsync
+ * the directory), so a power cut leaves either the old or the new file.
+ * The daemon only ever opens paths it built itself from a job id and one of
+ * these names; no path from a client reaches this module.
+ */
+#ifndef PITMILL_DAEMON_SPOOL_H
+#define PITMILL_DAEMON_SPOOL_H
+
+#include "daemon/job.h"
+
+#include <stddef.h>
+
+#define SPOOL_IMAGE "image"
+#define SPOOL_PARAMS "params.json"
+#define SPOOL_STATE "state.json"
+#define SPOOL_PLAN "plan.json"
+#define SPOOL_PROGRAM "program.nc"
+#define SPOOL_PITMAP "pitmap.json"
+#define SPOOL_PREVIEW "preview.png"
+#define SPOOL_METRICS "metrics.json"
+#define SPOOL_PITLOG "pits.log"
+
+/* Creates SPOOL and SPOOL/jobs if missing. */
+int spool_prepare(const char *spool, char *err, size_t errsz);
+/* SPOOL/jobs/ID[/NAME] into buf (NAME may be NULL). */
+int spool_path(const char *spool, unsigned id, const char *name, char *buf, size_t bufsz);
+/* Creates the job's directory with its image, params.json and state.json. */
+int spool_create_job(const char *spool, const job_t *job, const void *image, size_t image_len);
+int spool_save_state(const char *spool, const job_t *job);
+int spool_write(const char *spool, unsigned id, const char *name, const void *data, size_t len);
+int spool_read(const char *spool, unsigned id, const char *name, size_t max, char **ret, size_t *ret_len);
+/* Removes the job's directory and everything the spool puts in it. */
+int spool_remove_job(const char *spool, unsigned id);
+
+/* Loads every job (unordered). Jobs whose files are unreadable are skipped
+ * with a warning, never fatal: one bad directory must not stop the daemon. */
+int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n);
+
+/* queue.json: {"order":[ids...],"paused":bool,"pause_reason":"..."} */
+int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paused, const char *pause_reason);
+int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused, char *reason, size_t reasonsz);
+
+#endif

@@ -1,0 +1,71 @@
+/*
+ * frame.h — newline-delimited framing over a Unix stream socket.
+ *
+ * The protocol is one JSON text per line (docs/protocol.md). A line is
+ * bounded: a reader accepts at most `max_line` bytes before the newline,
+ * except for a line that carries an inline image (its text contains the
+ * member name "image_base64" followed by a string), which may grow to
+ * `max_inline_line`. A line past its bound is an error the caller answers
+ * and then closes the connection on, because the rest of the stream can no
+ * longer be trusted to start at a line boundary.
+ *
+ * The reader also collects file descriptors passed with SCM_RIGHTS; they
+ * queue in arrival order and a request that names a passed descriptor
+ * takes the oldest. The writer is a buffer in front of a non-blocking
+ * socket: queueing never blocks, and a peer that does not read until the
+ * buffer passes its cap is the caller's to drop.
+ */
+#ifndef PITMILL_PROTOCOL_FRAME_H
+#define PITMILL_PROTOCOL_FRAME_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#define FRAME_MAX_FDS 4
+
+typedef struct frame_reader {
+	char *buf;
+	size_t start, len, cap;   /* unread bytes are buf[start, start+len) */
+	size_t scanned;           /* bytes of the pending line already searched for '\n' */
+	size_t max_line, max_inline_line;
+	int fds[FRAME_MAX_FDS];
+	size_t n_fds;
+	bool fd_overflow;         /* more descriptors arrived than fit: they were closed */
+} frame_reader_t;
+
+void frame_reader_init(frame_reader_t *r, size_t max_line, size_t max_inline_line);
+void frame_reader_free(frame_reader_t *r);
+/* One recvmsg() on a non-blocking socket. Returns the bytes read, 0 at end of
+ * stream, -EAGAIN when nothing is ready, or another negative errno. */
+int frame_read(frame_reader_t *r, int fd);
+/* Appends bytes as if read (for tests and the fuzzer). */
+int frame_feed(frame_reader_t *r, const void *data, size_t len);
+/* The next complete line without its newline, NUL-terminated in place and
+ * valid until the next call on `r`. Returns 1 with a line, 0 when more bytes
+ * are needed, -EMSGSIZE when the pending line is over its bound. */
+int frame_next_line(frame_reader_t *r, char **line, size_t *len);
+/* Takes the oldest passed descriptor (the caller owns it), or -1. */
+int frame_take_fd(frame_reader_t *r);
+/* Whether the line is allowed the inline-image bound. */
+bool frame_line_may_be_large(const char *text, size_t len);
+
+typedef struct frame_writer {
+	char *buf;
+	size_t start, len, cap;
+	size_t max_buffer;
+} frame_writer_t;
+
+void frame_writer_init(frame_writer_t *w, size_t max_buffer);
+void frame_writer_free(frame_writer_t *w);
+/* Queues bytes; -ENOBUFS if the buffer would pass max_buffer. */
+int frame_queue(frame_writer_t *w, const void *data, size_t len);
+/* Writes what it can without blocking. Returns 0 when the buffer is empty,
+ * 1 when bytes remain (wait for POLLOUT), or a negative errno. */
+int frame_flush(frame_writer_t *w, int fd);
+static inline bool frame_pending(const frame_writer_t *w) { return w->len > 0; }
+
+/* Blocking send of one buffer with descriptors attached to its first byte
+ * (for clients). */
+int frame_send_fds(int fd, const void *data, size_t len, const int *fds, size_t n_fds);
+
+#endif

@@ -1,0 +1,226 @@
+"""pitmilld_test — helpers for the integration tests that drive the real
+pitmilld over its real socket: a daemon in a scratch directory, protocol
+connections, and the ok/FAIL/skip/RESULT lines tests/run adds up.
+
+Not executable itself: tests/run runs only the executable scripts next to
+it, which import this module.
+"""
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+BUILD = os.environ.get("PITMILL_BUILD", os.path.abspath("build"))
+SOURCE = os.environ.get("PITMILL_SOURCE", os.path.abspath("."))
+PITMILLD = os.path.join(BUILD, "pitmilld")
+PITMILL = os.path.join(BUILD, "pitmill")
+SIM = os.path.join(BUILD, "pitmill-sim")
+
+
+class Results:
+    def __init__(self):
+        self.passed = self.failed = self.skipped = 0
+        self.current = None
+        self.problems = []
+
+    def run(self, fn, *args):
+        name = fn.__name__
+        self.problems = []
+        try:
+            outcome = fn(*args)
+        except SkipTest as s:
+            print("skip %s: %s" % (name, s), flush=True)
+            self.skipped += 1
+            return
+        except Exception as e:  # a crash in a test is its failure
+            import traceback
+            self.problems.append("exception: %r\n%s" % (e, traceback.format_exc()))
+            outcome = None
+        if self.problems:
+            print("FAIL %s: %s" % (name, "; ".join(self.problems)), flush=True)
+            self.failed += 1
+        else:
+            print("ok %s" % name, flush=True)
+            self.passed += 1
+        return outcome
+
+    def expect(self, cond, what):
+        if not cond:
+            self.problems.append(what)
+        return cond
+
+    def finish(self):
+        print("RESULT %d %d %d" % (self.passed, self.failed, self.skipped), flush=True)
+        sys.exit(0 if self.failed == 0 else 1)
+
+
+class SkipTest(Exception):
+    pass
+
+
+class Conn:
+    """One protocol connection: hello, requests, replies, events."""
+
+    def __init__(self, path, timeout=10.0):
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.sock.settimeout(timeout)
+        self.sock.connect(path)
+        self.buf = b""
+        self.next_id = 1
+        self.events = []
+        self.hello = self.recv()
+
+    def close(self):
+        self.sock.close()
+
+    def send_raw(self, data, fds=None):
+        if fds:
+            socket.send_fds(self.sock, [data], fds)
+        else:
+            self.sock.sendall(data)
+
+    def recv(self, timeout=None):
+        """The next message, or None at end of stream."""
+        if timeout is not None:
+            self.sock.settimeout(timeout)
+        while b"\n" not in self.buf:
+            chunk = self.sock.recv(1 << 20)
+            if not chunk:
+                return None
+            self.buf += chunk
+        line, self.buf = self.buf.split(b"\n", 1)
+        return json.loads(line)
+
+    def call(self, cmd, fds=None, **args):
+        rid = self.next_id
+        self.next_id += 1
+        msg = dict(args, id=rid, cmd=cmd)
+        self.send_raw((json.dumps(msg) + "\n").encode(), fds)
+        while True:
+            m = self.recv()
+            if m is None:
+                raise ConnectionError("pitmilld closed the connection")
+            if m.get("id") == rid:
+                return m
+            if m.get("class") == "event":
+                self.events.append(m)
+
+    def next_event(self, timeout=30.0):
+        if self.events:
+            return self.events.pop(0)
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            try:
+                m = self.recv(timeout=left)
+            except socket.timeout:
+                return None
+            if m is None or m.get("class") == "event":
+                return m
+
+    def wait_job_state(self, job, states, timeout=60.0):
+        """Watches events (after a `watch`) until job reaches one of states."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            reply = self.call("job", job=job)
+            if reply.get("ok") and reply["job"]["state"] in states:
+                return reply["job"]
+            ev = self.next_event(timeout=min(2.0, max(0.1, deadline - time.monotonic())))
+            if ev and ev.get("event") == "job" and ev["job"]["id"] == job and ev["job"]["state"] in states:
+                return ev["job"]
+        return None
+
+
+class Daemon:
+    """pitmilld in a scratch directory with its own config, socket and spool."""
+
+    def __init__(self, extra_config="", tmp=None, keep=False):
+        self.tmp = tmp or tempfile.mkdtemp(prefix="pitmilld-test-")
+        os.chmod(self.tmp, 0o755)
+        self.socket = os.path.join(self.tmp, "pitmill.sock")
+        self.spool = os.path.join(self.tmp, "spool")
+        self.config = os.path.join(self.tmp, "pitmill.conf")
+        self.log = os.path.join(self.tmp, "pitmilld.log")
+        self.extra = extra_config
+        self.proc = None
+        self.write_config()
+
+    def write_config(self, extra=None):
+        if extra is not None:
+            self.extra = extra
+        with open(self.config, "w") as f:
+            f.write("[daemon]\nsocket = %s\nspool = %s\nsubmit_group =\noperator_group =\n" % (self.socket, self.spool))
+            f.write(self.extra)
+
+    def start(self, wait=True):
+        logf = open(self.log, "ab")
+        self.proc = subprocess.Popen([PITMILLD, "--config", self.config, "--foreground"], stdout=logf,
+                                     stderr=logf, stdin=subprocess.DEVNULL)
+        logf.close()
+        if wait:
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline:
+                if self.proc.poll() is not None:
+                    raise RuntimeError("pitmilld exited with %d: %s" % (self.proc.returncode, self.log_text(4000)))
+                try:
+                    Conn(self.socket, timeout=5).close()
+                    return self
+                except OSError:
+                    time.sleep(0.05)
+            raise RuntimeError("pitmilld did not start listening: " + self.log_text(4000))
+        return self
+
+    def alive(self):
+        return self.proc is not None and self.proc.poll() is None
+
+    def connect(self):
+        return Conn(self.socket)
+
+    def stop(self, sig=signal.SIGTERM, timeout=20):
+        if not self.proc:
+            return None
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        rc = self.proc.returncode
+        self.proc = None
+        return rc
+
+    def log_text(self, tail=None):
+        try:
+            with open(self.log, errors="replace") as f:
+                text = f.read()
+        except OSError:
+            return ""
+        return text[-tail:] if tail else text
+
+    def cleanup(self):
+        self.stop()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def make_png(path, width=64, height=64):
+    """A small greyscale gradient PNG written with the standard library."""
+    import struct
+    import zlib
+    rows = b"".join(b"\x00" + bytes((x * 255 // max(1, width - 1)) ^ (y * 4 & 0xff) for x in range(width))
+                    for y in range(height))
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xffffffff)
+    png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
+    png += chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b"")
+    with open(path, "wb") as f:
+        f.write(png)
+    return png
