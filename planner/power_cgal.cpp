@@ -1,0 +1,326 @@
+/*
+ * power_cgal.cpp — power cells clipped to a rectangle, from CGAL's
+ * Regular_triangulation_2. The one translation unit that includes CGAL
+ * (it takes ~30 s and ~700 MB to compile; keep it to this file).
+ *
+ * The power diagram is the dual of the regular (weighted Delaunay)
+ * triangulation: site i's cell is the intersection of the half-planes
+ *   |x - p_i|^2 - w_i <= |x - p_j|^2 - w_j
+ * over its neighbours j in the triangulation. A site the triangulation
+ * hides has no vertex and an empty cell. So the work is:
+ *   1. insert all weighted points at once (CGAL sorts them along a Hilbert
+ *      curve first), remembering each point's index as vertex info;
+ *   2. for every vertex, start from the rectangle and clip it by the
+ *      half-plane of each neighbour (Sutherland–Hodgman), labelling each
+ *      polygon edge with the neighbour whose bisector it lies on, or with
+ *      "rectangle";
+ *   3. areas and centroids by the shoelace formula, in coordinates relative
+ *      to the site so that large plates lose no precision;
+ *   4. adjacency: the neighbours that left an edge in the clipped cell, with
+ *      the edge's length, averaged over the two cells that share it so the
+ *      CSR is symmetric (the Newton solver needs a symmetric Laplacian).
+ * Step 2 only reads the triangulation, so the vertices are split between
+ * threads; each site's result depends on nothing but its own inputs, so the
+ * diagram is the same whatever the thread count.
+ *
+ * In local coordinates u = x - p_i and d = p_j - p_i the half-plane is
+ *   f(u) = 2 u·d - |d|^2 + (w_j - w_i) <= 0.
+ *
+ * No C++ exception leaves this file: allocation failure is -ENOMEM, a CGAL
+ * failure -EIO.
+ */
+#include "planner/power.h"
+
+/* CGAL's own consistency checks cost a third of the build; the predicates
+ * stay exact (filtered) without them. */
+#define CGAL_NDEBUG 1
+#include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
+#include <CGAL/Regular_triangulation_2.h>
+#include <CGAL/Triangulation_vertex_base_with_info_2.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <new>
+#include <thread>
+#include <vector>
+
+namespace {
+
+typedef CGAL::Exact_predicates_inexact_constructions_kernel K;
+typedef CGAL::Regular_triangulation_vertex_base_2<K> Vbase;
+typedef CGAL::Triangulation_vertex_base_with_info_2<size_t, K, Vbase> Vb;
+typedef CGAL::Regular_triangulation_face_base_2<K> Fb;
+typedef CGAL::Triangulation_data_structure_2<Vb, Fb> Tds;
+typedef CGAL::Regular_triangulation_2<K, Tds> Regular;
+typedef K::Point_2 Point;
+typedef K::Weighted_point_2 Wpoint;
+
+const size_t RECTANGLE = SIZE_MAX; /* edge label of the clipping rectangle */
+
+struct Vertex {
+	double x, y;   /* relative to the site */
+	size_t label;  /* what the edge from this vertex to the next lies on */
+};
+
+struct Cell {
+	std::vector<Vertex> poly;
+	double area = 0, cx = 0, cy = 0;
+	std::vector<std::pair<size_t, double>> edges; /* neighbour, edge length; sorted by neighbour */
+};
+
+struct Input {
+	const double *x, *y, *w;
+	size_t n;
+	double x0, y0, x1, y1;
+};
+
+/* Clips `poly` by f(u) = 2 u·d - |d|^2 + dw <= 0; the new edge gets `label`. */
+void clip(std::vector<Vertex> &poly, std::vector<Vertex> &scratch, double dx, double dy, double dw, size_t label)
+{
+	const double c = dx * dx + dy * dy - dw;
+	scratch.clear();
+	const size_t m = poly.size();
+	for (size_t k = 0; k < m; k++) {
+		const Vertex &a = poly[k], &b = poly[(k + 1) % m];
+		const double fa = 2 * (a.x * dx + a.y * dy) - c, fb = 2 * (b.x * dx + b.y * dy) - c;
+		const bool ain = fa <= 0, bin = fb <= 0;
+		if (ain)
+			scratch.push_back(a);
+		if (ain != bin) {
+			const double t = fa / (fa - fb);
+			Vertex cut = { a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), ain ? label : a.label };
+			scratch.push_back(cut);
+		}
+	}
+	poly.swap(scratch);
+}
+
+void measure(Cell &cell)
+{
+	const std::vector<Vertex> &p = cell.poly;
+	const size_t m = p.size();
+	double a2 = 0, sx = 0, sy = 0;
+	for (size_t k = 0; k < m; k++) {
+		const Vertex &a = p[k], &b = p[(k + 1) % m];
+		const double cross = a.x * b.y - b.x * a.y;
+		a2 += cross;
+		sx += (a.x + b.x) * cross;
+		sy += (a.y + b.y) * cross;
+		if (a.label != RECTANGLE) {
+			const double ex = b.x - a.x, ey = b.y - a.y, len = std::sqrt(ex * ex + ey * ey);
+			if (len > 0)
+				cell.edges.emplace_back(a.label, len);
+		}
+	}
+	if (!(a2 > 0) || m < 3) { /* clipped away, or degenerate to a segment */
+		cell.poly.clear();
+		cell.edges.clear();
+		return;
+	}
+	cell.area = a2 / 2;
+	cell.cx = sx / (3 * a2);
+	cell.cy = sy / (3 * a2);
+	/* one entry per neighbour: a bisector meets a convex cell in one edge,
+	 * but clipping can split it at a rectangle corner */
+	std::sort(cell.edges.begin(), cell.edges.end());
+	size_t out = 0;
+	for (size_t k = 0; k < cell.edges.size(); k++) {
+		if (out > 0 && cell.edges[out - 1].first == cell.edges[k].first)
+			cell.edges[out - 1].second += cell.edges[k].second;
+		else
+			cell.edges[out++] = cell.edges[k];
+	}
+	cell.edges.resize(out);
+}
+
+void build_cell(const Input &in, size_t i, const std::vector<size_t> &nbrs, Cell &cell,
+		std::vector<Vertex> &scratch)
+{
+	const double px = in.x[i], py = in.y[i];
+	cell.poly = { { in.x0 - px, in.y0 - py, RECTANGLE }, { in.x1 - px, in.y0 - py, RECTANGLE },
+		      { in.x1 - px, in.y1 - py, RECTANGLE }, { in.x0 - px, in.y1 - py, RECTANGLE } };
+	for (size_t j : nbrs) {
+		if (cell.poly.empty())
+			break;
+		clip(cell.poly, scratch, in.x[j] - px, in.y[j] - py, in.w[j] - in.w[i], j);
+	}
+	measure(cell);
+}
+
+/* The neighbours of vertex v: its triangulation neighbours, or every other
+ * vertex while the triangulation is still a point or a line. */
+void neighbours_of(const Regular &rt, Regular::Vertex_handle v, const std::vector<Regular::Vertex_handle> &all,
+		   std::vector<size_t> &out)
+{
+	out.clear();
+	if (rt.dimension() < 2) {
+		for (Regular::Vertex_handle u : all)
+			if (u != v)
+				out.push_back(u->info());
+		return;
+	}
+	Regular::Vertex_circulator c = rt.incident_vertices(v), done = c;
+	do {
+		if (!rt.is_infinite(c))
+			out.push_back(c->info());
+	} while (++c != done);
+}
+
+int build(const Input &in, power_diagram_t *out)
+{
+	std::vector<std::pair<Wpoint, size_t>> points;
+	points.reserve(in.n);
+	for (size_t i = 0; i < in.n; i++)
+		points.emplace_back(Wpoint(Point(in.x[i], in.y[i]), in.w[i]), i);
+	Regular rt;
+	rt.insert(points.begin(), points.end());
+	std::vector<Regular::Vertex_handle> vertices;
+	vertices.reserve(rt.number_of_vertices());
+	for (Regular::Finite_vertices_iterator v = rt.finite_vertices_begin(); v != rt.finite_vertices_end(); ++v)
+		vertices.push_back(v);
+
+	std::vector<Cell> cells(in.n);
+	unsigned threads = std::max(1u, std::min(8u, std::thread::hardware_concurrency()));
+	if (vertices.size() < 4096)
+		threads = 1;
+	bool failed = false; /* a worker's bad_alloc, reported once all have joined */
+	auto work = [&](size_t begin, size_t end) {
+		try {
+			std::vector<size_t> nbrs;
+			std::vector<Vertex> scratch;
+			for (size_t k = begin; k < end; k++) {
+				neighbours_of(rt, vertices[k], vertices, nbrs);
+				build_cell(in, vertices[k]->info(), nbrs, cells[vertices[k]->info()], scratch);
+			}
+		} catch (...) {
+			__atomic_store_n(&failed, true, __ATOMIC_RELAXED);
+		}
+	};
+	std::vector<std::thread> pool;
+	const size_t chunk = (vertices.size() + threads - 1) / threads;
+	size_t done = chunk; /* the calling thread takes the first chunk */
+	for (unsigned t = 1; t < threads; t++) {
+		const size_t b = std::min(vertices.size(), t * chunk), e = std::min(vertices.size(), (t + 1) * chunk);
+		try {
+			pool.emplace_back(work, b, e);
+		} catch (...) {
+			break; /* no more threads: the caller does the rest */
+		}
+		done = e;
+	}
+	work(0, std::min(vertices.size(), chunk));
+	work(std::min(vertices.size(), done), vertices.size());
+	for (std::thread &t : pool)
+		t.join();
+	if (failed)
+		return -ENOMEM;
+
+	/* symmetric adjacency: keep an edge only if both cells have it, with
+	 * the mean of the two lengths. Each pair is settled once, from its
+	 * lower index, which writes the partner's entry negated to mark it
+	 * settled; an entry of a higher-index cell still positive when that
+	 * cell comes up was not matched, and is dropped. */
+	auto entry_of = [&](size_t j, size_t i) -> double * {
+		auto &e = cells[j].edges;
+		auto it = std::lower_bound(e.begin(), e.end(), i,
+					   [](const std::pair<size_t, double> &a, size_t b) { return a.first < b; });
+		return it != e.end() && it->first == i ? &it->second : nullptr;
+	};
+	size_t n_vertices = 0, n_edges = 0;
+	for (size_t i = 0; i < in.n; i++) {
+		n_vertices += cells[i].poly.size();
+		for (auto &e : cells[i].edges) {
+			if (e.first < i) {
+				e.second = e.second < 0 ? -e.second : 0;
+			} else {
+				double *other = entry_of(e.first, i);
+				e.second = other ? (e.second + *other) / 2 : 0;
+				if (other)
+					*other = -e.second;
+			}
+			n_edges += e.second > 0;
+		}
+	}
+
+	out->n_sites = in.n;
+	out->cell_start = (size_t *)malloc((in.n + 1) * sizeof(size_t));
+	out->nbr_start = (size_t *)malloc((in.n + 1) * sizeof(size_t));
+	out->vx = (double *)malloc(std::max<size_t>(n_vertices, 1) * sizeof(double));
+	out->vy = (double *)malloc(std::max<size_t>(n_vertices, 1) * sizeof(double));
+	out->area = (double *)malloc(std::max<size_t>(in.n, 1) * sizeof(double));
+	out->cx = (double *)malloc(std::max<size_t>(in.n, 1) * sizeof(double));
+	out->cy = (double *)malloc(std::max<size_t>(in.n, 1) * sizeof(double));
+	out->nbr = (size_t *)malloc(std::max<size_t>(n_edges, 1) * sizeof(size_t));
+	out->nbr_edge = (double *)malloc(std::max<size_t>(n_edges, 1) * sizeof(double));
+	if (!out->cell_start || !out->nbr_start || !out->vx || !out->vy || !out->area || !out->cx || !out->cy ||
+	    !out->nbr || !out->nbr_edge)
+		return -ENOMEM;
+
+	size_t v = 0, e = 0;
+	out->n_hidden = 0;
+	for (size_t i = 0; i < in.n; i++) {
+		const Cell &c = cells[i];
+		out->cell_start[i] = v;
+		out->nbr_start[i] = e;
+		for (const Vertex &p : c.poly) {
+			out->vx[v] = in.x[i] + p.x;
+			out->vy[v] = in.y[i] + p.y;
+			v++;
+		}
+		for (const auto &edge : c.edges)
+			if (edge.second > 0) {
+				out->nbr[e] = edge.first;
+				out->nbr_edge[e] = edge.second;
+				e++;
+			}
+		out->area[i] = c.area;
+		out->cx[i] = in.x[i] + c.cx;
+		out->cy[i] = in.y[i] + c.cy;
+		out->n_hidden += c.poly.empty();
+	}
+	out->cell_start[in.n] = v;
+	out->nbr_start[in.n] = e;
+	return 0;
+}
+
+} // namespace
+
+extern "C" int power_diagram_build(const double *x, const double *y, const double *w, size_t n, double x0,
+				   double y0, double x1, double y1, power_diagram_t *out)
+{
+	memset(out, 0, sizeof *out);
+	if (!(x0 < x1) || !(y0 < y1) || !std::isfinite(x0) || !std::isfinite(x1) || !std::isfinite(y0) ||
+	    !std::isfinite(y1))
+		return -EINVAL;
+	for (size_t i = 0; i < n; i++)
+		if (!std::isfinite(x[i]) || !std::isfinite(y[i]) || !std::isfinite(w[i]))
+			return -EINVAL;
+	int r;
+	try {
+		r = build(Input{ x, y, w, n, x0, y0, x1, y1 }, out);
+	} catch (const std::bad_alloc &) {
+		r = -ENOMEM;
+	} catch (...) {
+		r = -EIO;
+	}
+	if (r < 0)
+		power_diagram_free(out);
+	return r;
+}
+
+extern "C" void power_diagram_free(power_diagram_t *pd)
+{
+	free(pd->cell_start);
+	free(pd->vx);
+	free(pd->vy);
+	free(pd->area);
+	free(pd->cx);
+	free(pd->cy);
+	free(pd->nbr_start);
+	free(pd->nbr);
+	free(pd->nbr_edge);
+	memset(pd, 0, sizeof *pd);
+}
