@@ -74,7 +74,7 @@ ALL_SRC := $(COMMON_SRC) $(PLANNER_SRC) $(PROTOCOL_SRC) $(DRIVERS_SRC) $(SIM_SRC
            $(DAEMON_SRC) $(CLIENT_SRC) daemon/main.c client/main.c drivers/sim/main.c \
            $(TEST_SRC) tests/harness.c $(BENCH_SRC)
 
-.PHONY: all test bench demo deps install clean check-warnings
+.PHONY: all test bench demo deps install clean check-warnings fuzz
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -143,12 +143,24 @@ install: $(BUILD)/pitmill $(BUILD)/pitmilld $(BUILD)/pitmill-sim
 	@for f in etc/materials/*.material; do [ -e "$$f" ] && install -m 0644 "$$f" $(DESTDIR)$(PREFIX)/share/pitmill/materials/; done; true
 	@for f in etc/machines/*.machine; do [ -e "$$f" ] && install -m 0644 "$$f" $(DESTDIR)$(PREFIX)/share/pitmill/machines/; done; true
 	install -d $(DESTDIR)$(PREFIX)/lib/systemd/system $(DESTDIR)$(PREFIX)/lib/sysusers.d $(DESTDIR)$(PREFIX)/lib/tmpfiles.d
-	@for f in systemd/*.service systemd/*.socket; do [ -e "$$f" ] && install -m 0644 "$$f" $(DESTDIR)$(PREFIX)/lib/systemd/system/; done; true
+	@for f in systemd/*.service systemd/*.socket; do [ -e "$$f" ] || continue; \
+		sed 's|@SBINDIR@|$(PREFIX)/sbin|g' "$$f" >$(DESTDIR)$(PREFIX)/lib/systemd/system/$${f##*/}; \
+		chmod 0644 $(DESTDIR)$(PREFIX)/lib/systemd/system/$${f##*/}; done; true
 	@[ -e systemd/pitmill.sysusers ] && install -m 0644 systemd/pitmill.sysusers $(DESTDIR)$(PREFIX)/lib/sysusers.d/pitmill.conf; true
 	@[ -e systemd/pitmill.tmpfiles ] && install -m 0644 systemd/pitmill.tmpfiles $(DESTDIR)$(PREFIX)/lib/tmpfiles.d/pitmill.conf; true
 	@for f in docs/man/*.[1-8]; do [ -e "$$f" ] || continue; s=$${f##*.}; \
 		install -d $(DESTDIR)$(PREFIX)/share/man/man$$s; \
 		install -m 0644 "$$f" $(DESTDIR)$(PREFIX)/share/man/man$$s/; done; true
 
+# libFuzzer targets (tests/fuzz/fuzz_*.c), built with clang into build-fuzz/
+# from the protocol sources they test; tests/integration/fuzz runs them briefly.
+FUZZ_SRC := $(wildcard tests/fuzz/fuzz_*.c)
+FUZZERS  := $(patsubst tests/fuzz/%.c,build-fuzz/%,$(FUZZ_SRC))
+FUZZ_FLAGS := -std=c11 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
+fuzz: $(FUZZERS)
+build-fuzz/fuzz_%: tests/fuzz/fuzz_%.c $(PROTOCOL_SRC) $(wildcard protocol/*.h)
+	@mkdir -p $(dir $@)
+	clang $(CPPFLAGS) $(FUZZ_FLAGS) $< $(PROTOCOL_SRC) -ljansson -o $@
+
 clean:
-	rm -rf build build-san
+	rm -rf build build-san build-fuzz

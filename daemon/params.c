@@ -12,7 +12,9 @@ static const char *const methods[] = { "hex", "paper", "ccpd" };
 
 void params_defaults(job_params_t *p)
 {
-	*p = (job_params_t){ .width = 100, .height = 100, .pits = 2000, .lambda = 8, .seed = 1 };
+	/* The planner's own defaults (planner/planner.h), so a bare submit plans
+	 * what `pitmill plan` would. */
+	*p = (job_params_t){ .width = 130, .height = 130, .pits = 0, .lambda = 4, .seed = 1 };
 	snprintf(p->material, sizeof p->material, "wood");
 	snprintf(p->method, sizeof p->method, "ccpd");
 }
@@ -137,8 +139,8 @@ int params_set(job_params_t *p, const char *key, const char *value, char *err, s
 	}
 	if (!strcmp(key, "pits")) {
 		uint64_t v;
-		if (parse_uint64(value, 1, PARAMS_MAX_PITS, &v) < 0)
-			return bad(err, errsz, key, value, "an integer 1..1000000");
+		if (parse_uint64(value, 0, PARAMS_MAX_PITS, &v) < 0)
+			return bad(err, errsz, key, value, "an integer 0..1000000 (0: one pit per calibration cell)");
 		p->pits = (unsigned)v;
 		return 0;
 	}

@@ -19,7 +19,7 @@
 typedef struct job_params {
 	char material[64];
 	double width, height;   /* plate, mm */
-	unsigned pits;          /* target number of pits */
+	unsigned pits;          /* target number of pits; 0: one per calibration cell */
 	double lambda;          /* edge avoidance strength (paper eq. 4) */
 	char method[16];        /* placement: hex | paper | ccpd */
 	uint64_t seed;
