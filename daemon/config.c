@@ -31,6 +31,7 @@ void config_init(daemon_config_t *cfg)
 		.autostart = true,
 	};
 	params_defaults(&cfg->job);
+	spindle_config_defaults(&cfg->spindle_cfg);
 }
 
 static void section_free(config_section_t *s)
@@ -183,9 +184,16 @@ static int handler(void *user, const char *section, const char *key, const char 
 		return daemon_key(st, key, value);
 	if (!strcmp(section, "job"))
 		return job_key(st, key, value);
-	if (!strcmp(section, "machine") || !strcmp(section, "spindle"))
-		return section_add(!strcmp(section, "machine") ? &st->cfg->machine : &st->cfg->spindle, key, value,
-				   st->line) == 0;
+	if (!strcmp(section, "machine"))
+		return section_add(&st->cfg->machine, key, value, st->line) == 0;
+	if (!strcmp(section, "spindle")) {
+		char msg[384];
+		if (spindle_config_set(&st->cfg->spindle_cfg, key, value, msg, sizeof msg) < 0) {
+			snprintf(st->err, sizeof st->err, "%s:%u: [spindle] %s", st->path, st->line, msg);
+			return 0;
+		}
+		return section_add(&st->cfg->spindle, key, value, st->line) == 0;
+	}
 	snprintf(st->err, sizeof st->err, "%s:%d: unknown section [%s]; known: daemon, machine, spindle, job",
 		 st->path, line, section);
 	return 0;
@@ -256,6 +264,13 @@ int config_load(daemon_config_t *cfg, const char *path, bool must_exist, char *e
 		else
 			snprintf(err, errsz, "%s: out of memory or unreadable", path);
 		return -EINVAL;
+	}
+	if (cfg->spindle.n > 0) {
+		char msg[384];
+		if (spindle_config_check(&cfg->spindle_cfg, msg, sizeof msg) < 0) {
+			snprintf(err, errsz, "%s: [spindle] %s", path, msg);
+			return -EINVAL;
+		}
 	}
 	if (cfg->max_inline_line < cfg->max_line) {
 		snprintf(err, errsz, "%s: [daemon] max_inline_line (%llu) must not be below max_line (%llu)", path,

@@ -10,12 +10,13 @@
  * message naming the file, line, key, value and what is allowed; a reload
  * (SIGHUP) that fails keeps the running configuration. The sections the
  * daemon forwards are kept as ordered key/value lists so the driver that
- * owns them does the checking.
+ * owns them does the checking; [spindle] is checked at load already.
  */
 #ifndef PITMILL_DAEMON_CONFIG_H
 #define PITMILL_DAEMON_CONFIG_H
 
 #include "daemon/params.h"
+#include "drivers/spindle.h"
 
 #include <stdbool.h>
 #include <stddef.h>
@@ -57,6 +58,7 @@ typedef struct daemon_config {
 	bool approval_required, autostart;
 
 	config_section_t machine, spindle;
+	spindle_config_t spindle_cfg;          /* [spindle], checked at load */
 } daemon_config_t;
 
 void config_init(daemon_config_t *cfg);

@@ -11,7 +11,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-static const char *const spool_files[] = { SPOOL_IMAGE, SPOOL_PARAMS, SPOOL_STATE, SPOOL_PLAN, SPOOL_PROGRAM,
+static const char *const spool_files[] = { SPOOL_IMAGE, SPOOL_PARAMS, SPOOL_STATE, SPOOL_PLAN, SPOOL_PROGRAM, SPOOL_PITMAP_PNG,
 					   SPOOL_PITMAP, SPOOL_PREVIEW, SPOOL_METRICS, SPOOL_PITLOG };
 
 static int mkdir_exist_ok(const char *path, mode_t mode)

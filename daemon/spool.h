@@ -9,6 +9,7 @@
  *   program.nc    the G-code streamed to the mill
  *   pitmap.json   pit index -> the program line that completes it
  *   preview.png   what the plate will look like
+ *   pitmap.png    the pits shaded by depth
  *   metrics.json  planner and toolpath figures
  *   pits.log      one line per pit confirmed as drilled (the journal)
  *
@@ -31,6 +32,7 @@
 #define SPOOL_PROGRAM "program.nc"
 #define SPOOL_PITMAP "pitmap.json"
 #define SPOOL_PREVIEW "preview.png"
+#define SPOOL_PITMAP_PNG "pitmap.png"
 #define SPOOL_METRICS "metrics.json"
 #define SPOOL_PITLOG "pits.log"
 
