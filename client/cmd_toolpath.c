@@ -1,0 +1,559 @@
+/*
+ * cmd_toolpath.c — `pitmill order`, `gcode`, `estimate` and `stl`: the
+ * offline tools that turn a plan into what a machine (or a printer) runs.
+ *
+ * Each reads a PLAN.json, re-checks it with plan_check_manufacturable() and
+ * calls one planner module (order.c, gcode.c, estimate.c, stl.c). Option
+ * errors name the option, the value and what is allowed, and exit 2.
+ */
+#include "client/commands.h"
+#include "common/macro.h"
+#include "planner/estimate.h"
+#include "planner/gcode.h"
+#include "planner/machine.h"
+#include "planner/order.h"
+#include "planner/plan.h"
+#include "planner/stl.h"
+#include "common/fileio.h"
+
+#include <getopt.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+#define DEFAULT_MACHINE "desktop-mill"
+#define GCODE_MAX_BYTES (512u * 1024u * 1024u)
+
+static const char *prog = "pitmill";
+
+static int usage_error(const char *fmt, ...) _printf_(1, 2);
+static int usage_error(const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	fprintf(stderr, "%s: ", prog);
+	vfprintf(stderr, fmt, ap);
+	fprintf(stderr, " (see '%s --help')\n", prog);
+	va_end(ap);
+	return EXIT_USAGE;
+}
+
+static int failed(const char *fmt, ...) _printf_(1, 2);
+static int failed(const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	fprintf(stderr, "%s: ", prog);
+	vfprintf(stderr, fmt, ap);
+	fputc('\n', stderr);
+	va_end(ap);
+	return EXIT_FAILED;
+}
+
+/* A number option in [lo, hi]; on error prints which option, what value and
+ * what is allowed. */
+static int number_arg(const char *opt, const char *value, double lo, double hi, double *out)
+{
+	char *end;
+	errno = 0;
+	double v = strtod(value, &end);
+	if (end == value || *end || errno || !isfinite(v) || v < lo || v > hi) {
+		usage_error("--%s '%s': expected a number from %g to %g", opt, value, lo, hi);
+		return -EINVAL;
+	}
+	*out = v;
+	return 0;
+}
+
+static int load_plan(plan_t *plan, const char *path)
+{
+	char err[512];
+	int r = plan_load(plan, path, err, sizeof err);
+	if (r < 0) {
+		failed("%s", err);
+		return r;
+	}
+	r = plan_check_manufacturable(plan, err, sizeof err);
+	if (r < 0)
+		failed("%s: not manufacturable, refusing: %s", path, err);
+	return r;
+}
+
+static int load_machine(machine_t *m, const char *name, const char *grbl_settings)
+{
+	char err[1024];
+	int r = machine_load(m, name, err, sizeof err);
+	if (r >= 0 && grbl_settings)
+		r = machine_load_grbl_settings(m, grbl_settings, err, sizeof err);
+	if (r < 0)
+		failed("%s", err);
+	return r;
+}
+
+/* ---------------------------------------------------------------- shared option sets */
+
+enum {
+	OPT_MACHINE = 1000, OPT_ORDER, OPT_BUDGET, OPT_COST, OPT_SEED, OPT_KICKS, OPT_DIALECT, OPT_RETRACT,
+	OPT_SAFE, OPT_PECK, OPT_DWELL, OPT_FEED, OPT_RPM, OPT_NO_SPINDLE, OPT_ORIGIN, OPT_OFFSET, OPT_NUMBERS,
+	OPT_FIRST, OPT_JOB, OPT_GRBL, OPT_JSON, OPT_COMPARE, OPT_THICKNESS, OPT_SEGMENTS,
+};
+
+#define ORDER_LONGOPTS                                                              \
+	{ "order", required_argument, NULL, OPT_ORDER },                            \
+	{ "order-budget", required_argument, NULL, OPT_BUDGET },                    \
+	{ "order-kicks", required_argument, NULL, OPT_KICKS },                      \
+	{ "cost", required_argument, NULL, OPT_COST },                              \
+	{ "seed", required_argument, NULL, OPT_SEED }
+
+#define GCODE_LONGOPTS                                                              \
+	{ "retract", required_argument, NULL, OPT_RETRACT },                        \
+	{ "safe-height", required_argument, NULL, OPT_SAFE },                       \
+	{ "peck", required_argument, NULL, OPT_PECK },                              \
+	{ "dwell", required_argument, NULL, OPT_DWELL },                            \
+	{ "plunge-feed", required_argument, NULL, OPT_FEED },                       \
+	{ "spindle-rpm", required_argument, NULL, OPT_RPM },                        \
+	{ "no-spindle", no_argument, NULL, OPT_NO_SPINDLE },                        \
+	{ "origin", required_argument, NULL, OPT_ORIGIN },                          \
+	{ "work-offset", required_argument, NULL, OPT_OFFSET }
+
+/* Returns 1 if the option was one of the order options, 0 if not, <0 on error. */
+static int order_option(int c, const char *arg, order_options_t *o)
+{
+	double v;
+	switch (c) {
+	case OPT_ORDER:
+		if (order_method_from_string(arg, &o->method) < 0)
+			return usage_error("--order '%s': allowed none, serpentine, tsp", arg), -EINVAL;
+		return 1;
+	case OPT_BUDGET:
+		if (number_arg("order-budget", arg, 0, 86400, &o->budget_s) < 0)
+			return -EINVAL;
+		return 1;
+	case OPT_KICKS:
+		if (number_arg("order-kicks", arg, 0, 1e12, &v) < 0)
+			return -EINVAL;
+		o->max_kicks = (uint64_t)v;
+		return 1;
+	case OPT_COST:
+		if (order_cost_from_string(arg, &o->cost) < 0)
+			return usage_error("--cost '%s': allowed time, distance", arg), -EINVAL;
+		return 1;
+	case OPT_SEED:
+		if (number_arg("seed", arg, 0, 9e15, &v) < 0)
+			return -EINVAL;
+		o->seed = (uint64_t)v;
+		return 1;
+	}
+	return 0;
+}
+
+static int gcode_option(int c, const char *arg, gcode_options_t *o)
+{
+	double v;
+	switch (c) {
+	case OPT_RETRACT: return number_arg("retract", arg, 0.01, 100, &o->retract) < 0 ? -EINVAL : 1;
+	case OPT_SAFE: return number_arg("safe-height", arg, 0.01, 500, &o->safe_height) < 0 ? -EINVAL : 1;
+	case OPT_PECK: return number_arg("peck", arg, 0, 100, &o->peck) < 0 ? -EINVAL : 1;
+	case OPT_DWELL: return number_arg("dwell", arg, 0, 60, &o->dwell) < 0 ? -EINVAL : 1;
+	case OPT_FEED: return number_arg("plunge-feed", arg, 0.1, 1e5, &o->plunge_feed) < 0 ? -EINVAL : 1;
+	case OPT_RPM: return number_arg("spindle-rpm", arg, 1, 1e6, &o->spindle_rpm) < 0 ? -EINVAL : 1;
+	case OPT_NO_SPINDLE: o->spindle = false; return 1;
+	case OPT_ORIGIN:
+		if (!strcmp(arg, "corner") || !strcmp(arg, "centre") || !strcmp(arg, "center")) {
+			o->centre_origin = strcmp(arg, "corner");
+			return 1;
+		}
+		return usage_error("--origin '%s': allowed corner, centre", arg), -EINVAL;
+	case OPT_OFFSET:
+		if ((arg[0] == 'G' || arg[0] == 'g') && number_arg("work-offset", arg + 1, 54, 59, &v) >= 0 &&
+		    v == floor(v)) {
+			o->work_offset = (int)v;
+			return 1;
+		}
+		return usage_error("--work-offset '%s': allowed G54..G59", arg), -EINVAL;
+	}
+	return 0;
+}
+
+/* Parses argv with the given long options; `handle` gets every option. One
+ * positional argument (the input) and -o are common to all four commands. */
+struct parsed {
+	const char *input, *output, *machine, *grbl_settings;
+	order_options_t order;
+	gcode_options_t gcode;
+	bool json, compare, help;
+	double thickness;
+	int segments;
+};
+
+static int parse_args(int argc, char **argv, const struct option *longopts, const char *usage, struct parsed *p)
+{
+	optind = 0;
+	opterr = 0;
+	for (;;) {
+		int idx = 0, c = getopt_long(argc, argv, ":o:h", longopts, &idx);
+		if (c == -1)
+			break;
+		const char *arg = optarg;
+		int r = order_option(c, arg, &p->order);
+		if (r == 0)
+			r = gcode_option(c, arg, &p->gcode);
+		if (r < 0)
+			return -EINVAL;
+		if (r > 0)
+			continue;
+		double v;
+		switch (c) {
+		case 'o': p->output = arg; break;
+		case 'h': p->help = true; break;
+		case OPT_MACHINE: p->machine = arg; break;
+		case OPT_GRBL: p->grbl_settings = arg; break;
+		case OPT_JSON: p->json = true; break;
+		case OPT_COMPARE: p->compare = true; break;
+		case OPT_NUMBERS: p->gcode.line_numbers = true; break;
+		case OPT_JOB: snprintf(p->gcode.job, sizeof p->gcode.job, "%s", arg); break;
+		case OPT_DIALECT:
+			if (gcode_dialect_from_string(arg, &p->gcode.dialect) < 0)
+				return usage_error("--dialect '%s': allowed grbl, linuxcnc, mach3", arg), -EINVAL;
+			break;
+		case OPT_FIRST:
+			if (number_arg("first-pit", arg, 0, 1e9, &v) < 0)
+				return -EINVAL;
+			p->gcode.first_pit = (size_t)v;
+			break;
+		case OPT_THICKNESS:
+			if (number_arg("thickness", arg, 0.01, 1000, &p->thickness) < 0)
+				return -EINVAL;
+			break;
+		case OPT_SEGMENTS:
+			if (number_arg("segments", arg, 3, 1024, &v) < 0 || v != floor(v))
+				return usage_error("--segments '%s': expected a whole number from 3 to 1024", arg), -EINVAL;
+			p->segments = (int)v;
+			break;
+		case ':': return usage_error("option '%s' needs a value", argv[optind - 1]), -EINVAL;
+		default: return usage_error("unknown option '%s'", argv[optind - 1]), -EINVAL;
+		}
+	}
+	if (p->help) {
+		printf("usage: %s\n", usage);
+		return 1;
+	}
+	if (optind + 1 != argc)
+		return usage_error(optind >= argc ? "missing input file" : "one input file expected, got '%s' too",
+				   optind < argc ? argv[optind + 1] : ""), -EINVAL;
+	p->input = argv[optind];
+	return 0;
+}
+
+static void parsed_init(struct parsed *p)
+{
+	memset(p, 0, sizeof *p);
+	order_options_init(&p->order);
+	gcode_options_init(&p->gcode);
+	p->machine = DEFAULT_MACHINE;
+	p->thickness = 0;
+	p->segments = STL_DEFAULT_SEGMENTS;
+}
+
+static void plan_start(const plan_t *plan, const machine_t *m, order_options_t *o)
+{
+	double start[3];
+	gcode_start_position(plan, m, false, start);
+	o->start[0] = start[0];
+	o->start[1] = start[1];
+	o->machine = m;
+}
+
+static void print_order_report(FILE *f, const order_report_t *r, order_method_t method)
+{
+	fprintf(f, "order %s: path %.1f mm (+ %.1f mm lead-in), travel %.1f s, 2-NN bound %.1f mm, ratio %.4f",
+		order_method_to_string(method), r->length_mm, r->lead_in_mm, r->travel_s, r->bound_mm, r->ratio);
+	if (method == ORDER_TSP)
+		fprintf(f, ", %llu kicks (%llu kept) in %.2f s", (unsigned long long)r->kicks,
+			(unsigned long long)r->kicks_kept, r->seconds);
+	fputc('\n', f);
+}
+
+/* ---------------------------------------------------------------- order */
+
+int cmd_order(int argc, char **argv)
+{
+	prog = "pitmill order";
+	static const struct option longopts[] = {
+		ORDER_LONGOPTS,
+		{ "machine", required_argument, NULL, OPT_MACHINE },
+		{ "help", no_argument, NULL, 'h' },
+		{ 0 },
+	};
+	struct parsed p;
+	parsed_init(&p);
+	int r = parse_args(argc, argv, longopts,
+			   "pitmill order PLAN.json -o PLAN.json [--order none|serpentine|tsp] [--order-budget S]\n"
+			   "       [--order-kicks N] [--cost time|distance] [--seed N] [--machine PROFILE]", &p);
+	if (r)
+		return r > 0 ? EXIT_OK : EXIT_USAGE;
+	if (!p.output)
+		return usage_error("-o PLAN.json is required");
+	_cleanup_plan_ plan_t plan;
+	machine_t m;
+	if (load_plan(&plan, p.input) < 0 || load_machine(&m, p.machine, NULL) < 0)
+		return EXIT_FAILED;
+	plan_start(&plan, &m, &p.order);
+	order_report_t rep;
+	char err[256];
+	if (order_plan(&plan, &p.order, &rep, err, sizeof err) < 0)
+		return failed("%s", err);
+	print_order_report(stdout, &rep, p.order.method);
+	r = plan_save(&plan, p.output);
+	if (r < 0)
+		return failed("cannot write %s: %s", p.output, strerror(-r));
+	return EXIT_OK;
+}
+
+/* ---------------------------------------------------------------- gcode */
+
+int cmd_gcode(int argc, char **argv)
+{
+	prog = "pitmill gcode";
+	static const struct option longopts[] = {
+		GCODE_LONGOPTS,
+		{ "dialect", required_argument, NULL, OPT_DIALECT },
+		{ "machine", required_argument, NULL, OPT_MACHINE },
+		{ "grbl-settings", required_argument, NULL, OPT_GRBL },
+		{ "line-numbers", no_argument, NULL, OPT_NUMBERS },
+		{ "first-pit", required_argument, NULL, OPT_FIRST },
+		{ "job", required_argument, NULL, OPT_JOB },
+		{ "help", no_argument, NULL, 'h' },
+		{ 0 },
+	};
+	struct parsed p;
+	parsed_init(&p);
+	int r = parse_args(argc, argv, longopts,
+			   "pitmill gcode PLAN.json --dialect grbl|linuxcnc|mach3 -o OUT.nc [--machine PROFILE]\n"
+			   "       [--grbl-settings FILE] [--retract MM] [--safe-height MM] [--peck MM] [--dwell S]\n"
+			   "       [--plunge-feed MM_PER_MIN] [--spindle-rpm RPM] [--no-spindle] [--origin corner|centre]\n"
+			   "       [--work-offset G54..G59] [--line-numbers] [--first-pit K] [--job NAME]", &p);
+	if (r)
+		return r > 0 ? EXIT_OK : EXIT_USAGE;
+	if (!p.output)
+		return usage_error("-o OUT.nc is required");
+	_cleanup_plan_ plan_t plan;
+	machine_t m;
+	if (load_plan(&plan, p.input) < 0 || load_machine(&m, p.machine, p.grbl_settings) < 0)
+		return EXIT_FAILED;
+	if (!p.gcode.job[0]) {
+		const char *base = strrchr(p.input, '/');
+		snprintf(p.gcode.job, sizeof p.gcode.job, "%s", base ? base + 1 : p.input);
+	}
+	_cleanup_gcode_program_ gcode_program_t prog_ = { 0 };
+	char err[1024];
+	if (gcode_generate(&plan, &m, &p.gcode, &prog_, err, sizeof err) < 0)
+		return failed("%s", err);
+	r = gcode_program_write(&prog_, p.output);
+	if (r < 0)
+		return failed("cannot write %s: %s", p.output, strerror(-r));
+	printf("%s: %zu lines, %s dialect, estimated %.0f s on %s\n", p.output, prog_.n_lines,
+	       gcode_dialect_to_string(p.gcode.dialect), prog_.estimate.total_s, m.name);
+	return EXIT_OK;
+}
+
+/* ---------------------------------------------------------------- estimate */
+
+static void print_estimate_json(const estimate_t *e)
+{
+	printf("{\"total_s\": %.3f, \"cutting_s\": %.3f, \"retract_s\": %.3f, \"travel_s\": %.3f, \"dwell_s\": %.3f}\n",
+	       e->total_s, e->cutting_s, e->retract_s, e->travel_s, e->dwell_s);
+}
+
+static void hms(char *buf, size_t sz, double s)
+{
+	long t = lround(s);
+	snprintf(buf, sz, "%ld:%02ld:%02ld", t / 3600, t / 60 % 60, t % 60);
+}
+
+static void print_estimate_row(const char *name, const estimate_t *e, double reference)
+{
+	char total[32];
+	hms(total, sizeof total, e->total_s);
+	printf("%-12s %9s %10.0f %10.0f %10.0f %8.0f", name, total, e->cutting_s, e->retract_s, e->travel_s, e->dwell_s);
+	if (reference > 0)
+		printf("   %5.2f", e->total_s / reference);
+	putchar('\n');
+}
+
+static int estimate_plan_with(const plan_t *plan, const machine_t *m, gcode_options_t o, bool to_safe, estimate_t *e)
+{
+	_cleanup_gcode_program_ gcode_program_t prog_ = { 0 };
+	char err[1024];
+	o.retract_to_safe = to_safe;
+	o.dialect = GCODE_GRBL;
+	if (gcode_generate(plan, m, &o, &prog_, err, sizeof err) < 0)
+		return failed("%s", err), -EINVAL;
+	*e = prog_.estimate;
+	return 0;
+}
+
+/* The four rows of --compare on one machine: how the time of the same pits
+ * falls as the order and the retract height improve, down to the floor. */
+static int estimate_compare(const plan_t *plan, const machine_t *m, const struct parsed *p)
+{
+	_cleanup_plan_ plan_t serp, tsp;
+	plan_init(&serp);
+	plan_init(&tsp);
+	if (plan_copy(&serp, plan) < 0 || plan_copy(&tsp, plan) < 0)
+		return failed("out of memory");
+	order_options_t o = p->order;
+	plan_start(plan, m, &o);
+	o.method = ORDER_SERPENTINE;
+	char err[256];
+	if (order_plan(&serp, &o, NULL, err, sizeof err) < 0)
+		return failed("%s", err);
+	bool reordered = strcmp(plan->order, "tsp") != 0;
+	order_report_t rep = { 0 };
+	o.method = ORDER_TSP;
+	if (reordered && order_plan(&tsp, &o, &rep, err, sizeof err) < 0)
+		return failed("%s", err);
+
+	estimate_t naive, paper, ours, floor_ = { 0 };
+	double feed = p->gcode.plunge_feed > 0 ? p->gcode.plunge_feed : plan->plunge_feed;
+	if (estimate_plan_with(plan, m, p->gcode, true, &naive) < 0 ||
+	    estimate_plan_with(&serp, m, p->gcode, true, &paper) < 0 ||
+	    estimate_plan_with(&tsp, m, p->gcode, false, &ours) < 0)
+		return EXIT_FAILED;
+	for (size_t i = 0; i < plan->n_pits; i++)
+		if (plan->pits[i].depth >= GCODE_MIN_DEPTH)
+			floor_.cutting_s += plan->pits[i].depth / (feed / 60.0);
+	floor_.total_s = floor_.cutting_s;
+
+	printf("%zu pits on %s (times in s; ratio to paper-style)\n", plan->n_pits, m->name);
+	printf("%-12s %9s %10s %10s %10s %8s   %5s\n", "row", "total", "cutting", "retract", "travel", "dwell", "ratio");
+	print_estimate_row("naive", &naive, paper.total_s);
+	print_estimate_row("paper-style", &paper, paper.total_s);
+	print_estimate_row("pitmill", &ours, paper.total_s);
+	print_estimate_row("floor", &floor_, paper.total_s);
+	printf("naive: the plan's stored order (%s), safe height (%.1f mm) between pits; paper-style: serpentine rows, "
+	       "same retract;\npitmill: %s, retract to the R plane (%.2f mm above the surface) between pits; floor: "
+	       "every pit's depth at the plunge feed.\n",
+	       plan->order, p->gcode.safe_height, reordered ? "reordered by tsp now" : "the plan's tsp order",
+	       p->gcode.retract);
+	double rest = ours.total_s - floor_.total_s;
+	if (rest > 0)
+		printf("pitmill above the floor: %.0f s — feeding through the R gap and ramps %.0f s (%.0f%%), "
+		       "retracts %.0f s (%.0f%%), travel %.0f s (%.0f%%), dwell and spin-up %.0f s (%.0f%%)\n",
+		       rest, ours.cutting_s - floor_.cutting_s, 100 * (ours.cutting_s - floor_.cutting_s) / rest,
+		       ours.retract_s, 100 * ours.retract_s / rest, ours.travel_s, 100 * ours.travel_s / rest,
+		       ours.dwell_s, 100 * ours.dwell_s / rest);
+	return EXIT_OK;
+}
+
+static bool looks_like_plan(const char *path)
+{
+	size_t len = strlen(path);
+	if (len >= 5 && !strcmp(path + len - 5, ".json"))
+		return true;
+	FILE *f = fopen(path, "re");
+	if (!f)
+		return false;
+	int c;
+	while ((c = fgetc(f)) == ' ' || c == '\n' || c == '\t' || c == '\r')
+		;
+	fclose(f);
+	return c == '{';
+}
+
+int cmd_estimate(int argc, char **argv)
+{
+	prog = "pitmill estimate";
+	static const struct option longopts[] = {
+		GCODE_LONGOPTS,
+		ORDER_LONGOPTS,
+		{ "machine", required_argument, NULL, OPT_MACHINE },
+		{ "grbl-settings", required_argument, NULL, OPT_GRBL },
+		{ "json", no_argument, NULL, OPT_JSON },
+		{ "compare", no_argument, NULL, OPT_COMPARE },
+		{ "help", no_argument, NULL, 'h' },
+		{ 0 },
+	};
+	struct parsed p;
+	parsed_init(&p);
+	int r = parse_args(argc, argv, longopts,
+			   "pitmill estimate PLAN.json|OUT.nc [--machine PROFILE] [--grbl-settings FILE] [--json]\n"
+			   "       [--compare] [gcode options: --retract MM --safe-height MM --peck MM --plunge-feed F ...]", &p);
+	if (r)
+		return r > 0 ? EXIT_OK : EXIT_USAGE;
+	machine_t m;
+	if (load_machine(&m, p.machine, p.grbl_settings) < 0)
+		return EXIT_FAILED;
+	estimate_t e;
+	if (looks_like_plan(p.input)) {
+		_cleanup_plan_ plan_t plan;
+		if (load_plan(&plan, p.input) < 0)
+			return EXIT_FAILED;
+		if (p.compare)
+			return estimate_compare(&plan, &m, &p);
+		if (estimate_plan_with(&plan, &m, p.gcode, false, &e) < 0)
+			return EXIT_FAILED;
+	} else {
+		if (p.compare)
+			return usage_error("--compare needs a PLAN.json, not a G-code file");
+		_cleanup_free_ char *text = NULL;
+		size_t len;
+		r = read_file_full(p.input, GCODE_MAX_BYTES, &text, &len);
+		if (r < 0)
+			return failed("cannot read %s: %s", p.input, strerror(-r));
+		double start[3];
+		for (int a = 0; a < 3; a++)
+			start[a] = m.start[a] - m.plate_at[a];
+		char err[512];
+		if (estimate_gcode(&m, text, len, start, &e, err, sizeof err) < 0)
+			return failed("%s: %s", p.input, err);
+	}
+	if (p.json) {
+		print_estimate_json(&e);
+		return EXIT_OK;
+	}
+	char total[32];
+	hms(total, sizeof total, e.total_s);
+	printf("%s on %s: %s (%.0f s): cutting %.0f s, retract %.0f s, travel %.0f s (%.0f mm), dwell %.0f s\n",
+	       p.input, m.name, total, e.total_s, e.cutting_s, e.retract_s, e.travel_s, e.travel_mm, e.dwell_s);
+	return EXIT_OK;
+}
+
+/* ---------------------------------------------------------------- stl */
+
+int cmd_stl(int argc, char **argv)
+{
+	prog = "pitmill stl";
+	static const struct option longopts[] = {
+		{ "thickness", required_argument, NULL, OPT_THICKNESS },
+		{ "segments", required_argument, NULL, OPT_SEGMENTS },
+		{ "help", no_argument, NULL, 'h' },
+		{ 0 },
+	};
+	struct parsed p;
+	parsed_init(&p);
+	int r = parse_args(argc, argv, longopts,
+			   "pitmill stl PLAN.json -o plate.stl [--thickness MM] [--segments K]\n"
+			   "       (thickness defaults to the deepest possible pit + 1 mm)", &p);
+	if (r)
+		return r > 0 ? EXIT_OK : EXIT_USAGE;
+	if (!p.output)
+		return usage_error("-o plate.stl is required");
+	_cleanup_plan_ plan_t plan;
+	if (load_plan(&plan, p.input) < 0)
+		return EXIT_FAILED;
+	double thickness = p.thickness > 0 ? p.thickness : plan.max_depth + 1.0;
+	stl_mesh_t mesh = { 0 };
+	char err[512];
+	if (stl_build(&plan, thickness, p.segments, &mesh, err, sizeof err) < 0)
+		return failed("%s", err);
+	r = stl_write(&mesh, p.output);
+	if (r >= 0)
+		printf("%s: %zu triangles, %zu pits, plate %.1f x %.1f x %.1f mm\n", p.output, mesh.n_tri, mesh.n_holes,
+		       plan.width, plan.height, thickness);
+	stl_mesh_free(&mesh);
+	if (r < 0)
+		return failed("cannot write %s: %s", p.output, strerror(-r));
+	return EXIT_OK;
+}

@@ -1,0 +1,461 @@
+/*
+ * gcode.c — writes a plan as an RS274 program (see gcode.h for the dialects
+ * and the in-memory form the daemon streams from).
+ *
+ * A pit is drilled the same way in every dialect, only spelt differently:
+ * rapid across at the R plane (just above the surface, so the tool clears
+ * the plate but wastes no time climbing), feed down at the plunge feed to the
+ * pit's depth (in pecks of `peck` when deeper, clearing chips at R), dwell if
+ * asked, rapid back to R. The safe height is used where a move may cross
+ * something — coming from the start position, leaving at the end — and for
+ * every hop when retract_to_safe asks for a naive program to compare with.
+ *
+ * The program is generated twice: once to estimate its time on the
+ * machine, once more with that estimate in the header. The header has a fixed
+ * number of lines, so the line map is the same both times.
+ */
+#include "planner/gcode.h"
+#include "common/fileio.h"
+#include "common/macro.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <string.h>
+
+#define GRBL_MAX_LINE 80
+
+static int fail(char *err, size_t errsz, int r, const char *fmt, ...) _printf_(4, 5);
+static int fail(char *err, size_t errsz, int r, const char *fmt, ...)
+{
+	va_list ap;
+	va_start(ap, fmt);
+	if (err && errsz)
+		vsnprintf(err, errsz, fmt, ap);
+	va_end(ap);
+	return r;
+}
+
+static const char *const dialect_names[] = { [GCODE_GRBL] = "grbl", [GCODE_LINUXCNC] = "linuxcnc",
+					     [GCODE_MACH3] = "mach3" };
+
+int gcode_dialect_from_string(const char *s, gcode_dialect_t *ret)
+{
+	for (size_t i = 0; i < ARRAY_SIZE(dialect_names); i++)
+		if (!strcmp(s, dialect_names[i])) {
+			*ret = (gcode_dialect_t)i;
+			return 0;
+		}
+	return -EINVAL;
+}
+
+const char *gcode_dialect_to_string(gcode_dialect_t d)
+{
+	return (size_t)d < ARRAY_SIZE(dialect_names) ? dialect_names[d] : "?";
+}
+
+void gcode_options_init(gcode_options_t *o)
+{
+	*o = (gcode_options_t){
+		.dialect = GCODE_GRBL,
+		.retract = 0.5,
+		.safe_height = 5.0,
+		.peck = 0,
+		.spindle = true,
+		.work_offset = 54,
+	};
+}
+
+/* Fixed precision, and never "-0.000": the same number always prints the same. */
+struct num { char s[24]; };
+static struct num mm(double v)
+{
+	struct num n;
+	snprintf(n.s, sizeof n.s, "%.3f", v);
+	if (!strcmp(n.s, "-0.000"))
+		strcpy(n.s, "0.000");
+	return n;
+}
+
+struct writer {
+	char *buf;
+	size_t len, cap;
+	size_t *start;
+	size_t n, cap_lines;
+	bool numbers;
+	int r;
+};
+
+static void emit(struct writer *w, const char *fmt, ...) _printf_(2, 3);
+static void emit(struct writer *w, const char *fmt, ...)
+{
+	if (w->r < 0)
+		return;
+	char line[256];
+	int k = w->numbers ? snprintf(line, sizeof line, "N%zu ", (w->n + 1) * 10) : 0;
+	va_list ap;
+	va_start(ap, fmt);
+	int m = vsnprintf(line + k, sizeof line - (size_t)k, fmt, ap);
+	va_end(ap);
+	if (m < 0 || (size_t)(k + m) >= sizeof line - 1) {
+		w->r = -E2BIG;
+		return;
+	}
+	size_t len = (size_t)(k + m);
+	if (w->len + len + 2 > w->cap) {
+		size_t cap = MAX(2 * w->cap, w->len + len + 4096);
+		char *p = realloc(w->buf, cap);
+		if (!p) {
+			w->r = -ENOMEM;
+			return;
+		}
+		w->buf = p;
+		w->cap = cap;
+	}
+	if (w->n + 2 > w->cap_lines) {
+		size_t cap = MAX(2 * w->cap_lines, 1024);
+		size_t *p = realloc(w->start, cap * sizeof *p);
+		if (!p) {
+			w->r = -ENOMEM;
+			return;
+		}
+		w->start = p;
+		w->cap_lines = cap;
+	}
+	w->start[w->n++] = w->len;
+	memcpy(w->buf + w->len, line, len);
+	w->len += len;
+	w->buf[w->len++] = '\n';
+	w->buf[w->len] = 0;
+	w->start[w->n] = w->len;
+}
+
+/* Header text goes into parenthesised comments: keep it to characters every
+ * controller takes in a comment (no parentheses, nothing GRBL acts on). */
+static void comment_safe(char *dst, size_t dstsz, const char *src)
+{
+	size_t k = 0;
+	for (; *src && k + 1 < dstsz; src++) {
+		unsigned char c = (unsigned char)*src;
+		bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+			  strchr(" .,:_+-/=*#", c);
+		dst[k++] = ok && c ? (char)c : '_';
+	}
+	dst[k] = 0;
+}
+
+struct ctx {
+	const plan_t *plan;
+	const machine_t *m;
+	const gcode_options_t *o;
+	double shift[2];      /* plate corner -> program origin */
+	double feed, rpm;
+	char *err;
+	size_t errsz;
+};
+
+static void program_xy(const struct ctx *c, const pit_t *p, double *x, double *y)
+{
+	*x = p->x - c->shift[0];
+	*y = p->y - c->shift[1];
+}
+
+/* A program point is inside the envelope when, placed through plate_at, it
+ * lies in [0, travel] on every axis. */
+static int check_envelope(const struct ctx *c, double x, double y, double z, const char *what)
+{
+	static const char axis[] = "XYZ";
+	double env[3] = { c->m->plate_at[0] + x + c->shift[0], c->m->plate_at[1] + y + c->shift[1],
+			  c->m->plate_at[2] + z };
+	for (int a = 0; a < 3; a++)
+		if (env[a] < -1e-9 || env[a] > c->m->travel[a] + 1e-9)
+			return fail(c->err, c->errsz, -EDOM,
+				    "%s at program %c%.3f would leave machine '%s': %c travel is 0..%g mm and the plate's "
+				    "corner sits at %g (plate_at); choose another machine profile, --origin or height",
+				    what, axis[a], a == 0 ? x : a == 1 ? y : z, c->m->name, axis[a], c->m->travel[a],
+				    c->m->plate_at[a]);
+	return 0;
+}
+
+static void emit_header(struct writer *w, const struct ctx *c, const char *estimate)
+{
+	char job[64], material[64], machine[64];
+	comment_safe(job, sizeof job, c->o->job[0] ? c->o->job : "unnamed");
+	comment_safe(material, sizeof material, c->plan->material[0] ? c->plan->material : "unknown");
+	comment_safe(machine, sizeof machine, c->m->name);
+	emit(w, "(pitmill job %.40s)", job);
+	emit(w, "(material %.30s, %zu pits, est. %s)", material, c->plan->n_pits, estimate);
+	emit(w, "(plate %sx%s mm, origin %s, %s, machine %.20s)", mm(c->plan->width).s, mm(c->plan->height).s,
+	     c->o->centre_origin ? "centre" : "corner", gcode_dialect_to_string(c->o->dialect), machine);
+}
+
+static void emit_preamble(struct writer *w, const struct ctx *c)
+{
+	const gcode_options_t *o = c->o;
+	if (o->dialect == GCODE_GRBL)
+		emit(w, "G21 G90 G17 G94");
+	else
+		emit(w, "G21 G90 G17 G94 G40 G49 G80");
+	if (o->dialect == GCODE_LINUXCNC)
+		emit(w, "G64 P0.01");
+	emit(w, "G%d", o->work_offset);
+	emit(w, "G0 Z%s", mm(o->safe_height).s);
+	if (o->spindle) {
+		emit(w, "M3 S%.0f", c->rpm);
+		if (c->m->spindle_spinup > 0)
+			emit(w, "G4 P%s", mm(c->m->spindle_spinup).s);
+	}
+}
+
+/* GRBL: the cycle spelt out. Pecks follow LinuxCNC's G83 so that both
+ * dialects drill (and are estimated) alike. */
+static void emit_pit_grbl(struct writer *w, const struct ctx *c, double x, double y, double depth,
+			  bool *feed_set)
+{
+	const gcode_options_t *o = c->o;
+	const char *r = mm(o->retract).s;
+	char f[32] = "";
+	if (!*feed_set)
+		snprintf(f, sizeof f, " F%.1f", c->feed);
+	emit(w, "G0 X%s Y%s", mm(x).s, mm(y).s);
+	if (o->retract_to_safe || !*feed_set)
+		emit(w, "G0 Z%s", r);
+	if (o->peck > 0 && depth > o->peck) {
+		size_t n = estimate_peck_levels(o->retract, -depth, o->peck, NULL, 0);
+		double *level = malloc(n * sizeof *level);
+		if (!level) {
+			w->r = -ENOMEM;
+			return;
+		}
+		estimate_peck_levels(o->retract, -depth, o->peck, level, n);
+		for (size_t i = 0; i + 1 < n; i++) {
+			emit(w, "G1 Z%s%s", mm(level[i]).s, f);
+			f[0] = 0;
+			emit(w, "G0 Z%s", r);
+			emit(w, "G0 Z%s", mm(level[i] + PECK_RAPID_BACK_MM).s);
+		}
+		free(level);
+	}
+	emit(w, "G1 Z%s%s", mm(-depth).s, f);
+	*feed_set = true;
+	if (o->dwell > 0)
+		emit(w, "G4 P%s", mm(o->dwell).s);
+	emit(w, "G0 Z%s", mm(o->retract_to_safe ? o->safe_height : o->retract).s);
+}
+
+/* LinuxCNC / Mach3: one cycle line per pit; the cycle words are repeated
+ * only when the kind of cycle changes. */
+static void emit_pit_cycle(struct writer *w, const struct ctx *c, double x, double y, double depth,
+			   int *cycle)
+{
+	const gcode_options_t *o = c->o;
+	int kind = o->peck > 0 && depth > o->peck ? 83 : o->dwell > 0 ? 82 : 81;
+	if (kind == *cycle) {
+		emit(w, "X%s Y%s Z%s", mm(x).s, mm(y).s, mm(-depth).s);
+		return;
+	}
+	char extra[32] = "";
+	if (kind == 83)
+		snprintf(extra, sizeof extra, " Q%s", mm(o->peck).s);
+	else if (kind == 82)
+		snprintf(extra, sizeof extra, " P%s", mm(o->dwell).s);
+	emit(w, "G%d G%d X%s Y%s Z%s R%s%s F%.1f", o->retract_to_safe ? 98 : 99, kind, mm(x).s, mm(y).s,
+	     mm(-depth).s, mm(o->retract).s, extra, c->feed);
+	*cycle = kind;
+}
+
+static int generate(const struct ctx *c, const char *estimate, gcode_program_t *p)
+{
+	const gcode_options_t *o = c->o;
+	const plan_t *plan = c->plan;
+	struct writer w = { .numbers = o->line_numbers };
+	_cleanup_free_ size_t *pit_line = malloc((plan->n_pits ? plan->n_pits : 1) * sizeof *pit_line);
+	if (!pit_line)
+		return -ENOMEM;
+
+	emit_header(&w, c, estimate);
+	emit_preamble(&w, c);
+	bool feed_set = false;
+	int cycle = 0;
+	for (size_t i = 0; i < plan->n_pits; i++) {
+		if (i < o->first_pit) {
+			pit_line[i] = GCODE_NO_LINE;
+			continue;
+		}
+		const pit_t *pit = &plan->pits[i];
+		double x, y;
+		program_xy(c, pit, &x, &y);
+		if (pit->depth >= GCODE_MIN_DEPTH) {
+			if (o->dialect == GCODE_GRBL)
+				emit_pit_grbl(&w, c, x, y, pit->depth, &feed_set);
+			else
+				emit_pit_cycle(&w, c, x, y, pit->depth, &cycle);
+		}
+		pit_line[i] = w.n - 1;
+	}
+	if (o->dialect != GCODE_GRBL)
+		emit(&w, "G80 G98");
+	emit(&w, "G0 Z%s", mm(o->safe_height).s);
+	if (o->spindle)
+		emit(&w, "M5");
+	emit(&w, "M30");
+	if (w.r < 0) {
+		free(w.buf);
+		free(w.start);
+		return w.r;
+	}
+	*p = (gcode_program_t){ .text = w.buf, .len = w.len, .n_lines = w.n, .line_start = w.start,
+				.n_pits = plan->n_pits, .pit_line = TAKE_PTR(pit_line), .first_pit = o->first_pit };
+	return 0;
+}
+
+/* GRBL executes real-time bytes wherever they appear and takes 80
+ * characters a line: a program that breaks either is a bug here, not input. */
+static int check_grbl_lines(const gcode_program_t *p, char *err, size_t errsz)
+{
+	for (size_t i = 0; i < p->n_lines; i++) {
+		size_t len;
+		const char *s = gcode_program_line(p, i, &len);
+		if (len > GRBL_MAX_LINE)
+			return fail(err, errsz, -E2BIG, "line %zu is %zu characters, GRBL takes %d", i + 1, len,
+				    GRBL_MAX_LINE);
+		for (size_t k = 0; k < len; k++)
+			if (strchr("?!~", s[k]) || (unsigned char)s[k] >= 0x80)
+				return fail(err, errsz, -EILSEQ, "line %zu holds a GRBL real-time byte", i + 1);
+	}
+	return 0;
+}
+
+static int check_options(const struct ctx *c)
+{
+	const gcode_options_t *o = c->o;
+	if (!(o->retract > 0))
+		return fail(c->err, c->errsz, -EINVAL, "retract plane %g mm: must be above the surface (> 0)", o->retract);
+	if (!(o->safe_height >= o->retract))
+		return fail(c->err, c->errsz, -EINVAL, "safe height %g mm is below the retract plane %g mm",
+			    o->safe_height, o->retract);
+	if (!(o->peck >= 0) || !(o->dwell >= 0))
+		return fail(c->err, c->errsz, -EINVAL, "peck depth and dwell must be >= 0");
+	if (o->peck > 0 && o->peck < 0.01)
+		return fail(c->err, c->errsz, -EINVAL, "peck depth %g mm is below 0.01 mm", o->peck);
+	if (o->work_offset < 54 || o->work_offset > 59)
+		return fail(c->err, c->errsz, -EINVAL, "work offset G%d: allowed G54..G59", o->work_offset);
+	if (o->first_pit > c->plan->n_pits)
+		return fail(c->err, c->errsz, -EINVAL, "first pit %zu: the plan has %zu pits", o->first_pit,
+			    c->plan->n_pits);
+	if (!(c->feed > 0))
+		return fail(c->err, c->errsz, -EINVAL, "no plunge feed: the plan's material gives none, so pass one "
+			    "(--plunge-feed MM_PER_MIN)");
+	if (o->spindle) {
+		if (!(c->rpm > 0))
+			return fail(c->err, c->errsz, -EINVAL, "no spindle speed: the plan's material gives none, so "
+				    "pass one (--spindle-rpm RPM) or --no-spindle");
+		if (c->m->spindle_max > 0 && (c->rpm < c->m->spindle_min || c->rpm > c->m->spindle_max))
+			return fail(c->err, c->errsz, -EINVAL, "spindle speed %g rpm is outside machine '%s' range %g..%g rpm",
+				    c->rpm, c->m->name, c->m->spindle_min, c->m->spindle_max);
+	}
+	return 0;
+}
+
+static int check_program_envelope(const struct ctx *c)
+{
+	const gcode_options_t *o = c->o;
+	int r = check_envelope(c, 0, 0, o->safe_height, "the safe height");
+	for (size_t i = o->first_pit; i < c->plan->n_pits && r >= 0; i++) {
+		const pit_t *p = &c->plan->pits[i];
+		if (p->depth < GCODE_MIN_DEPTH)
+			continue;
+		double x, y;
+		char what[48];
+		program_xy(c, p, &x, &y);
+		snprintf(what, sizeof what, "pit %zu", i);
+		r = check_envelope(c, x, y, o->safe_height, what);
+		if (r >= 0)
+			r = check_envelope(c, x, y, -p->depth, what);
+	}
+	return r;
+}
+
+void gcode_start_position(const plan_t *plan, const machine_t *m, bool centre_origin, double ret[3])
+{
+	double shift[2] = { centre_origin ? plan->width / 2 : 0, centre_origin ? plan->height / 2 : 0 };
+	for (int a = 0; a < 3; a++)
+		ret[a] = m->start[a] - m->plate_at[a] - (a < 2 ? shift[a] : 0);
+}
+
+static void format_duration(char *buf, size_t sz, double s)
+{
+	long t = lround(s);
+	snprintf(buf, sz, "%ldh%02ldm%02lds", t / 3600, t / 60 % 60, t % 60);
+}
+
+int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t *o, gcode_program_t *ret,
+		   char *err, size_t errsz)
+{
+	char why[512];
+	if (plan_check_manufacturable(plan, why, sizeof why) < 0)
+		return fail(err, errsz, -EDOM, "the plan is not manufacturable, refusing to write a program: %s", why);
+	struct ctx c = {
+		.plan = plan, .m = m, .o = o, .err = err, .errsz = errsz,
+		.shift = { o->centre_origin ? plan->width / 2 : 0, o->centre_origin ? plan->height / 2 : 0 },
+		.feed = o->plunge_feed > 0 ? o->plunge_feed : plan->plunge_feed,
+		.rpm = o->spindle_rpm > 0 ? o->spindle_rpm : plan->spindle_rpm,
+	};
+	int r = check_options(&c);
+	if (r >= 0)
+		r = check_program_envelope(&c);
+	if (r < 0)
+		return r;
+
+	double start[3];
+	gcode_start_position(plan, m, o->centre_origin, start);
+	gcode_program_t draft = { 0 };
+	r = generate(&c, "pending", &draft);
+	if (r < 0)
+		return fail(err, errsz, r, "cannot build the program: %s", strerror(-r));
+	estimate_t e;
+	r = estimate_gcode(m, draft.text, draft.len, start, &e, err, errsz);
+	gcode_program_free(&draft);
+	if (r < 0)
+		return r;
+	/* With the spindle left to the daemon, it still waits for the VFD to
+	 * reach speed before the first pit. */
+	if (!o->spindle) {
+		e.dwell_s += m->spindle_spinup;
+		e.total_s += m->spindle_spinup;
+	}
+	char est[32];
+	format_duration(est, sizeof est, e.total_s);
+	r = generate(&c, est, ret);
+	if (r < 0)
+		return fail(err, errsz, r, "cannot build the program: %s", strerror(-r));
+	ret->estimate = e;
+	memcpy(ret->start, start, sizeof start);
+	if (o->dialect == GCODE_GRBL && (r = check_grbl_lines(ret, err, errsz)) < 0) {
+		gcode_program_free(ret);
+		return r;
+	}
+	return 0;
+}
+
+void gcode_program_free(gcode_program_t *p)
+{
+	free(p->text);
+	free(p->line_start);
+	free(p->pit_line);
+	*p = (gcode_program_t){ 0 };
+}
+
+const char *gcode_program_line(const gcode_program_t *p, size_t i, size_t *ret_len)
+{
+	if (i >= p->n_lines) {
+		*ret_len = 0;
+		return "";
+	}
+	*ret_len = p->line_start[i + 1] - p->line_start[i] - 1;
+	return p->text + p->line_start[i];
+}
+
+int gcode_program_write(const gcode_program_t *p, const char *path)
+{
+	return write_file_atomic(path, p->text, p->len, 0644);
+}

@@ -1,0 +1,89 @@
+/*
+ * gcode.h — RS274 programs from a plan, in the dialect of the controller.
+ *
+ * `grbl` gets plain G0/G1 (GRBL has no canned cycles), lines of at most 80
+ * characters with none of GRBL's real-time bytes (`?` `!` `~`, bytes >= 0x80),
+ * and three decimals on every coordinate. `linuxcnc` and `mach3` get canned
+ * cycles: G81, G82 with a dwell, G83 when a pit is deeper than the peck
+ * depth, with G99 so each hole retracts only to the R plane.
+ *
+ * The daemon streams a program and must be able to resume it after a fault,
+ * so a program is built in memory as one buffer plus line offsets, with a
+ * map from each pit to the line that completes it (the retract after its
+ * plunge: once the controller has executed that line the pit is drilled), and
+ * can start at any pit (`first_pit`: preamble, safe height, then pits
+ * first_pit..n-1). Writing it to a file is a separate step.
+ *
+ * Every program is checked against the machine's envelope before it is
+ * returned; one that would leave it is refused, naming the pit and axis.
+ */
+#ifndef PITMILL_PLANNER_GCODE_H
+#define PITMILL_PLANNER_GCODE_H
+
+#include "planner/estimate.h"
+#include "planner/machine.h"
+#include "planner/plan.h"
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+typedef enum gcode_dialect { GCODE_GRBL, GCODE_LINUXCNC, GCODE_MACH3 } gcode_dialect_t;
+
+int gcode_dialect_from_string(const char *s, gcode_dialect_t *ret);
+const char *gcode_dialect_to_string(gcode_dialect_t d);
+
+typedef struct gcode_options {
+	gcode_dialect_t dialect;
+	double retract;       /* R plane, mm above the surface */
+	double safe_height;   /* mm above the surface: start, end, and (retract_to_safe) every hop */
+	double peck;          /* peck depth, mm; 0 = never peck */
+	double dwell;         /* s at the bottom of each pit (G82 / G4); 0 = none */
+	double plunge_feed;   /* mm/min; 0 = the plan's material feed */
+	double spindle_rpm;   /* rpm; 0 = the plan's material speed */
+	bool spindle;         /* emit M3/M5 (false when the daemon drives a Modbus VFD) */
+	bool centre_origin;   /* program origin at the plate centre instead of its lower-left corner */
+	int work_offset;      /* 54..59 for G54..G59 */
+	bool line_numbers;    /* N words */
+	bool retract_to_safe; /* every hop at safe height (how naive programs drill; for comparisons) */
+	size_t first_pit;     /* start the program at this pit (resume) */
+	char job[64];         /* job name for the header */
+} gcode_options_t;
+
+void gcode_options_init(gcode_options_t *o);
+
+typedef struct gcode_program {
+	char *text;            /* the whole program, '\n'-terminated lines */
+	size_t len;
+	size_t n_lines;
+	size_t *line_start;    /* n_lines + 1 offsets into text: line i is [line_start[i], line_start[i+1]) */
+	size_t n_pits;         /* = the plan's pit count */
+	size_t *pit_line;      /* 0-based line that completes pit i; SIZE_MAX for pits before first_pit */
+	size_t first_pit;
+	double start[3];       /* where the machine starts, program coordinates */
+	estimate_t estimate;   /* of this program on the machine */
+} gcode_program_t;
+
+#define GCODE_NO_LINE SIZE_MAX
+/* Pits shallower than this are not drilled (a white pit is no pit). */
+#define GCODE_MIN_DEPTH 0.0005
+
+/* Builds the program. Refuses (-EDOM, with a message) a plan that fails
+ * plan_check_manufacturable(), or a program that would leave the envelope;
+ * -EINVAL for options that make no sense. */
+int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t *o, gcode_program_t *ret,
+		   char *err, size_t errsz);
+void gcode_program_free(gcode_program_t *p);
+static inline void gcode_program_freep(gcode_program_t *p) { gcode_program_free(p); }
+#define _cleanup_gcode_program_ __attribute__((cleanup(gcode_program_freep)))
+
+/* Line i without its newline. */
+const char *gcode_program_line(const gcode_program_t *p, size_t i, size_t *ret_len);
+/* Writes the program atomically. */
+int gcode_program_write(const gcode_program_t *p, const char *path);
+
+/* The machine's start position in the program's coordinates (plate corner or
+ * centre origin, z = 0 on the surface). */
+void gcode_start_position(const plan_t *plan, const machine_t *m, bool centre_origin, double ret[3]);
+
+#endif

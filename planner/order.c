@@ -1,0 +1,730 @@
+/*
+ * order.c — the drilling order (see order.h for what and why).
+ *
+ * The search works on a cycle of n + 2 nodes: the n pits, the start position
+ * S and a dummy node D whose hops cost nothing. The edge S–D is never
+ * removed, so reading the cycle from S away from D gives an open path that
+ * starts at S and may end anywhere: 2-opt on a cycle, with its "reverse the
+ * shorter side" trick, then serves an open path with a fixed start.
+ *
+ * The tour is an array (tour[pos] = node, pos[node] = index). Every change is
+ * a 2-opt move — remove edges (a,b) and (c,d), add (a,c) and (b,d) — made by
+ * reversing whichever side of the cycle is shorter. Or-opt (move a segment of
+ * 1–3 pits elsewhere, either way round) and the double-bridge kick are
+ * sequences of such moves, so undoing a rejected kick is replaying its moves
+ * backwards.
+ *
+ * Candidate lists hold each pit's k nearest pits (a uniform grid, O(n) on
+ * the spacing-limited sets a plan holds), sorted by hop cost. A queue of
+ * nodes whose neighbourhood changed (don't-look bits) drives the local
+ * search; a kick only wakes the nodes it touched, so each kick costs time
+ * proportional to its neighbourhood, not to n.
+ */
+#include "planner/order.h"
+#include "planner/estimate.h"
+#include "common/macro.h"
+
+#include <math.h>
+#include <stdbool.h>
+#include <string.h>
+#include <time.h>
+
+#define K_NEIGHBOURS 8
+#define KICK_SEGMENT 50      /* longest segment a local double bridge swaps */
+#define EPS 1e-10
+#define NONE UINT32_MAX
+
+static const char *const method_names[] = { [ORDER_NONE] = "none", [ORDER_SERPENTINE] = "serpentine",
+					    [ORDER_TSP] = "tsp" };
+
+int order_method_from_string(const char *s, order_method_t *ret)
+{
+	for (size_t i = 0; i < ARRAY_SIZE(method_names); i++)
+		if (!strcmp(s, method_names[i])) {
+			*ret = (order_method_t)i;
+			return 0;
+		}
+	return -EINVAL;
+}
+
+const char *order_method_to_string(order_method_t m)
+{
+	return (size_t)m < ARRAY_SIZE(method_names) ? method_names[m] : "?";
+}
+
+int order_cost_from_string(const char *s, order_cost_t *ret)
+{
+	if (!strcmp(s, "time"))
+		*ret = ORDER_COST_TIME;
+	else if (!strcmp(s, "distance"))
+		*ret = ORDER_COST_DISTANCE;
+	else
+		return -EINVAL;
+	return 0;
+}
+
+void order_options_init(order_options_t *o)
+{
+	*o = (order_options_t){ .method = ORDER_TSP, .cost = ORDER_COST_TIME, .budget_s = 1.0, .seed = 1 };
+}
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static uint64_t next_random(uint64_t *s)
+{
+	uint64_t z = (*s += 0x9e3779b97f4a7c15ull);
+	z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+	z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+	return z ^ (z >> 31);
+}
+
+/* ---------------------------------------------------------------- k nearest neighbours */
+
+/* Points bucketed into square cells of about two points each. */
+struct grid {
+	double x0, y0, cell;
+	size_t nx, ny;
+	uint32_t *first, *items;   /* items of cell c: items[first[c] .. first[c+1]) */
+};
+
+static void grid_free(struct grid *g)
+{
+	free(g->first);
+	free(g->items);
+}
+
+static size_t grid_coord(double v, double v0, double cell, size_t n)
+{
+	double c = floor((v - v0) / cell);
+	return c < 0 ? 0 : c >= (double)n ? n - 1 : (size_t)c;
+}
+
+static int grid_build(struct grid *g, const double *xy, size_t n)
+{
+	double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
+	for (size_t i = 0; i < n; i++) {
+		x0 = MIN(x0, xy[2 * i]), x1 = MAX(x1, xy[2 * i]);
+		y0 = MIN(y0, xy[2 * i + 1]), y1 = MAX(y1, xy[2 * i + 1]);
+	}
+	double w = MAX(x1 - x0, 1e-9), h = MAX(y1 - y0, 1e-9);
+	g->cell = MAX(sqrt(2.0 * w * h / (double)n), 1e-9);
+	g->x0 = x0, g->y0 = y0;
+	g->nx = MIN((size_t)(w / g->cell) + 1, (size_t)4096);
+	g->ny = MIN((size_t)(h / g->cell) + 1, (size_t)4096);
+	g->cell = MAX(w / (double)g->nx, h / (double)g->ny) * (1 + 1e-12);
+	g->first = calloc(g->nx * g->ny + 1, sizeof *g->first);
+	g->items = malloc(n * sizeof *g->items);
+	if (!g->first || !g->items)
+		return -ENOMEM;
+	for (size_t i = 0; i < n; i++) {
+		size_t c = grid_coord(xy[2 * i + 1], y0, g->cell, g->ny) * g->nx + grid_coord(xy[2 * i], x0, g->cell, g->nx);
+		g->first[c + 1]++;
+	}
+	for (size_t c = 0; c < g->nx * g->ny; c++)
+		g->first[c + 1] += g->first[c];
+	_cleanup_free_ uint32_t *fill = malloc(g->nx * g->ny * sizeof *fill);
+	if (!fill)
+		return -ENOMEM;
+	memcpy(fill, g->first, g->nx * g->ny * sizeof *fill);
+	for (size_t i = 0; i < n; i++) {
+		size_t c = grid_coord(xy[2 * i + 1], y0, g->cell, g->ny) * g->nx + grid_coord(xy[2 * i], x0, g->cell, g->nx);
+		g->items[fill[c]++] = (uint32_t)i;
+	}
+	return 0;
+}
+
+/* The k nearest points of (x, y) other than `self`, nearest first, by
+ * growing rings of cells until the ring's inner distance passes the k-th. */
+static size_t grid_nearest(const struct grid *g, const double *xy, double x, double y, uint32_t self, size_t k,
+			   uint32_t *out, double *dist)
+{
+	size_t found = 0;
+	long cx = (long)grid_coord(x, g->x0, g->cell, g->nx), cy = (long)grid_coord(y, g->y0, g->cell, g->ny);
+	long rmax = (long)MAX(g->nx, g->ny);
+	for (long r = 0; r <= rmax; r++) {
+		for (long j = cy - r; j <= cy + r; j++) {
+			if (j < 0 || j >= (long)g->ny)
+				continue;
+			long step = (j == cy - r || j == cy + r) ? 1 : 2 * r;
+			for (long i = cx - r; i <= cx + r; i += step) {
+				if (i < 0 || i >= (long)g->nx)
+					continue;
+				size_t c = (size_t)j * g->nx + (size_t)i;
+				for (uint32_t q = g->first[c]; q < g->first[c + 1]; q++) {
+					uint32_t p = g->items[q];
+					if (p == self)
+						continue;
+					double d = hypot(xy[2 * p] - x, xy[2 * p + 1] - y);
+					if (found == k && d >= dist[k - 1])
+						continue;
+					size_t at = found < k ? found++ : k - 1;
+					while (at > 0 && dist[at - 1] > d) {
+						dist[at] = dist[at - 1];
+						out[at] = out[at - 1];
+						at--;
+					}
+					dist[at] = d;
+					out[at] = p;
+				}
+			}
+		}
+		if (found == k && dist[k - 1] <= (double)r * g->cell)
+			break;
+	}
+	return found;
+}
+
+int order_two_nn_bound(const double *xy, size_t n, double *ret)
+{
+	if (n < 3) {
+		*ret = n == 2 ? 2 * hypot(xy[0] - xy[2], xy[1] - xy[3]) / 2 : 0;
+		return 0;
+	}
+	struct grid g = { 0 };
+	int r = grid_build(&g, xy, n);
+	double sum = 0;
+	for (size_t i = 0; r >= 0 && i < n; i++) {
+		uint32_t nb[2];
+		double d[2];
+		grid_nearest(&g, xy, xy[2 * i], xy[2 * i + 1], (uint32_t)i, 2, nb, d);
+		sum += 0.5 * (d[0] + d[1]);
+	}
+	grid_free(&g);
+	*ret = sum;
+	return r;
+}
+
+double order_path_length(const double *xy, const size_t *perm, size_t n)
+{
+	double len = 0;
+	for (size_t i = 1; i < n; i++)
+		len += hypot(xy[2 * perm[i]] - xy[2 * perm[i - 1]], xy[2 * perm[i] + 1] - xy[2 * perm[i - 1] + 1]);
+	return len;
+}
+
+/* ---------------------------------------------------------------- the search */
+
+struct tour_move { uint32_t a, b, c, d; };
+
+struct tsp {
+	size_t n;                /* nodes: pits 0..n-3, S = n-2, D = n-1 */
+	uint32_t start, dummy;
+	const double *xy;        /* of the pits and S */
+	const machine_t *machine;
+	uint32_t *tour, *pos;
+	uint32_t *cand;          /* K_NEIGHBOURS per node; NONE pads */
+	uint32_t *queue;
+	size_t q_head, q_len;
+	bool *queued;
+	struct tour_move *log;        /* moves since the last kick, to undo it */
+	size_t n_log, cap_log;
+	bool logging;
+	int r;
+};
+
+static double cost(const struct tsp *t, uint32_t a, uint32_t b)
+{
+	if (a == t->dummy || b == t->dummy)
+		return 0;
+	double dx = t->xy[2 * b] - t->xy[2 * a], dy = t->xy[2 * b + 1] - t->xy[2 * a + 1];
+	if (t->machine)
+		return estimate_rapid_time(t->machine, (const double[3]){ dx, dy, 0 });
+	return sqrt(dx * dx + dy * dy);
+}
+
+static uint32_t succ(const struct tsp *t, uint32_t v)
+{
+	size_t p = t->pos[v] + 1;
+	return t->tour[p == t->n ? 0 : p];
+}
+
+static uint32_t pred(const struct tsp *t, uint32_t v)
+{
+	size_t p = t->pos[v];
+	return t->tour[p == 0 ? t->n - 1 : p - 1];
+}
+
+static bool fixed_edge(const struct tsp *t, uint32_t a, uint32_t b)
+{
+	return (a == t->start && b == t->dummy) || (a == t->dummy && b == t->start);
+}
+
+static void push(struct tsp *t, uint32_t v)
+{
+	if (t->queued[v])
+		return;
+	t->queued[v] = true;
+	t->queue[(t->q_head + t->q_len++) % t->n] = v;
+}
+
+static uint32_t pop(struct tsp *t)
+{
+	uint32_t v = t->queue[t->q_head];
+	t->q_head = (t->q_head + 1) % t->n;
+	t->q_len--;
+	t->queued[v] = false;
+	return v;
+}
+
+/* Reverses the path from a forward to b, or the rest of the cycle, whichever
+ * is shorter: both leave the same cycle. */
+static void reverse_path(struct tsp *t, uint32_t a, uint32_t b)
+{
+	size_t n = t->n, i = t->pos[a], j = t->pos[b];
+	size_t len = (j + n - i) % n + 1;
+	if (2 * len > n) {
+		i = (j + 1) % n;
+		j = (t->pos[a] + n - 1) % n;
+		len = n - len;
+	}
+	for (size_t s = 0; s < len / 2; s++) {
+		uint32_t vi = t->tour[i], vj = t->tour[j];
+		t->tour[i] = vj, t->pos[vj] = (uint32_t)i;
+		t->tour[j] = vi, t->pos[vi] = (uint32_t)j;
+		i = i + 1 == n ? 0 : i + 1;
+		j = j == 0 ? n - 1 : j - 1;
+	}
+}
+
+/* Removes (a,b) and (c,d), adds (a,c) and (b,d); b follows a as d follows c. */
+static void two_opt_move(struct tsp *t, uint32_t a, uint32_t b, uint32_t c, uint32_t d)
+{
+	if (succ(t, a) == b)
+		reverse_path(t, b, c);
+	else
+		reverse_path(t, a, d);
+	if (!t->logging)
+		return;
+	if (t->n_log == t->cap_log) {
+		size_t cap = t->cap_log ? 2 * t->cap_log : 256;
+		struct tour_move *p = realloc(t->log, cap * sizeof *p);
+		if (!p) {
+			t->r = -ENOMEM;
+			return;
+		}
+		t->log = p, t->cap_log = cap;
+	}
+	t->log[t->n_log++] = (struct tour_move){ a, b, c, d };
+}
+
+static void undo_log(struct tsp *t)
+{
+	bool was = t->logging;
+	t->logging = false;
+	while (t->n_log > 0) {
+		struct tour_move m = t->log[--t->n_log];
+		two_opt_move(t, m.a, m.c, m.b, m.d);
+	}
+	t->logging = was;
+}
+
+static double try_two_opt(struct tsp *t, uint32_t a)
+{
+	if (a == t->dummy)
+		return 0;
+	for (int dir = 0; dir < 2; dir++) {
+		uint32_t b = dir ? pred(t, a) : succ(t, a);
+		if (fixed_edge(t, a, b))
+			continue;
+		double d_ab = cost(t, a, b);
+		for (size_t k = 0; k < K_NEIGHBOURS; k++) {
+			uint32_t c = t->cand[(size_t)a * K_NEIGHBOURS + k];
+			if (c == NONE)
+				break;
+			double g1 = d_ab - cost(t, a, c);
+			if (g1 <= EPS)
+				break;
+			uint32_t d = dir ? pred(t, c) : succ(t, c);
+			if (c == b || d == a || fixed_edge(t, c, d))
+				continue;
+			double gain = g1 + cost(t, c, d) - cost(t, b, d);
+			if (gain > EPS) {
+				two_opt_move(t, a, b, c, d);
+				push(t, a), push(t, b), push(t, c), push(t, d);
+				return gain;
+			}
+		}
+	}
+	return 0;
+}
+
+/* Moves the segment s1..s2 (forward, between p and n) between u and v
+ * (v = succ u): u s1..s2 v when `keep`, else u s2..s1 v. */
+static void or_move(struct tsp *t, uint32_t p, uint32_t s1, uint32_t s2, uint32_t n, uint32_t u, uint32_t v,
+		    bool keep)
+{
+	two_opt_move(t, p, s1, u, v);   /* p u .. n s2..s1 v */
+	two_opt_move(t, p, u, n, s2);   /* p n .. u s2..s1 v */
+	if (keep)
+		two_opt_move(t, u, s2, s1, v);
+	push(t, p), push(t, n), push(t, s1), push(t, s2), push(t, u), push(t, v);
+}
+
+static double try_or_opt(struct tsp *t, uint32_t a)
+{
+	if (a == t->dummy || a == t->start || t->n < 8)
+		return 0;
+	for (int len = 1; len <= 3; len++)
+		for (int end = 0; end < 2; end++) {
+			uint32_t s1 = a, s2 = a;
+			bool ok = true;
+			for (int i = 1; i < len && ok; i++) {
+				if (end)
+					s1 = pred(t, s1);
+				else
+					s2 = succ(t, s2);
+				ok = (end ? s1 : s2) != t->start && (end ? s1 : s2) != t->dummy;
+			}
+			if (!ok || (len == 1 && end))
+				continue;
+			uint32_t mid = len == 3 ? succ(t, s1) : s1;
+			uint32_t p = pred(t, s1), n = succ(t, s2);
+			double g_remove = cost(t, p, s1) + cost(t, s2, n) - cost(t, p, n);
+			if (g_remove <= EPS)
+				continue;
+			for (int side = 0; side < 2; side++) {
+				uint32_t x = side ? s2 : s1;
+				for (size_t k = 0; k < K_NEIGHBOURS; k++) {
+					uint32_t c = t->cand[(size_t)x * K_NEIGHBOURS + k];
+					if (c == NONE || cost(t, x, c) >= g_remove)
+						break;
+					if (c == s1 || c == s2 || c == mid)
+						continue;
+					for (int dir = 0; dir < 2; dir++) {
+						uint32_t e = dir ? pred(t, c) : succ(t, c);
+						if (e == s1 || e == s2 || e == mid || fixed_edge(t, c, e))
+							continue;
+						uint32_t u = dir ? e : c, v = dir ? c : e;
+						if (u == n || v == p)
+							continue;
+						double keep = cost(t, u, s1) + cost(t, s2, v);
+						double flip = cost(t, u, s2) + cost(t, s1, v);
+						double gain = g_remove + cost(t, u, v) - MIN(keep, flip);
+						if (gain > EPS) {
+							or_move(t, p, s1, s2, n, u, v, keep <= flip);
+							return gain;
+						}
+					}
+				}
+			}
+		}
+	return 0;
+}
+
+static double local_search(struct tsp *t)
+{
+	double gained = 0;
+	while (t->q_len && t->r >= 0) {
+		uint32_t a = pop(t);
+		double g = try_two_opt(t, a);
+		if (g <= 0)
+			g = try_or_opt(t, a);
+		gained += g;
+	}
+	return gained;
+}
+
+/* A local double bridge: swap two adjacent short segments,
+ * v [b1..b2] [c1..c2] d -> v [c1..c2] [b1..b2] d, as three 2-opt moves. */
+static double kick(struct tsp *t, uint64_t *rng, uint32_t v)
+{
+	size_t n = t->n, lmax = MIN((size_t)KICK_SEGMENT, (n - 4) / 2);
+	size_t l1 = 1 + next_random(rng) % lmax, l2 = 1 + next_random(rng) % lmax, p = t->pos[v];
+	uint32_t b1 = t->tour[(p + 1) % n], b2 = t->tour[(p + l1) % n];
+	uint32_t c1 = t->tour[(p + l1 + 1) % n], c2 = t->tour[(p + l1 + l2) % n];
+	uint32_t d = t->tour[(p + l1 + l2 + 1) % n];
+	if (fixed_edge(t, v, b1) || fixed_edge(t, b2, c1) || fixed_edge(t, c2, d))
+		return NAN;
+	double delta = cost(t, v, c1) + cost(t, c2, b1) + cost(t, b2, d) - cost(t, v, b1) - cost(t, b2, c1) -
+		       cost(t, c2, d);
+	two_opt_move(t, v, b1, c2, d);    /* v c2..c1 b2..b1 d */
+	two_opt_move(t, v, c2, c1, b2);   /* v c1..c2 b2..b1 d */
+	two_opt_move(t, c2, b2, b1, d);   /* v c1..c2 b1..b2 d */
+	push(t, v), push(t, b1), push(t, b2), push(t, c1), push(t, c2), push(t, d);
+	return delta;
+}
+
+/* Hilbert index of (x, y) on a 2^16 grid: points close on the curve are
+ * close in the plane, which makes a construction that 2-opt finishes well. */
+static uint64_t hilbert(uint32_t x, uint32_t y)
+{
+	uint64_t d = 0;
+	for (uint32_t s = 1u << 15; s > 0; s >>= 1) {
+		uint32_t rx = (x & s) > 0, ry = (y & s) > 0;
+		d += (uint64_t)s * s * ((3 * rx) ^ ry);
+		if (!ry) {
+			if (rx) {
+				x = s - 1 - x;
+				y = s - 1 - y;
+			}
+			uint32_t tmp = x;
+			x = y;
+			y = tmp;
+		}
+	}
+	return d;
+}
+
+struct keyed { uint64_t key; uint32_t id; };
+
+static int cmp_keyed(const void *a, const void *b)
+{
+	const struct keyed *x = a, *y = b;
+	return x->key < y->key ? -1 : x->key > y->key ? 1 : x->id < y->id ? -1 : x->id > y->id;
+}
+
+static int build_initial(struct tsp *t, size_t npits)
+{
+	const double *xy = t->xy;
+	double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
+	for (size_t i = 0; i < npits; i++) {
+		x0 = MIN(x0, xy[2 * i]), x1 = MAX(x1, xy[2 * i]);
+		y0 = MIN(y0, xy[2 * i + 1]), y1 = MAX(y1, xy[2 * i + 1]);
+	}
+	double scale = 65535.0 / MAX(MAX(x1 - x0, y1 - y0), 1e-9);
+	_cleanup_free_ struct keyed *k = malloc(npits * sizeof *k);
+	if (!k)
+		return -ENOMEM;
+	for (size_t i = 0; i < npits; i++)
+		k[i] = (struct keyed){ hilbert((uint32_t)((xy[2 * i] - x0) * scale), (uint32_t)((xy[2 * i + 1] - y0) * scale)),
+				       (uint32_t)i };
+	qsort(k, npits, sizeof *k, cmp_keyed);
+	/* S, the curve from whichever end is nearer S, D */
+	bool backwards = cost(t, t->start, k[npits - 1].id) < cost(t, t->start, k[0].id);
+	t->tour[0] = t->start;
+	for (size_t i = 0; i < npits; i++)
+		t->tour[i + 1] = k[backwards ? npits - 1 - i : i].id;
+	t->tour[npits + 1] = t->dummy;
+	for (size_t i = 0; i < t->n; i++)
+		t->pos[t->tour[i]] = (uint32_t)i;
+	return 0;
+}
+
+/* Candidates sorted by hop cost, which is not distance when hops are timed. */
+static void sort_candidates(const struct tsp *t, uint32_t v)
+{
+	uint32_t *c = &t->cand[(size_t)v * K_NEIGHBOURS];
+	double w[K_NEIGHBOURS];
+	size_t m = 0;
+	while (m < K_NEIGHBOURS && c[m] != NONE) {
+		w[m] = cost(t, v, c[m]);
+		m++;
+	}
+	for (size_t i = 1; i < m; i++)
+		for (size_t j = i; j > 0 && w[j - 1] > w[j]; j--) {
+			double tw = w[j]; w[j] = w[j - 1]; w[j - 1] = tw;
+			uint32_t tc = c[j]; c[j] = c[j - 1]; c[j - 1] = tc;
+		}
+}
+
+static int build_candidates(struct tsp *t, size_t npits)
+{
+	struct grid g = { 0 };
+	int r = grid_build(&g, t->xy, npits);
+	double dist[K_NEIGHBOURS];
+	for (size_t v = 0; r >= 0 && v <= npits; v++) {
+		uint32_t *c = &t->cand[v * K_NEIGHBOURS];
+		size_t m = grid_nearest(&g, t->xy, t->xy[2 * v], t->xy[2 * v + 1], (uint32_t)v, K_NEIGHBOURS, c, dist);
+		for (; m < K_NEIGHBOURS; m++)
+			c[m] = NONE;
+		sort_candidates(t, (uint32_t)v);
+	}
+	for (size_t k = 0; k < K_NEIGHBOURS; k++)
+		t->cand[(size_t)t->dummy * K_NEIGHBOURS + k] = NONE;
+	grid_free(&g);
+	return r;
+}
+
+static void tsp_free(struct tsp *t)
+{
+	free(t->tour);
+	free(t->pos);
+	free(t->cand);
+	free(t->queue);
+	free(t->queued);
+	free(t->log);
+}
+
+static int order_tsp(const double *xy_pits, size_t npits, const order_options_t *o, size_t *perm,
+		     order_report_t *rep)
+{
+	double t0 = now_s();
+	_cleanup_free_ double *xy = malloc((npits + 1) * 2 * sizeof *xy);
+	if (!xy)
+		return -ENOMEM;
+	memcpy(xy, xy_pits, npits * 2 * sizeof *xy);
+	xy[2 * npits] = o->start[0];
+	xy[2 * npits + 1] = o->start[1];
+
+	struct tsp t = {
+		.n = npits + 2, .start = (uint32_t)npits, .dummy = (uint32_t)npits + 1, .xy = xy,
+		.machine = o->cost == ORDER_COST_TIME ? o->machine : NULL,
+	};
+	t.tour = malloc(t.n * sizeof *t.tour);
+	t.pos = malloc(t.n * sizeof *t.pos);
+	t.cand = malloc(t.n * K_NEIGHBOURS * sizeof *t.cand);
+	t.queue = malloc(t.n * sizeof *t.queue);
+	t.queued = calloc(t.n, sizeof *t.queued);
+	int r = t.tour && t.pos && t.cand && t.queue && t.queued ? 0 : -ENOMEM;
+	if (r >= 0)
+		r = build_initial(&t, npits);
+	if (r >= 0)
+		r = build_candidates(&t, npits);
+	if (r >= 0) {
+		for (size_t i = 0; i < t.n; i++)
+			push(&t, t.tour[i]);
+		local_search(&t);
+
+		uint64_t rng = o->seed ? o->seed : 1, kicks = 0, kept = 0;
+		double deadline = t0 + o->budget_s;
+		bool timed = o->budget_s > 0, limited = o->max_kicks > 0;
+		t.logging = true;
+		while ((timed || limited) && npits >= 8 && t.r >= 0) {
+			if (limited && kicks >= o->max_kicks)
+				break;
+			if (timed && (kicks & 63) == 0 && now_s() >= deadline)
+				break;
+			kicks++;
+			t.n_log = 0;
+			double delta = kick(&t, &rng, (uint32_t)(next_random(&rng) % npits));
+			if (isnan(delta))
+				continue;
+			delta -= local_search(&t);
+			if (delta < -EPS)
+				kept++;
+			else
+				undo_log(&t);
+		}
+		r = t.r;
+		rep->kicks = kicks;
+		rep->kicks_kept = kept;
+	}
+	if (r >= 0) {
+		/* read the path from S, away from D */
+		bool forward = succ(&t, t.start) != t.dummy;
+		uint32_t v = t.start;
+		for (size_t k = 0; k < npits; k++) {
+			v = forward ? succ(&t, v) : pred(&t, v);
+			perm[k] = v;
+		}
+	}
+	tsp_free(&t);
+	return r;
+}
+
+/* ---------------------------------------------------------------- serpentine */
+
+struct row_key { long row; double x; size_t id; };
+
+static int cmp_row(const void *a, const void *b)
+{
+	const struct row_key *p = a, *q = b;
+	if (p->row != q->row)
+		return p->row < q->row ? -1 : 1;
+	bool odd = p->row & 1;
+	if (p->x != q->x)
+		return (p->x < q->x) != odd ? -1 : 1;
+	return p->id < q->id ? -1 : p->id > q->id;
+}
+
+/* The paper's order: rows of one pit pitch, left to right then right to
+ * left. Rows are numbered from whichever plate edge is nearer the start, and
+ * the first row runs away from the start's side. */
+static int order_serpentine(const double *xy, size_t n, const order_options_t *o, size_t *perm)
+{
+	double y0 = INFINITY, y1 = -INFINITY, x0 = INFINITY, x1 = -INFINITY;
+	for (size_t i = 0; i < n; i++) {
+		y0 = MIN(y0, xy[2 * i + 1]), y1 = MAX(y1, xy[2 * i + 1]);
+		x0 = MIN(x0, xy[2 * i]), x1 = MAX(x1, xy[2 * i]);
+	}
+	bool from_top = fabs(o->start[1] - y1) < fabs(o->start[1] - y0);
+	bool from_right = fabs(o->start[0] - x1) < fabs(o->start[0] - x0);
+	double pitch = o->row_pitch > 0 ? o->row_pitch : 1.0;
+	_cleanup_free_ struct row_key *k = malloc((n ? n : 1) * sizeof *k);
+	if (!k)
+		return -ENOMEM;
+	for (size_t i = 0; i < n; i++) {
+		double y = from_top ? y1 - xy[2 * i + 1] : xy[2 * i + 1] - y0;
+		double x = from_right ? x1 - xy[2 * i] : xy[2 * i] - x0;
+		k[i] = (struct row_key){ (long)floor(y / pitch + 0.5), x, i };
+	}
+	qsort(k, n, sizeof *k, cmp_row);
+	for (size_t i = 0; i < n; i++)
+		perm[i] = k[i].id;
+	return 0;
+}
+
+/* ---------------------------------------------------------------- entry points */
+
+int order_points(const double *xy, size_t n, const order_options_t *o, size_t *perm, order_report_t *rep)
+{
+	order_report_t report = { 0 };
+	double t0 = now_s();
+	int r = 0;
+	if (n > UINT32_MAX - 4)
+		return -E2BIG;
+	if (o->method == ORDER_TSP && n >= 3)
+		r = order_tsp(xy, n, o, perm, &report);
+	else if (o->method == ORDER_SERPENTINE)
+		r = order_serpentine(xy, n, o, perm);
+	else
+		for (size_t i = 0; i < n; i++)
+			perm[i] = i;
+	if (r < 0)
+		return r;
+
+	report.length_mm = order_path_length(xy, perm, n);
+	if (n) {
+		double lead[3] = { xy[2 * perm[0]] - o->start[0], xy[2 * perm[0] + 1] - o->start[1], 0 };
+		report.lead_in_mm = hypot(lead[0], lead[1]);
+		if (o->machine) {
+			report.travel_s = estimate_rapid_time(o->machine, lead);
+			for (size_t i = 1; i < n; i++) {
+				double d[3] = { xy[2 * perm[i]] - xy[2 * perm[i - 1]],
+						xy[2 * perm[i] + 1] - xy[2 * perm[i - 1] + 1], 0 };
+				report.travel_s += estimate_rapid_time(o->machine, d);
+			}
+		}
+	}
+	r = order_two_nn_bound(xy, n, &report.bound_mm);
+	if (r < 0)
+		return r;
+	report.ratio = report.bound_mm > 0 ? report.length_mm / report.bound_mm : 1;
+	report.seconds = now_s() - t0;
+	if (rep)
+		*rep = report;
+	return 0;
+}
+
+int order_plan(plan_t *plan, const order_options_t *o, order_report_t *report, char *err, size_t errsz)
+{
+	size_t n = plan->n_pits;
+	_cleanup_free_ double *xy = malloc((n ? n : 1) * 2 * sizeof *xy);
+	_cleanup_free_ size_t *perm = malloc((n ? n : 1) * sizeof *perm);
+	_cleanup_free_ pit_t *pits = malloc((n ? n : 1) * sizeof *pits);
+	if (!xy || !perm || !pits)
+		return -ENOMEM;
+	for (size_t i = 0; i < n; i++) {
+		xy[2 * i] = plan->pits[i].x;
+		xy[2 * i + 1] = plan->pits[i].y;
+	}
+	order_options_t opt = *o;
+	if (opt.row_pitch <= 0)
+		opt.row_pitch = (plan->diameter + plan->wall) * sqrt(3) / 2;
+	int r = order_points(xy, n, &opt, perm, report);
+	if (r < 0) {
+		if (err && errsz)
+			snprintf(err, errsz, "ordering %zu pits failed: %s", n, strerror(-r));
+		return r;
+	}
+	for (size_t i = 0; i < n; i++)
+		pits[i] = plan->pits[perm[i]];
+	memcpy(plan->pits, pits, n * sizeof *pits);
+	snprintf(plan->order, sizeof plan->order, "%s", order_method_to_string(o->method));
+	return 0;
+}
