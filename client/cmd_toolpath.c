@@ -166,9 +166,8 @@ static int gcode_option(int c, const char *arg, gcode_options_t *o)
 		}
 		return usage_error("--origin '%s': allowed corner, centre", arg), -EINVAL;
 	case OPT_OFFSET:
-		if ((arg[0] == 'G' || arg[0] == 'g') && number_arg("work-offset", arg + 1, 54, 59, &v) >= 0 &&
-		    v == floor(v)) {
-			o->work_offset = (int)v;
+		if ((arg[0] == 'G' || arg[0] == 'g') && arg[1] == '5' && arg[2] >= '4' && arg[2] <= '9' && !arg[3]) {
+			o->work_offset = 50 + (arg[2] - '0');
 			return 1;
 		}
 		return usage_error("--work-offset '%s': allowed G54..G59", arg), -EINVAL;
@@ -187,8 +186,13 @@ struct parsed {
 	int segments;
 };
 
-static int parse_args(int argc, char **argv, const struct option *longopts, const char *usage, struct parsed *p)
+static void parsed_init(struct parsed *p);
+
+/* `output` names what -o must give, or NULL when the command writes no file. */
+static int parse_args(int argc, char **argv, const struct option *longopts, const char *usage, const char *output,
+		      struct parsed *p)
 {
+	parsed_init(p);
 	optind = 0;
 	opterr = 0;
 	for (;;) {
@@ -227,7 +231,9 @@ static int parse_args(int argc, char **argv, const struct option *longopts, cons
 				return -EINVAL;
 			break;
 		case OPT_SEGMENTS:
-			if (number_arg("segments", arg, 3, 1024, &v) < 0 || v != floor(v))
+			if (number_arg("segments", arg, 3, 1024, &v) < 0)
+				return -EINVAL;
+			if (v != floor(v))
 				return usage_error("--segments '%s': expected a whole number from 3 to 1024", arg), -EINVAL;
 			p->segments = (int)v;
 			break;
@@ -243,6 +249,8 @@ static int parse_args(int argc, char **argv, const struct option *longopts, cons
 		return usage_error(optind >= argc ? "missing input file" : "one input file expected, got '%s' too",
 				   optind < argc ? argv[optind + 1] : ""), -EINVAL;
 	p->input = argv[optind];
+	if (output && !p->output)
+		return usage_error("-o %s is required", output), -EINVAL;
 	return 0;
 }
 
@@ -287,14 +295,11 @@ int cmd_order(int argc, char **argv)
 		{ 0 },
 	};
 	struct parsed p;
-	parsed_init(&p);
 	int r = parse_args(argc, argv, longopts,
 			   "pitmill order PLAN.json -o PLAN.json [--order none|serpentine|tsp] [--order-budget S]\n"
-			   "       [--order-kicks N] [--cost time|distance] [--seed N] [--machine PROFILE]", &p);
+			   "       [--order-kicks N] [--cost time|distance] [--seed N] [--machine PROFILE]", "PLAN.json", &p);
 	if (r)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
-	if (!p.output)
-		return usage_error("-o PLAN.json is required");
 	_cleanup_plan_ plan_t plan;
 	machine_t m;
 	if (load_plan(&plan, p.input) < 0 || load_machine(&m, p.machine, NULL) < 0)
@@ -328,16 +333,13 @@ int cmd_gcode(int argc, char **argv)
 		{ 0 },
 	};
 	struct parsed p;
-	parsed_init(&p);
 	int r = parse_args(argc, argv, longopts,
 			   "pitmill gcode PLAN.json --dialect grbl|linuxcnc|mach3 -o OUT.nc [--machine PROFILE]\n"
 			   "       [--grbl-settings FILE] [--retract MM] [--safe-height MM] [--peck MM] [--dwell S]\n"
 			   "       [--plunge-feed MM_PER_MIN] [--spindle-rpm RPM] [--no-spindle] [--origin corner|centre]\n"
-			   "       [--work-offset G54..G59] [--line-numbers] [--first-pit K] [--job NAME]", &p);
+			   "       [--work-offset G54..G59] [--line-numbers] [--first-pit K] [--job NAME]", "OUT.nc", &p);
 	if (r)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
-	if (!p.output)
-		return usage_error("-o OUT.nc is required");
 	_cleanup_plan_ plan_t plan;
 	machine_t m;
 	if (load_plan(&plan, p.input) < 0 || load_machine(&m, p.machine, p.grbl_settings) < 0)
@@ -476,10 +478,9 @@ int cmd_estimate(int argc, char **argv)
 		{ 0 },
 	};
 	struct parsed p;
-	parsed_init(&p);
 	int r = parse_args(argc, argv, longopts,
 			   "pitmill estimate PLAN.json|OUT.nc [--machine PROFILE] [--grbl-settings FILE] [--json]\n"
-			   "       [--compare] [gcode options: --retract MM --safe-height MM --peck MM --plunge-feed F ...]", &p);
+			   "       [--compare] [gcode options: --retract MM --safe-height MM --peck MM --plunge-feed F ...]", NULL, &p);
 	if (r)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
 	machine_t m;
@@ -532,14 +533,11 @@ int cmd_stl(int argc, char **argv)
 		{ 0 },
 	};
 	struct parsed p;
-	parsed_init(&p);
 	int r = parse_args(argc, argv, longopts,
 			   "pitmill stl PLAN.json -o plate.stl [--thickness MM] [--segments K]\n"
-			   "       (thickness defaults to the deepest possible pit + 1 mm)", &p);
+			   "       (thickness defaults to the deepest possible pit + 1 mm)", "plate.stl", &p);
 	if (r)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
-	if (!p.output)
-		return usage_error("-o plate.stl is required");
 	_cleanup_plan_ plan_t plan;
 	if (load_plan(&plan, p.input) < 0)
 		return EXIT_FAILED;

@@ -11,12 +11,12 @@
  * guess.
  */
 #include "planner/estimate.h"
+#include "planner/errmsg.h"
 #include "common/macro.h"
 
 #include <ctype.h>
 #include <float.h>
 #include <math.h>
-#include <stdarg.h>
 #include <string.h>
 
 /* GRBL's limit_value_by_axis_maximum(): the largest vector quantity along
@@ -56,9 +56,19 @@ double estimate_rapid_time(const machine_t *m, const double delta[3])
 	double d = sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]);
 	if (d <= 0)
 		return 0;
-	double unit[3] = { delta[0] / d, delta[1] / d, delta[2] / d }, rate[3];
-	axis_limits_mm_s(m, rate);
-	return estimate_profile_time(d, 0, 0, limit_by_axes(rate, unit), limit_by_axes(m->accel, unit));
+	/* limit_by_axes() with the unit vector delta/d, one division per axis */
+	double vmax = INFINITY, a = INFINITY;
+	for (int k = 0; k < 3; k++) {
+		double c = fabs(delta[k]);
+		if (c > 1e-12 * d) {
+			vmax = MIN(vmax, m->max_rate[k] / 60.0 / c);
+			a = MIN(a, m->accel[k] / c);
+		}
+	}
+	vmax *= d;
+	a *= d;
+	/* from rest to rest: the triangle 2·sqrt(d/a) if vmax is never reached */
+	return d * a < vmax * vmax ? 2 * sqrt(d / a) : d / vmax + vmax / a;
 }
 
 /* One motion block as the planner sees it. */
@@ -221,17 +231,6 @@ size_t estimate_peck_levels(double r, double bottom, double peck, double *levels
 
 /* ---------------------------------------------------------------- interpreter */
 
-static int fail(char *err, size_t errsz, const char *fmt, ...) _printf_(3, 4);
-static int fail(char *err, size_t errsz, const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	if (err && errsz)
-		vsnprintf(err, errsz, fmt, ap);
-	va_end(ap);
-	return -EINVAL;
-}
-
 struct interp {
 	motion_t *mo;
 	double unit;        /* mm per program unit */
@@ -276,9 +275,9 @@ static int parse_line(const char *s, size_t len, int lineno, struct words *w, ch
 		}
 		char letter = (char)toupper((unsigned char)c);
 		if (letter < 'A' || letter > 'Z')
-			return fail(err, errsz, "line %d: unexpected '%c'", lineno, c);
+			return errmsg(err, errsz, -EINVAL, "line %d: unexpected '%c'", lineno, c);
 		if (!strchr("GMNXYZFSPQRT", letter))
-			return fail(err, errsz, "line %d: word '%c' is not supported by the estimator "
+			return errmsg(err, errsz, -EINVAL, "line %d: word '%c' is not supported by the estimator "
 				    "(supported: G M N X Y Z F S P Q R T)", lineno, letter);
 		char num[64];
 		size_t k = 0;
@@ -289,26 +288,26 @@ static int parse_line(const char *s, size_t len, int lineno, struct words *w, ch
 		char *end;
 		double v = strtod(num, &end);
 		if (!k || *end || !isfinite(v))
-			return fail(err, errsz, "line %d: '%c' needs a number", lineno, letter);
+			return errmsg(err, errsz, -EINVAL, "line %d: '%c' needs a number", lineno, letter);
 		if (letter == 'G' || letter == 'M') {
 			int code = (int)lround(v * 10);
 			if (code % 10)
-				return fail(err, errsz, "line %d: %c%g is not supported by the estimator", lineno, letter, v);
+				return errmsg(err, errsz, -EINVAL, "line %d: %c%g is not supported by the estimator", lineno, letter, v);
 			if (letter == 'G' && w->ng < (int)ARRAY_SIZE(w->g))
 				w->g[w->ng++] = code / 10;
 			else if (letter == 'M' && w->nm < (int)ARRAY_SIZE(w->m))
 				w->m[w->nm++] = code / 10;
 			else
-				return fail(err, errsz, "line %d: too many %c words", lineno, letter);
+				return errmsg(err, errsz, -EINVAL, "line %d: too many %c words", lineno, letter);
 			continue;
 		}
 		if (w->has[W(letter)])
-			return fail(err, errsz, "line %d: word '%c' appears twice", lineno, letter);
+			return errmsg(err, errsz, -EINVAL, "line %d: word '%c' appears twice", lineno, letter);
 		w->has[W(letter)] = true;
 		w->v[W(letter)] = v;
 	}
 	if (depth)
-		return fail(err, errsz, "line %d: unclosed '(' comment", lineno);
+		return errmsg(err, errsz, -EINVAL, "line %d: unclosed '(' comment", lineno);
 	return 0;
 }
 
@@ -373,18 +372,18 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 		case 17: case 40: case 49: case 54: case 55: case 56: case 57: case 58: case 59:
 		case 61: case 94: break;
 		default:
-			return fail(err, errsz, "line %d: G%d is not supported by the estimator", lineno, g);
+			return errmsg(err, errsz, -EINVAL, "line %d: G%d is not supported by the estimator", lineno, g);
 		}
 	}
 	for (int i = 0; i < w->nm; i++) {
 		int m = w->m[i];
 		if (m > 9 && m != 30)
-			return fail(err, errsz, "line %d: M%d is not supported by the estimator", lineno, m);
+			return errmsg(err, errsz, -EINVAL, "line %d: M%d is not supported by the estimator", lineno, m);
 	}
 	const double u = in->unit;
 	if (w->has[W('F')]) {
 		if (w->v[W('F')] <= 0)
-			return fail(err, errsz, "line %d: F must be positive", lineno);
+			return errmsg(err, errsz, -EINVAL, "line %d: F must be positive", lineno);
 		in->feed = w->v[W('F')] * u;
 	}
 	if (w->has[W('R')])
@@ -395,7 +394,7 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 		in->p = w->v[W('P')];
 	if (dwell) {
 		if (!w->has[W('P')] || w->v[W('P')] < 0)
-			return fail(err, errsz, "line %d: G4 needs P (seconds, >= 0)", lineno);
+			return errmsg(err, errsz, -EINVAL, "line %d: G4 needs P (seconds, >= 0)", lineno);
 		return motion_add(in->mo, MOVE_DWELL, 0, 0, 0, 0, w->v[W('P')]);
 	}
 	if (motion != -2)
@@ -404,7 +403,7 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 	if (!axes)
 		return 0;
 	if (in->motion < 0)
-		return fail(err, errsz, "line %d: axis words after G80 with no motion mode", lineno);
+		return errmsg(err, errsz, -EINVAL, "line %d: axis words after G80 with no motion mode", lineno);
 
 	double to[3];
 	const char letters[3] = { 'X', 'Y', 'Z' };
@@ -417,18 +416,18 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 		return motion_add(in->mo, MOVE_RAPID, to[0], to[1], to[2], 0, 0);
 	if (in->motion == 1) {
 		if (in->feed <= 0)
-			return fail(err, errsz, "line %d: G1 with no feed rate (F)", lineno);
+			return errmsg(err, errsz, -EINVAL, "line %d: G1 with no feed rate (F)", lineno);
 		return motion_add(in->mo, MOVE_FEED, to[0], to[1], to[2], in->feed, 0);
 	}
 	/* canned cycles */
 	if (in->incremental)
-		return fail(err, errsz, "line %d: canned cycles in G91 are not supported by the estimator", lineno);
+		return errmsg(err, errsz, -EINVAL, "line %d: canned cycles in G91 are not supported by the estimator", lineno);
 	if (in->feed <= 0)
-		return fail(err, errsz, "line %d: G%d with no feed rate (F)", lineno, in->motion);
+		return errmsg(err, errsz, -EINVAL, "line %d: G%d with no feed rate (F)", lineno, in->motion);
 	if (in->r < to[2])
-		return fail(err, errsz, "line %d: R %.4f lies below the bottom Z %.4f", lineno, in->r, to[2]);
+		return errmsg(err, errsz, -EINVAL, "line %d: R %.4f lies below the bottom Z %.4f", lineno, in->r, to[2]);
 	if (in->motion == 83 && (in->q <= 0 || (in->r - to[2]) / in->q > ESTIMATE_MAX_PECKS))
-		return fail(err, errsz, "line %d: G83 needs a positive Q (peck depth) of at most %d pecks", lineno,
+		return errmsg(err, errsz, -EINVAL, "line %d: G83 needs a positive Q (peck depth) of at most %d pecks", lineno,
 			    ESTIMATE_MAX_PECKS);
 	return run_cycle(in, to[0], to[1], to[2]);
 }

@@ -15,6 +15,7 @@
  * number of lines, so the line map is the same both times.
  */
 #include "planner/gcode.h"
+#include "planner/errmsg.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 
@@ -23,17 +24,6 @@
 #include <string.h>
 
 #define GRBL_MAX_LINE 80
-
-static int fail(char *err, size_t errsz, int r, const char *fmt, ...) _printf_(4, 5);
-static int fail(char *err, size_t errsz, int r, const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	if (err && errsz)
-		vsnprintf(err, errsz, fmt, ap);
-	va_end(ap);
-	return r;
-}
 
 static const char *const dialect_names[] = { [GCODE_GRBL] = "grbl", [GCODE_LINUXCNC] = "linuxcnc",
 					     [GCODE_MACH3] = "mach3" };
@@ -74,6 +64,13 @@ static struct num mm(double v)
 	if (!strcmp(n.s, "-0.000"))
 		strcpy(n.s, "0.000");
 	return n;
+}
+
+/* The value a reader of the program gets back, so pecks computed here land
+ * where LinuxCNC computes them from the printed R, Q and Z. */
+static double as_written(double v)
+{
+	return strtod(mm(v).s, NULL);
 }
 
 struct writer {
@@ -168,7 +165,7 @@ static int check_envelope(const struct ctx *c, double x, double y, double z, con
 			  c->m->plate_at[2] + z };
 	for (int a = 0; a < 3; a++)
 		if (env[a] < -1e-9 || env[a] > c->m->travel[a] + 1e-9)
-			return fail(c->err, c->errsz, -EDOM,
+			return errmsg(c->err, c->errsz, -EDOM,
 				    "%s at program %c%.3f would leave machine '%s': %c travel is 0..%g mm and the plate's "
 				    "corner sits at %g (plate_at); choose another machine profile, --origin or height",
 				    what, axis[a], a == 0 ? x : a == 1 ? y : z, c->m->name, axis[a], c->m->travel[a],
@@ -220,13 +217,14 @@ static void emit_pit_grbl(struct writer *w, const struct ctx *c, double x, doubl
 	if (o->retract_to_safe || !*feed_set)
 		emit(w, "G0 Z%s", r);
 	if (o->peck > 0 && depth > o->peck) {
-		size_t n = estimate_peck_levels(o->retract, -depth, o->peck, NULL, 0);
+		double top = as_written(o->retract), bottom = as_written(-depth), peck = as_written(o->peck);
+		size_t n = estimate_peck_levels(top, bottom, peck, NULL, 0);
 		double *level = malloc(n * sizeof *level);
 		if (!level) {
 			w->r = -ENOMEM;
 			return;
 		}
-		estimate_peck_levels(o->retract, -depth, o->peck, level, n);
+		estimate_peck_levels(top, bottom, peck, level, n);
 		for (size_t i = 0; i + 1 < n; i++) {
 			emit(w, "G1 Z%s%s", mm(level[i]).s, f);
 			f[0] = 0;
@@ -316,11 +314,11 @@ static int check_grbl_lines(const gcode_program_t *p, char *err, size_t errsz)
 		size_t len;
 		const char *s = gcode_program_line(p, i, &len);
 		if (len > GRBL_MAX_LINE)
-			return fail(err, errsz, -E2BIG, "line %zu is %zu characters, GRBL takes %d", i + 1, len,
+			return errmsg(err, errsz, -E2BIG, "line %zu is %zu characters, GRBL takes %d", i + 1, len,
 				    GRBL_MAX_LINE);
 		for (size_t k = 0; k < len; k++)
 			if (strchr("?!~", s[k]) || (unsigned char)s[k] >= 0x80)
-				return fail(err, errsz, -EILSEQ, "line %zu holds a GRBL real-time byte", i + 1);
+				return errmsg(err, errsz, -EILSEQ, "line %zu holds a GRBL real-time byte", i + 1);
 	}
 	return 0;
 }
@@ -329,28 +327,28 @@ static int check_options(const struct ctx *c)
 {
 	const gcode_options_t *o = c->o;
 	if (!(o->retract > 0))
-		return fail(c->err, c->errsz, -EINVAL, "retract plane %g mm: must be above the surface (> 0)", o->retract);
+		return errmsg(c->err, c->errsz, -EINVAL, "retract plane %g mm: must be above the surface (> 0)", o->retract);
 	if (!(o->safe_height >= o->retract))
-		return fail(c->err, c->errsz, -EINVAL, "safe height %g mm is below the retract plane %g mm",
+		return errmsg(c->err, c->errsz, -EINVAL, "safe height %g mm is below the retract plane %g mm",
 			    o->safe_height, o->retract);
 	if (!(o->peck >= 0) || !(o->dwell >= 0))
-		return fail(c->err, c->errsz, -EINVAL, "peck depth and dwell must be >= 0");
+		return errmsg(c->err, c->errsz, -EINVAL, "peck depth and dwell must be >= 0");
 	if (o->peck > 0 && o->peck < 0.01)
-		return fail(c->err, c->errsz, -EINVAL, "peck depth %g mm is below 0.01 mm", o->peck);
+		return errmsg(c->err, c->errsz, -EINVAL, "peck depth %g mm is below 0.01 mm", o->peck);
 	if (o->work_offset < 54 || o->work_offset > 59)
-		return fail(c->err, c->errsz, -EINVAL, "work offset G%d: allowed G54..G59", o->work_offset);
+		return errmsg(c->err, c->errsz, -EINVAL, "work offset G%d: allowed G54..G59", o->work_offset);
 	if (o->first_pit > c->plan->n_pits)
-		return fail(c->err, c->errsz, -EINVAL, "first pit %zu: the plan has %zu pits", o->first_pit,
+		return errmsg(c->err, c->errsz, -EINVAL, "first pit %zu: the plan has %zu pits", o->first_pit,
 			    c->plan->n_pits);
 	if (!(c->feed > 0))
-		return fail(c->err, c->errsz, -EINVAL, "no plunge feed: the plan's material gives none, so pass one "
+		return errmsg(c->err, c->errsz, -EINVAL, "no plunge feed: the plan's material gives none, so pass one "
 			    "(--plunge-feed MM_PER_MIN)");
 	if (o->spindle) {
 		if (!(c->rpm > 0))
-			return fail(c->err, c->errsz, -EINVAL, "no spindle speed: the plan's material gives none, so "
+			return errmsg(c->err, c->errsz, -EINVAL, "no spindle speed: the plan's material gives none, so "
 				    "pass one (--spindle-rpm RPM) or --no-spindle");
 		if (c->m->spindle_max > 0 && (c->rpm < c->m->spindle_min || c->rpm > c->m->spindle_max))
-			return fail(c->err, c->errsz, -EINVAL, "spindle speed %g rpm is outside machine '%s' range %g..%g rpm",
+			return errmsg(c->err, c->errsz, -EINVAL, "spindle speed %g rpm is outside machine '%s' range %g..%g rpm",
 				    c->rpm, c->m->name, c->m->spindle_min, c->m->spindle_max);
 	}
 	return 0;
@@ -393,7 +391,7 @@ int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t
 {
 	char why[512];
 	if (plan_check_manufacturable(plan, why, sizeof why) < 0)
-		return fail(err, errsz, -EDOM, "the plan is not manufacturable, refusing to write a program: %s", why);
+		return errmsg(err, errsz, -EDOM, "the plan is not manufacturable, refusing to write a program: %s", why);
 	struct ctx c = {
 		.plan = plan, .m = m, .o = o, .err = err, .errsz = errsz,
 		.shift = { o->centre_origin ? plan->width / 2 : 0, o->centre_origin ? plan->height / 2 : 0 },
@@ -411,7 +409,7 @@ int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t
 	gcode_program_t draft = { 0 };
 	r = generate(&c, "pending", &draft);
 	if (r < 0)
-		return fail(err, errsz, r, "cannot build the program: %s", strerror(-r));
+		return errmsg(err, errsz, r, "cannot build the program: %s", strerror(-r));
 	estimate_t e;
 	r = estimate_gcode(m, draft.text, draft.len, start, &e, err, errsz);
 	gcode_program_free(&draft);
@@ -427,7 +425,7 @@ int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t
 	format_duration(est, sizeof est, e.total_s);
 	r = generate(&c, est, ret);
 	if (r < 0)
-		return fail(err, errsz, r, "cannot build the program: %s", strerror(-r));
+		return errmsg(err, errsz, r, "cannot build the program: %s", strerror(-r));
 	ret->estimate = e;
 	memcpy(ret->start, start, sizeof start);
 	if (o->dialect == GCODE_GRBL && (r = check_grbl_lines(ret, err, errsz)) < 0) {

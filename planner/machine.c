@@ -9,28 +9,17 @@
  * every estimate wrong and a wrong envelope lets a program crash the tool.
  */
 #include "planner/machine.h"
+#include "planner/errmsg.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 
 #include <ctype.h>
 #include <limits.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdbool.h>
 #include <string.h>
 
 #define MACHINE_MAX_BYTES (1024u * 1024u)
-
-static int fail(char *err, size_t errsz, const char *fmt, ...) _printf_(3, 4);
-static int fail(char *err, size_t errsz, const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	if (err && errsz)
-		vsnprintf(err, errsz, fmt, ap);
-	va_end(ap);
-	return -EINVAL;
-}
 
 /* GRBL 1.1 defaults.h (DEFAULTS_GENERIC): 500 mm/min and 10 mm/s² on every
  * axis, junction deviation 0.010 mm, 200 mm of travel, spindle 0–1000 rpm.
@@ -115,7 +104,7 @@ static int set_key(machine_t *m, const char *key, const char *value, const char 
 		char *dst = !strcmp(key, "name") ? m->name : m->description;
 		size_t cap = !strcmp(key, "name") ? sizeof m->name : sizeof m->description;
 		if (strlen(value) >= cap)
-			return fail(err, errsz, "%s: %s: longer than %zu characters", where, key, cap - 1);
+			return errmsg(err, errsz, -EINVAL, "%s: %s: longer than %zu characters", where, key, cap - 1);
 		strcpy(dst, value);
 		return 0;
 	}
@@ -126,15 +115,15 @@ static int set_key(machine_t *m, const char *key, const char *value, const char 
 		double v[3];
 		int r = parse_numbers(k, value, v);
 		if (r == -ERANGE)
-			return fail(err, errsz, "%s: %s: '%s' out of range (each value %s %g and <= %g)", where,
+			return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' out of range (each value %s %g and <= %g)", where,
 				    key, value, k->lo_open ? ">" : ">=", k->lo, k->hi);
 		if (r < 0)
-			return fail(err, errsz, "%s: %s: '%s' is not %d number%s", where, key, value, k->count,
+			return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' is not %d number%s", where, key, value, k->count,
 				    k->count > 1 ? "s" : "");
 		memcpy((char *)m + k->offset, v, (size_t)k->count * sizeof(double));
 		return 0;
 	}
-	return fail(err, errsz, "%s: unknown key '%s' (see docs/machine-format.md)", where, key);
+	return errmsg(err, errsz, -EINVAL, "%s: unknown key '%s' (see docs/machine-format.md)", where, key);
 }
 
 /* The envelope must hold the plate corner and the start position, and the
@@ -144,14 +133,14 @@ static int check_profile(const machine_t *m, const char *origin, char *err, size
 	static const char axis[] = "xyz";
 	for (int a = 0; a < 3; a++) {
 		if (m->plate_at[a] > m->travel[a])
-			return fail(err, errsz, "%s: plate_at: %c = %g lies outside the travel (0..%g)", origin,
+			return errmsg(err, errsz, -EINVAL, "%s: plate_at: %c = %g lies outside the travel (0..%g)", origin,
 				    axis[a], m->plate_at[a], m->travel[a]);
 		if (m->start[a] > m->travel[a])
-			return fail(err, errsz, "%s: start: %c = %g lies outside the travel (0..%g)", origin,
+			return errmsg(err, errsz, -EINVAL, "%s: start: %c = %g lies outside the travel (0..%g)", origin,
 				    axis[a], m->start[a], m->travel[a]);
 	}
 	if (m->spindle_max < m->spindle_min)
-		return fail(err, errsz, "%s: spindle_max %g is below spindle_min %g", origin, m->spindle_max,
+		return errmsg(err, errsz, -EINVAL, "%s: spindle_max %g is below spindle_min %g", origin, m->spindle_max,
 			    m->spindle_min);
 	return 0;
 }
@@ -161,6 +150,10 @@ int machine_parse(machine_t *m, const char *text, const char *origin, char *err,
 	machine_init_grbl_default(m);
 	m->name[0] = 0;
 	m->description[0] = 0;
+	/* unless given, the job starts homed at the top corner and the plate
+	 * surface sits half-way up the Z travel, whatever the travel is */
+	for (int a = 0; a < 3; a++)
+		m->start[a] = m->plate_at[a] = NAN;
 	_cleanup_free_ char *copy = strdup(text);
 	if (!copy)
 		return -ENOMEM;
@@ -180,7 +173,7 @@ int machine_parse(machine_t *m, const char *text, const char *origin, char *err,
 		snprintf(where, sizeof where, "%s:%d", origin, lineno);
 		char *eq = strchr(s, '=');
 		if (!eq)
-			return fail(err, errsz, "%s: expected 'key = value', got '%s'", where, s);
+			return errmsg(err, errsz, -EINVAL, "%s: expected 'key = value', got '%s'", where, s);
 		*eq = 0;
 		int r = set_key(m, strip(s), strip(eq + 1), where, err, errsz);
 		if (r < 0)
@@ -188,6 +181,12 @@ int machine_parse(machine_t *m, const char *text, const char *origin, char *err,
 	}
 	if (!m->name[0])
 		snprintf(m->name, sizeof m->name, "%s", origin);
+	for (int a = 0; a < 3; a++) {
+		if (isnan(m->start[a]))
+			m->start[a] = m->travel[a];
+		if (isnan(m->plate_at[a]))
+			m->plate_at[a] = a == 2 ? m->travel[2] / 2 : 0;
+	}
 	return check_profile(m, origin, err, errsz);
 }
 
@@ -218,7 +217,7 @@ static int load_file(machine_t *m, const char *path, char *err, size_t errsz)
 	_cleanup_free_ char *text = NULL;
 	int r = read_file_full(path, MACHINE_MAX_BYTES, &text, NULL);
 	if (r < 0)
-		return fail(err, errsz, "%s: cannot read machine profile: %s", path, strerror(-r)), r;
+		return errmsg(err, errsz, r, "%s: cannot read machine profile: %s", path, strerror(-r));
 	return machine_parse(m, text, path, err, errsz);
 }
 
@@ -228,7 +227,7 @@ int machine_load(machine_t *m, const char *name, char *err, size_t errsz)
 	if (strchr(name, '/') || (len > 8 && !strcmp(name + len - 8, ".machine")))
 		return load_file(m, name, err, errsz);
 	if (!len || len > 64)
-		return fail(err, errsz, "machine profile name '%s' is not a name (give a path or one of etc/machines)", name);
+		return errmsg(err, errsz, -EINVAL, "machine profile name '%s' is not a name (give a path or one of etc/machines)", name);
 
 	char dirs[1024] = "", here[PATH_MAX];
 	const char *env = getenv("PITMILL_MACHINES");
@@ -247,8 +246,7 @@ int machine_load(machine_t *m, const char *name, char *err, size_t errsz)
 		if (access(path, F_OK) == 0)
 			return load_file(m, path, err, errsz);
 	}
-	return fail(err, errsz, "no machine profile '%s' in %s (set PITMILL_MACHINES or give a path)", name, dirs),
-	       -ENOENT;
+	return errmsg(err, errsz, -ENOENT, "no machine profile '%s' in %s (set PITMILL_MACHINES or give a path)", name, dirs);
 }
 
 /* `$$` lines look like "$110=500.000" (GRBL 1.1 drops the old "(x max rate)"
@@ -273,7 +271,7 @@ int machine_apply_grbl_settings(machine_t *m, const char *text, const char *orig
 		errno = 0;
 		double v = strtod(vp, &end);
 		if (end == vp || errno || !isfinite(v))
-			return fail(err, errsz, "%s:%d: $%ld: '%.*s' is not a number", origin, lineno + 1, id,
+			return errmsg(err, errsz, -EINVAL, "%s:%d: $%ld: '%.*s' is not a number", origin, lineno + 1, id,
 				    (int)strcspn(vp, "\r\n"), vp);
 		double *dst = NULL;
 		bool positive = true;
@@ -288,13 +286,13 @@ int machine_apply_grbl_settings(machine_t *m, const char *text, const char *orig
 		if (!dst)
 			continue;
 		if (v < 0 || (positive && v <= 0))
-			return fail(err, errsz, "%s:%d: $%ld = %g must be %s", origin, lineno + 1, id, v,
+			return errmsg(err, errsz, -EINVAL, "%s:%d: $%ld = %g must be %s", origin, lineno + 1, id, v,
 				    positive ? "positive" : "non-negative");
 		*dst = v;
 		found++;
 	}
 	if (!found)
-		return fail(err, errsz, "%s: no GRBL settings ($11, $110-$112, $120-$122, $130-$132) found; "
+		return errmsg(err, errsz, -EINVAL, "%s: no GRBL settings ($11, $110-$112, $120-$122, $130-$132) found; "
 			    "is it the output of '$$'?", origin);
 	for (int a = 0; a < 3; a++) {
 		m->plate_at[a] = MIN(m->plate_at[a], m->travel[a]);
@@ -308,6 +306,6 @@ int machine_load_grbl_settings(machine_t *m, const char *path, char *err, size_t
 	_cleanup_free_ char *text = NULL;
 	int r = read_file_full(path, MACHINE_MAX_BYTES, &text, NULL);
 	if (r < 0)
-		return fail(err, errsz, "%s: cannot read GRBL settings: %s", path, strerror(-r)), r;
+		return errmsg(err, errsz, r, "%s: cannot read GRBL settings: %s", path, strerror(-r));
 	return machine_apply_grbl_settings(m, text, path, err, errsz);
 }

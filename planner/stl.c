@@ -17,28 +17,17 @@
  * close the solid.
  */
 #include "planner/stl.h"
+#include "planner/errmsg.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <stdbool.h>
 #include <stdint.h>
 #include <string.h>
 
 #define UM_PER_MM 1000.0
 #define NO_TRI UINT32_MAX
-
-static int fail(char *err, size_t errsz, int r, const char *fmt, ...) _printf_(4, 5);
-static int fail(char *err, size_t errsz, int r, const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	if (err && errsz)
-		vsnprintf(err, errsz, fmt, ap);
-	va_end(ap);
-	return r;
-}
 
 typedef struct { int64_t x, y; } ipoint;
 
@@ -163,7 +152,7 @@ static void legalize(struct dt *d)
 			continue;
 		/* t = (p a b), u = (q b a) -> t = (p a q), u = (p q b) */
 		uint32_t t_pa = d->t[t].nb[2], t_bp = d->t[t].nb[1];
-		uint32_t u_aq = d->t[u].nb[(j + 2) % 3], u_qb = d->t[u].nb[(j + 1) % 3];
+		uint32_t u_aq = d->t[u].nb[(j + 1) % 3], u_qb = d->t[u].nb[(j + 2) % 3];
 		d->t[t] = (struct tri){ { p, a, q }, { u_aq, u, t_pa } };
 		d->t[u] = (struct tri){ { p, q, b }, { u_qb, t_bp, t } };
 		relink(d, u_aq, u, t);
@@ -262,17 +251,17 @@ int stl_build(const plan_t *plan, double thickness, int segments, stl_mesh_t *re
 {
 	char why[512];
 	if (plan_check_manufacturable(plan, why, sizeof why) < 0)
-		return fail(err, errsz, -EDOM, "the plan is not manufacturable: %s", why);
+		return errmsg(err, errsz, -EDOM, "the plan is not manufacturable: %s", why);
 	if (segments < 3 || segments > 1024)
-		return fail(err, errsz, -EINVAL, "segments %d: allowed 3..1024", segments);
+		return errmsg(err, errsz, -EINVAL, "segments %d: allowed 3..1024", segments);
 	int64_t W = llround(plan->width * UM_PER_MM), H = llround(plan->height * UM_PER_MM);
 	if (W <= 0 || H <= 0 || W > (1ll << 30) || H > (1ll << 30))
-		return fail(err, errsz, -EINVAL, "plate %g x %g mm: too large for an STL", plan->width, plan->height);
+		return errmsg(err, errsz, -EINVAL, "plate %g x %g mm: too large for an STL", plan->width, plan->height);
 
 	size_t K = (size_t)segments, n_holes = 0;
 	for (size_t i = 0; i < plan->n_pits; i++) {
 		if (plan->pits[i].depth >= thickness)
-			return fail(err, errsz, -EDOM, "pit %zu is %.3f mm deep, the plate only %.3f mm thick: "
+			return errmsg(err, errsz, -EDOM, "pit %zu is %.3f mm deep, the plate only %.3f mm thick: "
 				    "pass a larger --thickness", i, plan->pits[i].depth, thickness);
 		n_holes += plan->pits[i].depth >= 1.0 / UM_PER_MM;
 	}
@@ -298,7 +287,7 @@ int stl_build(const plan_t *plan, double thickness, int segments, stl_mesh_t *re
 			double a = 2 * M_PI * ((double)k + 0.5) / (double)K;
 			ipoint q = { llround(pit->x * UM_PER_MM + radius * cos(a)), llround(pit->y * UM_PER_MM + radius * sin(a)) };
 			if (q.x <= 0 || q.y <= 0 || q.x >= W || q.y >= H)
-				return fail(err, errsz, -EDOM, "pit %zu touches the plate's edge: an STL needs a margin > 0", i);
+				return errmsg(err, errsz, -EDOM, "pit %zu touches the plate's edge: an STL needs a margin > 0", i);
 			pts[holes[h].first + k] = q;
 			owner[holes[h].first + k] = (uint32_t)h;
 		}
@@ -315,7 +304,7 @@ int stl_build(const plan_t *plan, double thickness, int segments, stl_mesh_t *re
 	free(d.stack);
 	if (r < 0) {
 		free(d.t);
-		return fail(err, errsz, r, "cannot triangulate the plate's top face: %s", strerror(-r));
+		return errmsg(err, errsz, r, "cannot triangulate the plate's top face: %s", strerror(-r));
 	}
 
 	/* the triangles made of one hole's corners must tile it exactly */
@@ -339,7 +328,7 @@ int stl_build(const plan_t *plan, double thickness, int segments, stl_mesh_t *re
 			area += orient(pts[holes[k].first], pts[holes[k].first + i], pts[holes[k].first + (i + 1) % K]);
 		if (area != hole_area[k]) {
 			free(d.t);
-			return fail(err, errsz, -EDOM, "pit polygon %zu is not an edge set of the top face's triangulation "
+			return errmsg(err, errsz, -EDOM, "pit polygon %zu is not an edge set of the top face's triangulation "
 				    "(walls too thin for %d segments?)", k, segments);
 		}
 	}

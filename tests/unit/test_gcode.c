@@ -1,0 +1,277 @@
+/*
+ * test_gcode.c — the program generator: GRBL's line rules and word set,
+ * refusal of programs leaving the envelope and of unmanufacturable plans,
+ * option checks, and what the daemon resumes from (first_pit and the map
+ * from pits to the lines that complete them).
+ */
+#include "common/macro.h"
+#include "planner/gcode.h"
+#include "planner/machine.h"
+#include "tests/harness.h"
+#include "tests/synth.h"
+
+#include <ctype.h>
+#include <stdlib.h>
+
+static machine_t desktop(void)
+{
+	machine_t m;
+	char err[256];
+	if (machine_load(&m, "desktop-mill", err, sizeof err) < 0)
+		harness_fail(__FILE__, __LINE__, "%s", err);
+	return m;
+}
+
+static void line_of(const gcode_program_t *p, size_t i, char *buf, size_t sz)
+{
+	size_t len;
+	const char *s = gcode_program_line(p, i, &len);
+	snprintf(buf, sz, "%.*s", (int)len, s);
+}
+
+/* A GRBL line is a comment or words from the set pitmill uses. */
+static bool grbl_line_ok(const char *s, char *why, size_t whysz)
+{
+	if (s[0] == '(')
+		return s[strlen(s) - 1] == ')' && !strchr(s + 1, '(');
+	static const int gcodes[] = { 0, 1, 4, 17, 21, 54, 55, 56, 57, 58, 59, 90, 94 };
+	static const int mcodes[] = { 3, 5, 30 };
+	for (const char *p = s; *p;) {
+		if (*p == ' ') {
+			p++;
+			continue;
+		}
+		char letter = *p++;
+		char *end;
+		double v = strtod(p, &end);
+		if (end == p || !strchr("GMNXYZFSP", letter))
+			return snprintf(why, whysz, "bad word at '%c%s'", letter, p), false;
+		if (letter == 'G' || letter == 'M') {
+			const int *set = letter == 'G' ? gcodes : mcodes;
+			size_t n = letter == 'G' ? ARRAY_SIZE(gcodes) : ARRAY_SIZE(mcodes);
+			bool found = false;
+			for (size_t i = 0; i < n; i++)
+				found |= v == set[i];
+			if (!found)
+				return snprintf(why, whysz, "%c%g not allowed", letter, v), false;
+		} else if (strchr("XYZ", letter)) {
+			const char *dot = strchr(p, '.');
+			if (!dot || dot > end || end - dot != 4)
+				return snprintf(why, whysz, "%c word without 3 decimals", letter), false;
+		}
+		p = end;
+	}
+	return true;
+}
+
+TEST(gcode_grbl_lines_short_plain_and_allowed_words)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 60, 60, 2) == 0);
+	/* a job name full of bytes GRBL would act on */
+	gcode_options_t o;
+	gcode_options_init(&o);
+	snprintf(o.job, sizeof o.job, "plate?!~(x) \xc3\xa9t\xc3\xa9 %s", "a very long name that goes on and on");
+	o.peck = 0.5;
+	o.dwell = 0.1;
+	o.line_numbers = true;
+	machine_t m = desktop();
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	char err[512];
+	int r = gcode_generate(&plan, &m, &o, &p, err, sizeof err);
+	EXPECT_MSG(r == 0, "%s", err);
+	ASSERT(r == 0);
+	EXPECT(p.n_lines > plan.n_pits * 3);
+	for (size_t i = 0; i < p.len; i++)
+		EXPECT_MSG(!strchr("?!~", p.text[i]) && (unsigned char)p.text[i] < 0x80 && p.text[i] != '\r',
+			   "byte %zu is 0x%02x", i, (unsigned char)p.text[i]);
+	size_t bad = 0;
+	for (size_t i = 0; i < p.n_lines && bad < 5; i++) {
+		char line[256], why[128] = "";
+		line_of(&p, i, line, sizeof line);
+		EXPECT_MSG(strlen(line) <= 80, "line %zu is %zu long", i, strlen(line));
+		const char *body = line;
+		if (body[0] == 'N') { /* N numbers count 10, 20, ... */
+			long n = strtol(body + 1, (char **)&body, 10);
+			EXPECT_INT_EQ(n, (long)(i + 1) * 10);
+		}
+		while (*body == ' ')
+			body++;
+		if (!grbl_line_ok(body, why, sizeof why)) {
+			bad++;
+			harness_fail(__FILE__, __LINE__, "line %zu \"%s\": %s", i, line, why);
+		}
+	}
+	EXPECT(strstr(p.text, "G21 G90 G17 G94\n") != NULL);
+	EXPECT(strstr(p.text, "M30\n") != NULL);
+	EXPECT(p.estimate.total_s > p.estimate.cutting_s && p.estimate.cutting_s > 0);
+}
+
+TEST(gcode_refuses_programs_outside_the_envelope)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 130, 130, 4) == 0);
+	machine_t m = desktop();
+	gcode_options_t o;
+	gcode_options_init(&o);
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	char err[512] = "";
+	ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+	gcode_program_free(&p);
+
+	/* a 100 mm machine cannot reach a 130 mm plate */
+	machine_t small = m;
+	small.travel[0] = 100;
+	small.start[0] = 100;
+	int r = gcode_generate(&plan, &small, &o, &p, err, sizeof err);
+	EXPECT(r == -EDOM);
+	EXPECT_MSG(strstr(err, "X") && strstr(err, "travel"), "error: %s", err);
+	/* centred origin with the plate at the corner still fits: same machine positions */
+	o.centre_origin = true;
+	EXPECT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+	gcode_program_free(&p);
+	o.centre_origin = false;
+	/* too high a safe height leaves Z */
+	o.safe_height = 60;
+	r = gcode_generate(&plan, &m, &o, &p, err, sizeof err);
+	EXPECT_MSG(r == -EDOM && strstr(err, "Z"), "r=%d %s", r, err);
+	o.safe_height = 5;
+	/* the plate placed too far right */
+	small = m;
+	small.plate_at[0] = 120;
+	r = gcode_generate(&plan, &small, &o, &p, err, sizeof err);
+	EXPECT_MSG(r == -EDOM && strstr(err, "pit"), "r=%d %s", r, err);
+}
+
+TEST(gcode_refuses_bad_plans_and_options)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_hex(&plan, 20, 20, 1.3, 1) == 0);
+	machine_t m = desktop();
+	gcode_options_t o;
+	gcode_options_init(&o);
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	char err[512] = "";
+	o.spindle_rpm = 20000;
+	EXPECT(gcode_generate(&plan, &m, &o, &p, err, sizeof err) == -EINVAL && strstr(err, "spindle speed"));
+	o.spindle_rpm = 0;
+	o.spindle = false; /* the daemon drives the VFD: no speed needed, no M3 */
+	plan.spindle_rpm = 0;
+	EXPECT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+	EXPECT(p.text && !strstr(p.text, "\nM3 ") && !strstr(p.text, "\nM5\n"));
+	gcode_program_free(&p);
+	plan.plunge_feed = 0;
+	EXPECT(gcode_generate(&plan, &m, &o, &p, err, sizeof err) == -EINVAL && strstr(err, "--plunge-feed"));
+	o.plunge_feed = 100;
+	o.retract = 6;
+	EXPECT(gcode_generate(&plan, &m, &o, &p, err, sizeof err) == -EINVAL && strstr(err, "safe height"));
+	o.retract = 0.5;
+	o.work_offset = 60;
+	EXPECT(gcode_generate(&plan, &m, &o, &p, err, sizeof err) == -EINVAL && strstr(err, "G54..G59"));
+	o.work_offset = 55;
+	/* pits too close: not manufacturable, no program */
+	plan.pits[1].x = plan.pits[0].x + 0.5;
+	plan.pits[1].y = plan.pits[0].y;
+	EXPECT(gcode_generate(&plan, &m, &o, &p, err, sizeof err) == -EDOM && strstr(err, "not manufacturable"));
+}
+
+/* Reads "X<x> Y<y>" from a line, if it holds both. */
+static bool line_xy(const char *line, double *x, double *y)
+{
+	const char *px = strstr(line, "X"), *py = strstr(line, "Y");
+	if (!px || !py)
+		return false;
+	*x = strtod(px + 1, NULL);
+	*y = strtod(py + 1, NULL);
+	return true;
+}
+
+TEST(gcode_first_pit_and_line_map)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 30, 30, 6) == 0);
+	plan.pits[7].depth = 0; /* not drilled: completes with the pit before it */
+	machine_t m = desktop();
+	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++) {
+		gcode_options_t o;
+		gcode_options_init(&o);
+		o.dialect = (gcode_dialect_t)dialect;
+		o.first_pit = 5;
+		_cleanup_gcode_program_ gcode_program_t p = { 0 };
+		char err[512] = "";
+		ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+		EXPECT_INT_EQ(p.n_pits, plan.n_pits);
+		for (size_t i = 0; i < 5; i++)
+			EXPECT(p.pit_line[i] == GCODE_NO_LINE);
+		/* the preamble then the safe height, before any pit */
+		char line[256];
+		size_t first = p.pit_line[5];
+		bool safe_seen = false;
+		for (size_t i = 0; i < first; i++) {
+			line_of(&p, i, line, sizeof line);
+			safe_seen |= !strcmp(line, "G0 Z5.000");
+		}
+		EXPECT(safe_seen);
+		EXPECT(p.pit_line[7] == p.pit_line[6]);
+		for (size_t k = 5; k < plan.n_pits; k++) {
+			if (k == 7)
+				continue;
+			EXPECT(k == 5 || p.pit_line[k] > p.pit_line[k - 1]);
+			line_of(&p, p.pit_line[k], line, sizeof line);
+			double x = NAN, y = NAN;
+			if (dialect == GCODE_GRBL) {
+				/* the completing line is the retract; the pit's XY is the last G0 X.. before it */
+				EXPECT_STR_EQ(line, "G0 Z0.500");
+				for (size_t i = p.pit_line[k]; i-- > 0;) {
+					line_of(&p, i, line, sizeof line);
+					if (line_xy(line, &x, &y))
+						break;
+				}
+			} else
+				EXPECT(line_xy(line, &x, &y));
+			EXPECT_NEAR(x, plan.pits[k].x, 5e-4);
+			EXPECT_NEAR(y, plan.pits[k].y, 5e-4);
+		}
+		/* the pits before first_pit are not in the program */
+		char needle[64];
+		snprintf(needle, sizeof needle, "X%.3f Y%.3f", plan.pits[0].x, plan.pits[0].y);
+		EXPECT(!strstr(p.text, needle));
+		/* lines in memory are the file */
+		char path[512];
+		snprintf(path, sizeof path, "%s/out.nc", harness_tmpdir());
+		ASSERT_OK(gcode_program_write(&p, path));
+		FILE *f = fopen(path, "r");
+		ASSERT(f);
+		char buf[256];
+		for (size_t i = 0; i < p.n_lines && fgets(buf, sizeof buf, f); i++) {
+			buf[strcspn(buf, "\n")] = 0;
+			line_of(&p, i, line, sizeof line);
+			EXPECT_STR_EQ(buf, line);
+		}
+		fclose(f);
+	}
+}
+
+TEST(gcode_estimate_matches_reparsed_file)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 30, 30, 8) == 0);
+	machine_t m = desktop();
+	double totals[3];
+	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++) {
+		gcode_options_t o;
+		gcode_options_init(&o);
+		o.dialect = (gcode_dialect_t)dialect;
+		o.peck = 0.6;
+		_cleanup_gcode_program_ gcode_program_t p = { 0 };
+		char err[512] = "";
+		ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+		estimate_t e;
+		ASSERT_OK(estimate_gcode(&m, p.text, p.len, p.start, &e, err, sizeof err));
+		EXPECT_NEAR(e.total_s, p.estimate.total_s, 1e-9);
+		totals[dialect] = e.total_s;
+	}
+	/* the three dialects drill the same moves */
+	EXPECT_NEAR(totals[GCODE_LINUXCNC], totals[GCODE_GRBL], 1e-6);
+	EXPECT_NEAR(totals[GCODE_MACH3], totals[GCODE_GRBL], 1e-6);
+}

@@ -1,0 +1,164 @@
+/*
+ * test_order.c — the drilling order: a permutation in every method, the
+ * provable optimum on a hexagonal grid, kicks that never lengthen the path,
+ * reproducibility from a seed, and the distance to the 2-NN bound on 10,000
+ * blue-noise pits. Searches are limited by kick counts, not time, so the
+ * results do not depend on the machine's speed.
+ */
+#include "common/macro.h"
+#include "planner/machine.h"
+#include "planner/order.h"
+#include "tests/harness.h"
+#include "tests/synth.h"
+
+#include <stdlib.h>
+
+static double *points_of(const plan_t *plan)
+{
+	double *xy = malloc(2 * plan->n_pits * sizeof *xy);
+	for (size_t i = 0; xy && i < plan->n_pits; i++)
+		xy[2 * i] = plan->pits[i].x, xy[2 * i + 1] = plan->pits[i].y;
+	return xy;
+}
+
+static order_options_t counted(order_method_t method, uint64_t kicks)
+{
+	order_options_t o;
+	order_options_init(&o);
+	o.method = method;
+	o.cost = ORDER_COST_DISTANCE;
+	o.budget_s = 0;
+	o.max_kicks = kicks;
+	o.start[0] = 200, o.start[1] = 200;
+	return o;
+}
+
+static bool is_permutation(const size_t *perm, size_t n)
+{
+	_cleanup_free_ bool *seen = calloc(n, sizeof *seen);
+	for (size_t i = 0; i < n; i++) {
+		if (perm[i] >= n || seen[perm[i]])
+			return false;
+		seen[perm[i]] = true;
+	}
+	return true;
+}
+
+TEST(order_every_method_is_a_permutation)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 40, 40, 11) == 0);
+	_cleanup_free_ double *xy = points_of(&plan);
+	_cleanup_free_ size_t *perm = malloc(plan.n_pits * sizeof *perm);
+	for (int m = ORDER_NONE; m <= ORDER_TSP; m++) {
+		order_options_t o = counted((order_method_t)m, 500);
+		o.row_pitch = 0.9;
+		order_report_t rep;
+		ASSERT_OK(order_points(xy, plan.n_pits, &o, perm, &rep));
+		EXPECT_MSG(is_permutation(perm, plan.n_pits), "%s is not a permutation", order_method_to_string(o.method));
+		EXPECT_NEAR(rep.length_mm, order_path_length(xy, perm, plan.n_pits), 1e-9);
+	}
+	/* tiny inputs */
+	for (size_t n = 0; n < 9; n++) {
+		order_options_t o = counted(ORDER_TSP, 50);
+		ASSERT_OK(order_points(xy, n, &o, perm, NULL));
+		EXPECT_MSG(is_permutation(perm, n), "n = %zu", n);
+	}
+}
+
+TEST(order_hex_grid_reaches_the_serpentine_optimum)
+{
+	/* every hop is at least one pitch, so n-1 pitches is optimal, and the
+	 * serpentine achieves it on a hexagonal grid */
+	_cleanup_plan_ plan_t plan;
+	const double pitch = 1.3;
+	ASSERT(synth_hex(&plan, 30, 24, pitch, 5) == 0);
+	size_t n = plan.n_pits;
+	_cleanup_free_ double *xy = points_of(&plan);
+	_cleanup_free_ size_t *perm = malloc(n * sizeof *perm);
+	order_options_t o = counted(ORDER_SERPENTINE, 0);
+	o.row_pitch = pitch * sqrt(3) / 2;
+	order_report_t serp, tsp;
+	ASSERT_OK(order_points(xy, n, &o, perm, &serp));
+	EXPECT_NEAR(serp.length_mm, (double)(n - 1) * pitch, 1e-6);
+	o = counted(ORDER_TSP, 20000);
+	ASSERT_OK(order_points(xy, n, &o, perm, &tsp));
+	EXPECT(is_permutation(perm, n));
+	EXPECT_NEAR(tsp.length_mm, serp.length_mm, 1e-6);
+	EXPECT_NEAR(tsp.bound_mm, (double)n * pitch, 1e-6);
+}
+
+TEST(order_kicks_never_lengthen_and_seed_reproduces)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 50, 50, 3) == 0);
+	size_t n = plan.n_pits;
+	_cleanup_free_ double *xy = points_of(&plan);
+	_cleanup_free_ size_t *perm = malloc(n * sizeof *perm), *again = malloc(n * sizeof *again);
+	machine_t m;
+	machine_init_grbl_default(&m);
+	static const uint64_t kicks[] = { 0, 10, 100, 1000, 5000 };
+	for (int cost = 0; cost < 2; cost++) {
+		double prev = INFINITY;
+		for (size_t i = 0; i < ARRAY_SIZE(kicks); i++) {
+			order_options_t o = counted(ORDER_TSP, kicks[i]);
+			if (cost) {
+				o.cost = ORDER_COST_TIME;
+				o.machine = &m;
+			}
+			order_report_t rep;
+			ASSERT_OK(order_points(xy, n, &o, perm, &rep));
+			double value = cost ? rep.travel_s : rep.length_mm;
+			EXPECT_MSG(value <= prev + 1e-9, "cost %d: %llu kicks gave %.9f after %.9f", cost,
+				   (unsigned long long)kicks[i], value, prev);
+			prev = value;
+		}
+	}
+	order_options_t o = counted(ORDER_TSP, 2000);
+	o.seed = 42;
+	ASSERT_OK(order_points(xy, n, &o, perm, NULL));
+	ASSERT_OK(order_points(xy, n, &o, again, NULL));
+	EXPECT(memcmp(perm, again, n * sizeof *perm) == 0);
+}
+
+TEST(order_blue_noise_10k_within_6_percent_of_2nn)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 130, 130, 1) == 0);
+	size_t n = plan.n_pits;
+	EXPECT(n >= 9000);
+	_cleanup_free_ double *xy = points_of(&plan);
+	_cleanup_free_ size_t *perm = malloc(n * sizeof *perm);
+	order_options_t o = counted(ORDER_TSP, 20000);
+	order_report_t rep;
+	ASSERT_OK(order_points(xy, n, &o, perm, &rep));
+	EXPECT(is_permutation(perm, n));
+	EXPECT_LE(rep.ratio, 1.06);
+	EXPECT_NEAR(rep.ratio, rep.length_mm / rep.bound_mm, 1e-12);
+	/* the start is honoured: the path begins near (200, 200) rather than anywhere */
+	EXPECT_LE(rep.lead_in_mm, hypot(200 - 129, 200 - 129) + 5);
+}
+
+TEST(order_plan_reorders_pits_and_keeps_them_manufacturable)
+{
+	_cleanup_plan_ plan_t plan, before;
+	ASSERT(synth_blue_noise(&plan, 30, 30, 9) == 0);
+	plan_init(&before);
+	ASSERT_OK(plan_copy(&before, &plan));
+	order_options_t o = counted(ORDER_TSP, 300);
+	char err[256];
+	order_report_t rep;
+	ASSERT_OK(order_plan(&plan, &o, &rep, err, sizeof err));
+	EXPECT_STR_EQ(plan.order, "tsp");
+	EXPECT_INT_EQ(plan.n_pits, before.n_pits);
+	EXPECT_OK(plan_check_manufacturable(&plan, err, sizeof err));
+	/* same multiset of pits: every pit of the old plan is in the new one with its depth */
+	double sum_before = 0, sum_after = 0;
+	for (size_t i = 0; i < plan.n_pits; i++) {
+		sum_before += before.pits[i].x * 3 + before.pits[i].y * 7 + before.pits[i].depth * 11;
+		sum_after += plan.pits[i].x * 3 + plan.pits[i].y * 7 + plan.pits[i].depth * 11;
+	}
+	EXPECT_NEAR(sum_after, sum_before, 1e-6);
+	order_method_t m;
+	EXPECT(order_method_from_string("zigzag", &m) == -EINVAL);
+}

@@ -1,0 +1,248 @@
+/*
+ * test_rs274.c — every program pitmill writes, in every dialect, is run
+ * through LinuxCNC's RS274NGC interpreter (/usr/bin/rs274 in batch mode,
+ * its own HOME and working directory per run). Parsing the canonical
+ * machine calls it prints, each planned pit must be reached once at its XY
+ * and fed to its depth within 0.001 mm (pecks to that depth count once),
+ * unplanned depths never fed, no feed below the material's maximum depth, no
+ * XY move below the retract plane, and nothing outside the machine envelope.
+ */
+#include "common/macro.h"
+#include "planner/gcode.h"
+#include "planner/machine.h"
+#include "tests/harness.h"
+#include "tests/synth.h"
+
+#include <fcntl.h>
+#include <stdarg.h>
+#include <sys/stat.h>
+#include <signal.h>
+#include <stdlib.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+#define RS274 "/usr/bin/rs274"
+#define RS274_TIMEOUT_S 60
+
+/* Runs rs274 -g on dir/prog.ngc with dir as cwd and HOME; 0 if accepted. */
+static int run_rs274(const char *dir)
+{
+	pid_t pid = fork();
+	if (pid < 0)
+		return -errno;
+	if (pid == 0) {
+		int in = open("/dev/null", O_RDONLY), out = -1;
+		char log[512];
+		snprintf(log, sizeof log, "%s/rs274.log", dir);
+		out = open(log, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+		if (in < 0 || out < 0 || chdir(dir) < 0 || dup2(in, 0) < 0 || dup2(out, 1) < 0 || dup2(out, 2) < 0)
+			_exit(127);
+		setenv("HOME", dir, 1);
+		execl(RS274, "rs274", "-g", "-v", "rs274ngc.var", "prog.ngc", "out.canon", (char *)NULL);
+		_exit(127);
+	}
+	for (int waited_ms = 0;; waited_ms += 10) {
+		int status;
+		pid_t r = waitpid(pid, &status, WNOHANG);
+		if (r == pid)
+			return WIFEXITED(status) && WEXITSTATUS(status) == 0 ? 0 : -EINVAL;
+		if (r < 0)
+			return -errno;
+		if (waited_ms > RS274_TIMEOUT_S * 1000) {
+			kill(pid, SIGKILL);
+			waitpid(pid, &status, 0);
+			return -ETIMEDOUT;
+		}
+		nanosleep(&(struct timespec){ 0, 10 * 1000 * 1000 }, NULL);
+	}
+}
+
+struct visit { long long key; double x, y, min_z; };
+
+static long long xy_key(double x, double y)
+{
+	return llround(x * 1000) * 100000000ll + llround(y * 1000);
+}
+
+static int cmp_visit(const void *a, const void *b)
+{
+	const struct visit *p = a, *q = b;
+	return p->key < q->key ? -1 : p->key > q->key;
+}
+
+struct check {
+	const plan_t *plan;
+	const machine_t *m;
+	const gcode_options_t *o;
+	double shift[2];
+	struct visit *visits;
+	size_t n_visits, cap;
+	int problems;
+};
+
+static void problem(struct check *c, const char *fmt, ...) _printf_(2, 3);
+static void problem(struct check *c, const char *fmt, ...)
+{
+	if (c->problems++ >= 5)
+		return;
+	char buf[512];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(buf, sizeof buf, fmt, ap);
+	va_end(ap);
+	harness_fail(__FILE__, __LINE__, "%s (%s, peck %g, origin %s)", buf, gcode_dialect_to_string(c->o->dialect),
+		     c->o->peck, c->o->centre_origin ? "centre" : "corner");
+}
+
+static void end_visit(struct check *c, double x, double y, double min_z)
+{
+	if (min_z >= INFINITY)
+		return;
+	if (c->n_visits == c->cap) {
+		c->cap = c->cap ? 2 * c->cap : 1024;
+		c->visits = realloc(c->visits, c->cap * sizeof *c->visits);
+	}
+	c->visits[c->n_visits++] = (struct visit){ xy_key(x, y), x, y, min_z };
+}
+
+/* Walks the canon calls: positions, feeds, visits. */
+static void check_canon(struct check *c, FILE *f)
+{
+	char line[512];
+	double pos[3] = { 0, 0, 0 }, visit_min = INFINITY;
+	const double retract = c->o->retract, floor_z = -c->plan->max_depth;
+	while (fgets(line, sizeof line, f)) {
+		const char *call = strstr(line, "STRAIGHT_TRAVERSE(");
+		bool feed = false;
+		if (!call && (call = strstr(line, "STRAIGHT_FEED(")))
+			feed = true;
+		if (!call) {
+			if (strstr(line, "ARC_FEED") || strstr(line, "STRAIGHT_PROBE"))
+				problem(c, "unexpected motion: %s", line);
+			continue;
+		}
+		double to[3];
+		if (sscanf(strchr(call, '(') + 1, "%lf, %lf, %lf", &to[0], &to[1], &to[2]) != 3) {
+			problem(c, "cannot parse %s", line);
+			continue;
+		}
+		bool xy_move = fabs(to[0] - pos[0]) > 1e-9 || fabs(to[1] - pos[1]) > 1e-9;
+		if (xy_move) {
+			if (pos[2] < retract - 1e-6 || to[2] < retract - 1e-6)
+				problem(c, "XY move below the retract plane %.3f: %s", retract, line);
+			if (feed)
+				problem(c, "feed move across XY: %s", line);
+			end_visit(c, pos[0], pos[1], visit_min);
+			visit_min = INFINITY;
+		}
+		if (to[2] < floor_z - 1e-6)
+			problem(c, "move below the material's maximum depth %.3f: %s", floor_z, line);
+		if (feed)
+			visit_min = MIN(visit_min, to[2]);
+		double env[3] = { c->m->plate_at[0] + to[0] + c->shift[0], c->m->plate_at[1] + to[1] + c->shift[1],
+				  c->m->plate_at[2] + to[2] };
+		for (int a = 0; a < 3; a++)
+			if (env[a] < -1e-6 || env[a] > c->m->travel[a] + 1e-6)
+				problem(c, "outside the envelope on axis %d: %s", a, line);
+		memcpy(pos, to, sizeof pos);
+	}
+	end_visit(c, pos[0], pos[1], visit_min);
+}
+
+static void check_pits(struct check *c)
+{
+	qsort(c->visits, c->n_visits, sizeof *c->visits, cmp_visit);
+	size_t drilled = 0;
+	for (size_t i = 0; i < c->plan->n_pits; i++) {
+		const pit_t *p = &c->plan->pits[i];
+		double x = p->x - c->shift[0], y = p->y - c->shift[1];
+		struct visit key = { .key = xy_key(x, y) };
+		struct visit *v = bsearch(&key, c->visits, c->n_visits, sizeof key, cmp_visit);
+		size_t count = 0;
+		if (v) {
+			while (v > c->visits && v[-1].key == key.key)
+				v--;
+			for (; v < c->visits + c->n_visits && v->key == key.key; v++, count++)
+				if (fabs(v->min_z + p->depth) > 0.001)
+					problem(c, "pit %zu at (%.3f, %.3f) fed to %.4f, planned %.4f", i, x, y, v->min_z, -p->depth);
+		}
+		size_t want = p->depth >= GCODE_MIN_DEPTH;
+		drilled += want;
+		if (count != want)
+			problem(c, "pit %zu at (%.3f, %.3f), depth %.4f: reached %zu times, planned %zu", i, x, y, p->depth,
+				count, want);
+	}
+	if (c->n_visits != drilled)
+		problem(c, "%zu plunges for %zu planned pits", c->n_visits, drilled);
+}
+
+TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
+{
+	if (access(RS274, X_OK) != 0)
+		SKIP(RS274 " (Debian linuxcnc-uspace) is not installed");
+	machine_t m;
+	char err[512] = "";
+	ASSERT_OK(machine_load(&m, "desktop-mill", err, sizeof err));
+	uint64_t rng = 2026;
+	int runs = 0;
+	for (uint64_t seed = 1; seed <= 4; seed++) {
+		_cleanup_plan_ plan_t plan;
+		double w = 20 + 30 * synth_uniform(&rng), h = 20 + 30 * synth_uniform(&rng);
+		ASSERT(synth_blue_noise(&plan, w, h, seed) == 0);
+		plan.pits[0].depth = 0;                 /* white: not drilled */
+		plan.pits[1].depth = plan.max_depth;    /* the deepest the material allows */
+		plan.pits[2].depth = 0.0004;            /* rounds to nothing: not drilled */
+		for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++) {
+			gcode_options_t o;
+			gcode_options_init(&o);
+			o.dialect = (gcode_dialect_t)dialect;
+			o.peck = synth_random(&rng) % 2 ? 0.35 : 0;
+			o.dwell = synth_random(&rng) % 3 == 0 ? 0.2 : 0;
+			o.retract = synth_random(&rng) % 2 ? 0.5 : 1.25;
+			o.centre_origin = synth_random(&rng) % 2;
+			o.line_numbers = synth_random(&rng) % 2;
+			o.spindle = synth_random(&rng) % 4 != 0;
+			o.retract_to_safe = synth_random(&rng) % 4 == 0;
+			o.work_offset = 54 + (int)(synth_random(&rng) % 2);
+			_cleanup_gcode_program_ gcode_program_t p = { 0 };
+			ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+
+			char dir[512], path[600];
+			snprintf(dir, sizeof dir, "%s/run%d", harness_tmpdir(), runs++);
+			ASSERT(mkdir(dir, 0755) == 0);
+			snprintf(path, sizeof path, "%s/prog.ngc", dir);
+			ASSERT_OK(gcode_program_write(&p, path));
+			int r = run_rs274(dir);
+			EXPECT_MSG(r == 0, "rs274 refused the %s program of seed %llu (%s, see %s/rs274.log)",
+				   gcode_dialect_to_string(o.dialect), (unsigned long long)seed, strerror(-r), dir);
+			if (r)
+				continue;
+			snprintf(path, sizeof path, "%s/out.canon", dir);
+			FILE *f = fopen(path, "r");
+			ASSERT(f);
+			struct check c = { .plan = &plan, .m = &m, .o = &o,
+					   .shift = { o.centre_origin ? plan.width / 2 : 0, o.centre_origin ? plan.height / 2 : 0 } };
+			check_canon(&c, f);
+			fclose(f);
+			check_pits(&c);
+			free(c.visits);
+		}
+	}
+}
+
+TEST(rs274_agrees_that_a_broken_program_is_broken)
+{
+	/* the peer is really checking: a G83 without Q must be refused */
+	if (access(RS274, X_OK) != 0)
+		SKIP(RS274 " (Debian linuxcnc-uspace) is not installed");
+	char dir[512], path[600];
+	snprintf(dir, sizeof dir, "%s/broken", harness_tmpdir());
+	ASSERT(mkdir(dir, 0755) == 0);
+	snprintf(path, sizeof path, "%s/prog.ngc", dir);
+	FILE *f = fopen(path, "w");
+	ASSERT(f);
+	fputs("G21 G90\nG0 Z5\nG99 G83 X1 Y1 Z-1 R0.5 F100\nM30\n", f);
+	fclose(f);
+	EXPECT(run_rs274(dir) == -EINVAL);
+}
