@@ -150,7 +150,6 @@ static int order_option(int c, const char *arg, order_options_t *o)
 
 static int gcode_option(int c, const char *arg, gcode_options_t *o)
 {
-	double v;
 	switch (c) {
 	case OPT_RETRACT: return number_arg("retract", arg, 0.01, 100, &o->retract) < 0 ? -EINVAL : 1;
 	case OPT_SAFE: return number_arg("safe-height", arg, 0.01, 500, &o->safe_height) < 0 ? -EINVAL : 1;
