@@ -28,6 +28,7 @@
 
 #include "common/log.h"
 #include "drivers/event_queue.h"
+#include "drivers/usb.h"
 
 #include <math.h>
 #include <modbus.h>
@@ -81,11 +82,13 @@ struct spindle {
 	bool link_lost;
 
 	/* the worker's own */
-	modbus_t *mb;
+	modbus_t *mb;             /* NULL while not connected */
+	bool usb_device;          /* device = usb:VID:PID[:SERIAL] */
+	usb_match_t usb;
 	bool connected;
 	bool comm_lost;
 	unsigned failures;
-	int last_errno;
+	char link_error[160];     /* why the last transaction failed */
 	read_block_t blocks[READ_BLOCKS_MAX];
 	size_t n_blocks;
 	bool want_run;
@@ -155,21 +158,28 @@ int spindle_dispatch(spindle_t *sp)
 
 /* ------------------------------------------------------------ link */
 
+/* The context is made anew for every connection, so that a `usb:` device
+ * is looked up again after the adapter was unplugged and got a new tty. */
 static void disconnect(spindle_t *sp)
 {
-	if (sp->connected)
-		modbus_close(sp->mb);
+	if (sp->mb) {
+		if (sp->connected)
+			modbus_close(sp->mb);
+		modbus_free(sp->mb);
+	}
+	sp->mb = NULL;
 	sp->connected = false;
 }
 
-/* Counts one failed transaction; the `retries`-th in a row loses the link. */
-static void transaction_failed(spindle_t *sp, const char *what)
+/* Counts one failed transaction; the `retries`-th in a row loses the link.
+ * `detail` says why (NULL: libmodbus's text for errno). */
+static void transaction_failed(spindle_t *sp, const char *what, const char *detail)
 {
 	int e = errno > 0 ? errno : EIO;
-	sp->last_errno = e;
 	sp->failures++;
 	sp->snap.comm_ok = false;
-	log_debug("spindle: %s failed (%u in a row): %s", what, sp->failures, modbus_strerror(e));
+	snprintf(sp->link_error, sizeof sp->link_error, "%s", detail ? detail : modbus_strerror(e));
+	log_debug("spindle: %s failed (%u in a row): %s", what, sp->failures, sp->link_error);
 	if (sp->cfg.transport == SPINDLE_TRANSPORT_TCP || e == EIO || e == ENXIO || e == ENODEV || e == EBADF)
 		disconnect(sp); /* a TCP peer that failed once is reconnected; a vanished tty reopened */
 	else if (sp->connected)
@@ -185,7 +195,7 @@ static void transaction_failed(spindle_t *sp, const char *what)
 	sp->snap.running = false;
 	sp->snap.at_speed = false;
 	post_event(sp, SPINDLE_EVENT_COMM_LOST, e, "no answer from the %s drive after %u tries: %s (%s %s)",
-		   sp->map.name, sp->failures, modbus_strerror(e),
+		   sp->map.name, sp->failures, sp->link_error,
 		   sp->cfg.transport == SPINDLE_TRANSPORT_TCP ? "tcp" : "rtu",
 		   sp->cfg.transport == SPINDLE_TRANSPORT_TCP ? sp->cfg.host : sp->cfg.device);
 }
@@ -196,12 +206,44 @@ static void transaction_ok(spindle_t *sp)
 	sp->snap.comm_ok = true;
 }
 
+static modbus_t *new_context(const spindle_config_t *cfg, const vfd_map_t *map, const char *device)
+{
+	modbus_t *mb;
+	if (cfg->transport == SPINDLE_TRANSPORT_TCP) {
+		char port[8];
+		snprintf(port, sizeof port, "%u", cfg->port);
+		mb = modbus_new_tcp_pi(cfg->host, port);
+	} else
+		mb = modbus_new_rtu(device, (int)(cfg->baud ? cfg->baud : map->baud),
+				    cfg->parity ? cfg->parity : map->parity, (int)cfg->data_bits,
+				    (int)(cfg->stop_bits ? cfg->stop_bits : map->stop_bits));
+	if (!mb)
+		return NULL;
+	modbus_set_slave(mb, (int)cfg->slave);
+	modbus_set_response_timeout(mb, cfg->timeout_ms / 1000, cfg->timeout_ms % 1000 * 1000);
+	modbus_set_byte_timeout(mb, cfg->timeout_ms / 1000, cfg->timeout_ms % 1000 * 1000);
+	return mb;
+}
+
 static int ensure_connected(spindle_t *sp)
 {
 	if (sp->connected)
 		return 0;
-	if (modbus_connect(sp->mb) < 0) {
-		transaction_failed(sp, "connect");
+	const char *device = sp->cfg.device;
+	char tty[64], err[160];
+	if (sp->usb_device) {
+		if (usb_find_tty(NULL, false, &sp->usb, tty, sizeof tty, err, sizeof err) < 0) {
+			errno = ENODEV;
+			transaction_failed(sp, "find the drive's USB adapter", err);
+			return -ENODEV;
+		}
+		device = tty;
+	}
+	if (!sp->mb)
+		sp->mb = new_context(&sp->cfg, &sp->map, device);
+	if (!sp->mb || modbus_connect(sp->mb) < 0) {
+		transaction_failed(sp, "connect", NULL);
+		disconnect(sp);
 		return -EIO;
 	}
 	sp->connected = true;
@@ -221,7 +263,7 @@ static int write_one(spindle_t *sp, vfd_write_t w)
 		char where[24];
 		char what[48];
 		snprintf(what, sizeof what, "write %s", vfd_ref_format(w.ref, where, sizeof where));
-		transaction_failed(sp, what);
+		transaction_failed(sp, what, NULL);
 		return -EIO;
 	}
 	transaction_ok(sp);
@@ -297,7 +339,7 @@ static int read_block(spindle_t *sp, read_block_t *b)
 		char where[24];
 		char what[48];
 		snprintf(what, sizeof what, "read %s", vfd_ref_format((vfd_ref_t){ b->space, b->start }, where, sizeof where));
-		transaction_failed(sp, what);
+		transaction_failed(sp, what, NULL);
 		return -EIO;
 	}
 	transaction_ok(sp);
@@ -527,25 +569,6 @@ static void *worker(void *arg)
 
 /* ------------------------------------------------------------ API */
 
-static modbus_t *new_context(const spindle_config_t *cfg, const vfd_map_t *map)
-{
-	modbus_t *mb;
-	if (cfg->transport == SPINDLE_TRANSPORT_TCP) {
-		char port[8];
-		snprintf(port, sizeof port, "%u", cfg->port);
-		mb = modbus_new_tcp_pi(cfg->host, port);
-	} else
-		mb = modbus_new_rtu(cfg->device, (int)(cfg->baud ? cfg->baud : map->baud),
-				    cfg->parity ? cfg->parity : map->parity, (int)cfg->data_bits,
-				    (int)(cfg->stop_bits ? cfg->stop_bits : map->stop_bits));
-	if (!mb)
-		return NULL;
-	modbus_set_slave(mb, (int)cfg->slave);
-	modbus_set_response_timeout(mb, cfg->timeout_ms / 1000, cfg->timeout_ms % 1000 * 1000);
-	modbus_set_byte_timeout(mb, cfg->timeout_ms / 1000, cfg->timeout_ms % 1000 * 1000);
-	return mb;
-}
-
 int spindle_open(const spindle_config_t *cfg, spindle_event_fn on_event, void *userdata, spindle_t **ret)
 {
 	char err[256];
@@ -581,10 +604,9 @@ int spindle_open(const spindle_config_t *cfg, spindle_event_fn on_event, void *u
 	int r = event_queue_init(&sp->events, sizeof(spindle_event_t));
 	if (r < 0)
 		return r;
-	sp->mb = new_context(cfg, &sp->map);
-	if (!sp->mb)
-		return log_error(negative_errno(), "spindle: cannot set up Modbus %s: %s",
-				 cfg->transport == SPINDLE_TRANSPORT_TCP ? cfg->host : cfg->device, modbus_strerror(errno));
+	sp->usb_device = !strncmp(cfg->device, "usb:", 4);
+	if (sp->usb_device && usb_match_parse(cfg->device + 4, &sp->usb, err, sizeof err) < 0)
+		return log_error(-EINVAL, "[spindle] device = '%s': %s", cfg->device, err);
 	r = pthread_create(&sp->thread, NULL, worker, sp);
 	if (r)
 		return -r;
@@ -604,8 +626,6 @@ void spindle_close(spindle_t *sp)
 		pthread_mutex_unlock(&sp->lock);
 		pthread_join(sp->thread, NULL);
 	}
-	if (sp->mb)
-		modbus_free(sp->mb);
 	event_queue_done(&sp->events);
 	pthread_cond_destroy(&sp->wake);
 	pthread_mutex_destroy(&sp->lock);

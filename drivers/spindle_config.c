@@ -8,6 +8,7 @@
  * Link settings left at 0 take the selected map's factory defaults.
  */
 #include "drivers/spindle.h"
+#include "drivers/usb.h"
 
 #include <math.h>
 #include <stddef.h>
@@ -20,6 +21,7 @@ typedef enum key_kind {
 	KEY_UINT,      /* unsigned in [min, max] */
 	KEY_DOUBLE,    /* finite double in [min, max] */
 	KEY_STRING,    /* char[] of `max` bytes */
+	KEY_DEVICE,    /* a tty path, or usb:VID:PID[:SERIAL] */
 	KEY_MASK,      /* uint16_t bit mask, 1..0xFFFF */
 	KEY_BOOL,      /* on/off, yes/no, true/false, 1/0 */
 	KEY_DRIVER, KEY_MAP, KEY_TRANSPORT, KEY_PARITY, KEY_WRITE_MODE,
@@ -42,7 +44,7 @@ static const key_def_t keys[] = {
 	{ "driver", KEY_DRIVER, F(driver), 0, 0, false },
 	{ "map", KEY_MAP, F(map_name), 0, 0, false },
 	{ "transport", KEY_TRANSPORT, F(transport), 0, 0, false },
-	{ "device", KEY_STRING, F(device), 0, sizeof(((spindle_config_t *)0)->device), false },
+	{ "device", KEY_DEVICE, F(device), 0, sizeof(((spindle_config_t *)0)->device), false },
 	{ "baud", KEY_UINT, F(baud), 300, 1000000, false },
 	{ "parity", KEY_PARITY, F(parity), 0, 0, false },
 	{ "data_bits", KEY_UINT, F(data_bits), 7, 8, false },
@@ -160,7 +162,7 @@ int spindle_config_set(spindle_config_t *cfg, const char *key, const char *value
 	}
 	void *field = (char *)cfg + k->offset;
 	int c;
-	char why[128];
+	char why[192];
 
 	switch (k->kind) {
 	case KEY_UINT:
@@ -168,7 +170,11 @@ int spindle_config_set(spindle_config_t *cfg, const char *key, const char *value
 		if (set_number(k, field, value, err, errsz) < 0)
 			return -EINVAL;
 		break;
+	case KEY_DEVICE:
 	case KEY_STRING:
+		if (k->kind == KEY_DEVICE && !strncmp(value, "usb:", 4) &&
+		    usb_match_parse(value + 4, &(usb_match_t){ 0 }, why, sizeof why) < 0)
+			return bad(err, errsz, k, value, why);
 		if (!*value || strlen(value) >= (size_t)k->max)
 			return bad(err, errsz, k, value, "expected a non-empty value shorter than 256 characters");
 		strcpy(field, value);

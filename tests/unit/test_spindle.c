@@ -449,6 +449,26 @@ TEST(spindle_no_drive_is_comm_lost)
 	EXPECT_INT_EQ(spindle_start(sp, -5), -EINVAL);
 }
 
+/* An RS-485 adapter named by USB id that is not plugged in: the link is
+ * lost with that reason, and looked up again on every reconnect. */
+TEST(spindle_usb_device_not_plugged_in)
+{
+	spindle_config_t cfg;
+	spindle_config_defaults(&cfg);
+	set_ok(&cfg, "driver", "modbus");
+	set_ok(&cfg, "map", "wj200");
+	set_ok(&cfg, "device", "usb:dead:beef:NOPE");
+	set_ok(&cfg, "rpm_per_hz", "60");
+	set_ok(&cfg, "retries", "2");
+	recorder_t rec = { .n = 0 };
+	_cleanup_spindle_ spindle_t *sp = NULL;
+	ASSERT_OK(spindle_open(&cfg, record, &rec, &sp));
+	const spindle_event_t *ev = wait_event(sp, &rec, SPINDLE_EVENT_COMM_LOST, 5000);
+	ASSERT(ev);
+	EXPECT_INT_EQ(ev->code, ENODEV);
+	EXPECT_MSG(strstr(ev->text, "no USB device dead:beef:NOPE is plugged in"), "%s", ev->text);
+}
+
 /* ------------------------------------------------------------ config errors */
 
 TEST(spindle_config_rejects_bad_values_by_name)
@@ -483,6 +503,8 @@ TEST(spindle_config_rejects_bad_values_by_name)
 		{ "fault_mask", "0", "bit mask" },
 		{ "register_write", "both", "single (FC 6) or multiple (FC 16)" },
 		{ "device", "", "non-empty" },
+		{ "device", "usb:1a86", "not VID:PID" },
+		{ "device", "usb:1a86:xyz", "product id 'xyz'" },
 		{ "colour", "red", "unknown key 'colour'" },
 	};
 	for (size_t i = 0; i < ARRAY_SIZE(cases); i++) {
