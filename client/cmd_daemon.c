@@ -84,12 +84,14 @@ static int parse_id(const char *s, json_int_t *ret)
 	return -1;
 }
 
+/* One JSON line, flushed: --json output is read by scripts as it comes. */
 static void print_json(const json_t *j)
 {
 	char *s = json_dumps(j, JSON_COMPACT);
 	if (s)
 		puts(s);
 	free(s);
+	fflush(stdout);
 }
 
 /* One request on a fresh connection; prints errors. Returns -1 with the
@@ -356,7 +358,6 @@ static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, c
 		}
 		if (o->json) {
 			print_json(ev);
-			fflush(stdout);
 		} else if (!job_id) {
 			print_event(ev);
 		}
@@ -380,7 +381,8 @@ static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, c
 	}
 	progress_finish(&bar);
 	if (interrupted && !final[0]) {
-		fprintf(stderr, "pitmill: stopped waiting%s\n", job_id ? "; the job goes on in pitmilld" : "");
+		if (job_id)
+			fprintf(stderr, "pitmill: stopped waiting; the job goes on in pitmilld\n");
 		return EXIT_INTERRUPTED;
 	}
 	return !final[0] || !strcmp(final, "completed") ? EXIT_OK : EXIT_JOB_FAILED;
