@@ -121,7 +121,8 @@ static const char *write_temp(const char *name, const void *data, size_t n)
 	FILE *f = fopen(path, "wb");
 	if (!f)
 		return NULL;
-	fwrite(data, 1, n, f);
+	if (n)
+		fwrite(data, 1, n, f);
 	fclose(f);
 	return path;
 }
