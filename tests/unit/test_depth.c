@@ -35,7 +35,7 @@ static void grid_cells(power_diagram_t *pd, size_t nx, size_t ny, double W, doub
 	for (size_t j = 0; j <= ny; j++)
 		ys[j] = H * (double)j / (double)ny + (j > 0 && j < ny ? jitter * cos(5.3 * (double)j) * H / (double)ny : 0);
 	size_t n = nx * ny;
-	memset(pd, 0, sizeof *pd);
+	memset(pd, 0, sizeof *pd); /* no adjacency: power_diagram_free() frees NULL for it */
 	pd->n_sites = n;
 	pd->cell_start = malloc((n + 1) * sizeof *pd->cell_start);
 	pd->vx = malloc(4 * n * sizeof *pd->vx);
@@ -56,16 +56,6 @@ static void grid_cells(power_diagram_t *pd, size_t nx, size_t ny, double W, doub
 			pd->cy[c] = (y0 + y1) / 2;
 		}
 	pd->cell_start[n] = 4 * n;
-}
-
-static void cells_free(power_diagram_t *pd)
-{
-	free(pd->cell_start);
-	free(pd->vx);
-	free(pd->vy);
-	free(pd->area);
-	free(pd->cx);
-	free(pd->cy);
 }
 
 static void plate_raster(raster_t *r, size_t w, size_t h, double W, double H)
@@ -168,7 +158,7 @@ TEST(coverage_tiles_every_pixel_and_gives_exact_cell_areas)
 	free(mean);
 	coverage_free(&cov);
 	raster_free(&r);
-	cells_free(&pd);
+	power_diagram_free(&pd);
 }
 
 TEST(blur_adjoint_is_the_transpose)
@@ -275,5 +265,5 @@ TEST(fit_lowers_the_eye_filtered_error_and_stays_in_range)
 	free(hi);
 	coverage_free(&cov);
 	raster_free(&t);
-	cells_free(&pd);
+	power_diagram_free(&pd);
 }

@@ -1,0 +1,155 @@
+/*
+ * test_planner.c — planner_run() end to end on a small image, and the
+ * stages compare uses: the same pits with cell-mean and fit depths.
+ */
+#include "common/macro.h"
+#include "planner/image.h"
+#include "planner/planner.h"
+#include "tests/harness.h"
+
+#include <stdlib.h>
+
+/* A 96 x 64 image: a dark disc on a ramp, with stripes. */
+static const char *make_image(void)
+{
+	static char path[1024];
+	float v[96 * 64];
+	for (int j = 0; j < 64; j++)
+		for (int i = 0; i < 96; i++) {
+			double x = i / 96.0, y = j / 64.0, val = 0.2 + 0.6 * x + 0.1 * sin(40 * y);
+			if (hypot(x - 0.3, y - 0.5) < 0.2)
+				val = 0.05;
+			v[j * 96 + i] = (float)CLAMP(val, 0.0, 1.0);
+		}
+	snprintf(path, sizeof path, "%s/small.png", harness_tmpdir());
+	char err[256];
+	return image_write_png(path, v, 96, 64, 1, err, sizeof err) == 0 ? path : NULL;
+}
+
+static void small_options(planner_options_t *o)
+{
+	static char materials[1024];
+	const char *src = getenv("PITMILL_SOURCE");
+	snprintf(materials, sizeof materials, "%s/etc/materials/wood.material", src ? src : ".");
+	planner_options_init(o);
+	o->material = materials;
+	o->width = 40;
+	o->height = 30;
+	o->margin = 2;
+	o->n_pits = 500;
+	o->iterations = 8;
+	o->lambda = 2;
+}
+
+TEST(planner_run_makes_a_complete_manufacturable_plan)
+{
+	const char *image = make_image();
+	ASSERT(image);
+	planner_options_t o;
+	small_options(&o);
+	char preview[1100], pitmap[1100], err[1024] = "";
+	snprintf(preview, sizeof preview, "%s/preview.png", harness_tmpdir());
+	snprintf(pitmap, sizeof pitmap, "%s/pitmap.png", harness_tmpdir());
+	o.preview_path = preview;
+	o.pitmap_path = pitmap;
+	image_source_t src = { .path = image, .fd = -1 };
+	_cleanup_plan_ plan_t plan;
+	int r = planner_run(&o, &src, NULL, &plan, err, sizeof err);
+	EXPECT_MSG(r == 0, "planner_run: %s", err);
+	ASSERT(r == 0);
+	EXPECT_INT_EQ(plan_check_manufacturable(&plan, err, sizeof err), 0);
+	EXPECT(plan.n_pits >= 450 && plan.n_pits <= 550);
+	EXPECT_STR_EQ(plan.material, "wood");
+	EXPECT_STR_EQ(plan.method, "ccpd");
+	EXPECT(plan.n_table >= 2 && plan.table_depth[0] == 0);
+	EXPECT(plan.cell_area > 0 && plan.max_depth > 0 && plan.plunge_feed > 0 && plan.spindle_rpm > 0);
+	EXPECT_NEAR(plan.lambda, 2, 0);
+	EXPECT(plan.metrics_json && strstr(plan.metrics_json, "rmse_eye_0.5") && strstr(plan.metrics_json, "delta_x"));
+	double area = 0, dark = 0, light = 0;
+	size_t n_dark = 0, n_light = 0;
+	for (size_t i = 0; i < plan.n_pits; i++) {
+		const pit_t *p = &plan.pits[i];
+		area += p->area;
+		EXPECT(p->albedo > 0.25 && p->albedo <= 0.5);
+		EXPECT(p->depth >= 0 && p->depth <= plan.max_depth);
+		/* the disc (image x 0.3, y 0.5 -> plate) is deep, the bright right side shallow */
+		if (hypot(p->x - (2 + 0.3 * 36), p->y - 15) < 3) {
+			dark += p->depth;
+			n_dark++;
+		} else if (p->x > 34) {
+			light += p->depth;
+			n_light++;
+		}
+	}
+	EXPECT_NEAR(area, 36 * 26, 1e-6); /* cells tile the working rectangle */
+	ASSERT(n_dark > 0 && n_light > 0);
+	EXPECT_MSG(dark / n_dark > light / n_light + 0.3, "disc %.3f mm vs bright side %.3f mm", dark / n_dark,
+		   light / n_light);
+	/* the pictures were written and decode */
+	raster_t pic;
+	image_source_t ps = { .path = preview, .fd = -1 };
+	EXPECT_OK(image_load_luminance(&ps, NULL, &pic, NULL, err, sizeof err));
+	raster_free(&pic);
+	ps.path = pitmap;
+	EXPECT_OK(image_load_luminance(&ps, NULL, &pic, NULL, err, sizeof err));
+	raster_free(&pic);
+}
+
+TEST(fit_beats_cell_mean_on_the_same_pits)
+{
+	const char *image = make_image();
+	ASSERT(image);
+	planner_options_t o;
+	small_options(&o);
+	char err[1024] = "";
+	image_source_t src = { .path = image, .fd = -1 };
+	planner_target_t t;
+	ASSERT_OK(planner_prepare(&o, &src, NULL, &t, err, sizeof err));
+	place_result_t placed = { 0 };
+	int r = planner_place(&o, &t, NULL, &placed, err, sizeof err);
+	EXPECT_MSG(r == 0, "%s", err);
+	if (r == 0) {
+		plan_t a, b;
+		metrics_t ma, mb;
+		ASSERT_OK(planner_finish(&o, &t, &placed, DEPTH_CELL_MEAN, NULL, &a, &ma, err, sizeof err));
+		ASSERT_OK(planner_finish(&o, &t, &placed, DEPTH_FIT, NULL, &b, &mb, err, sizeof err));
+		EXPECT_MSG(mb.rmse_eye_half < ma.rmse_eye_half, "fit %.5f vs cell-mean %.5f", mb.rmse_eye_half,
+			   ma.rmse_eye_half);
+		EXPECT(mb.ssim_eye_half >= ma.ssim_eye_half);
+		for (size_t i = 0; i < b.n_pits; i++)
+			EXPECT(b.pits[i].albedo >= t.albedo_lo - 1e-6 && b.pits[i].albedo <= t.albedo_hi + 1e-9);
+		EXPECT_INT_EQ(a.n_pits, b.n_pits);
+		EXPECT_NEAR(a.pits[7].x, b.pits[7].x, 0);
+		plan_free(&a);
+		plan_free(&b);
+	}
+	place_result_free(&placed);
+	planner_target_free(&t);
+}
+
+TEST(planner_errors_name_what_is_wrong)
+{
+	planner_options_t o;
+	small_options(&o);
+	char err[1024];
+	_cleanup_plan_ plan_t plan;
+	image_source_t missing = { .path = "/nonexistent/photo.png", .fd = -1 };
+	EXPECT(planner_run(&o, &missing, NULL, &plan, err, sizeof err) < 0);
+	EXPECT(strstr(err, "/nonexistent/photo.png"));
+	image_source_t junk = { .fd = -1, .data = "not an image", .size = 12, .name = "upload" };
+	EXPECT(planner_run(&o, &junk, NULL, &plan, err, sizeof err) == -EINVAL);
+	EXPECT(strstr(err, "upload"));
+	o.material = "no-such-material";
+	EXPECT(planner_run(&o, &junk, NULL, &plan, err, sizeof err) == -ENOENT);
+	EXPECT(strstr(err, "no-such-material"));
+	small_options(&o);
+	o.margin = 20;
+	EXPECT(planner_run(&o, &junk, NULL, &plan, err, sizeof err) == -EINVAL);
+	EXPECT(strstr(err, "margin"));
+	small_options(&o);
+	o.n_pits = 5000; /* cannot fit 0.8 mm pits 1 mm apart in 36 x 26 mm */
+	const char *image = make_image();
+	image_source_t src = { .path = image, .fd = -1 };
+	EXPECT(planner_run(&o, &src, NULL, &plan, err, sizeof err) < 0);
+	EXPECT_MSG(strstr(err, "5000 pits do not fit"), "%s", err);
+}
