@@ -105,6 +105,50 @@ const char *format_from_signature(const unsigned char *p, size_t n)
 	return nullptr;
 }
 
+/* A PNG is a signature and a chain of chunks ending in IEND. Walking the
+ * chain (8 bytes per chunk, nothing decoded) finds a cut-off file before
+ * libpng does: libpng reports truncation by longjmp through OpenImageIO's
+ * reader, which leaks and leaves a half-read image behind. `read_at(off,
+ * buf, n)` returns false past the end; `size` is the file's length. */
+template <typename ReadAt> bool png_chunks_complete(ReadAt read_at, uint64_t size)
+{
+	uint64_t off = 8;
+	unsigned char h[8];
+	while (off + 12 <= size && read_at(off, h, 8)) {
+		uint64_t len = ((uint64_t)h[0] << 24) | ((uint64_t)h[1] << 16) | ((uint64_t)h[2] << 8) | h[3];
+		if (!memcmp(h + 4, "IEND", 4))
+			return true;
+		off += 12 + len;
+	}
+	return false;
+}
+
+void check_png_structure(const std::string &name, const unsigned char *data, size_t size)
+{
+	auto at = [&](uint64_t off, unsigned char *buf, size_t n) {
+		if (off + n > size)
+			return false;
+		memcpy(buf, data + off, n);
+		return true;
+	};
+	if (!png_chunks_complete(at, size))
+		fail(-EINVAL, name + ": truncated PNG (its chunks end before IEND)");
+}
+
+void check_png_file(const std::string &name, const char *path)
+{
+	std::unique_ptr<FILE, int (*)(FILE *)> f(fopen(path, "rbe"), fclose);
+	unsigned char sig[8];
+	if (!f || fread(sig, 1, 8, f.get()) != 8 || memcmp(sig, "\x89PNG\r\n\x1a\n", 8))
+		return; /* not a PNG: OpenImageIO decides */
+	uint64_t size = Filesystem::file_size(path);
+	auto at = [&](uint64_t off, unsigned char *buf, size_t n) {
+		return fseeko(f.get(), (off_t)off, SEEK_SET) == 0 && fread(buf, 1, n, f.get()) == n;
+	};
+	if (!png_chunks_complete(at, size))
+		fail(-EINVAL, name + ": truncated PNG (its chunks end before IEND)");
+}
+
 enum class Encoding { srgb, linear, gamma };
 
 struct Decoder {
@@ -118,6 +162,7 @@ struct Decoder {
 		ImageSpec config;
 		config.attribute("oiio:UnassociatedAlpha", 1);
 		if (src->path) {
+			check_png_file(name, src->path);
 			in = ImageInput::open(src->path, &config);
 			if (in)
 				return;
@@ -150,6 +195,8 @@ struct Decoder {
 		if (!ext)
 			fail(-EINVAL, name + ": not an image in a format pitmill recognises (unknown signature; "
 					     "use PNG, JPEG, TIFF, OpenEXR, BMP, GIF, HDR, PNM/PFM, WebP, PSD, DPX, JPEG 2000 or FITS)");
+		if (!strcmp(ext, "png"))
+			check_png_structure(name, data, size);
 		proxy.reset(new Filesystem::IOMemReader(data, size));
 		Filesystem::IOProxy *p = proxy.get();
 		config.attribute("oiio:ioproxy", TypeDesc::PTR, &p);

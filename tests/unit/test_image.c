@@ -312,6 +312,7 @@ static long max_rss_kb(void)
 
 TEST(malformed_files_fail_clearly_without_large_allocations)
 {
+	const long rss_before_kb = max_rss_kb();
 	unsigned char raw[64 * 64];
 	for (size_t i = 0; i < sizeof raw; i++)
 		raw[i] = (unsigned char)(i * 13);
@@ -386,9 +387,15 @@ TEST(malformed_files_fail_clearly_without_large_allocations)
 	image_source_t s_fd = { .fd = fd, .name = "fd" };
 	EXPECT_INT_EQ(image_load_luminance(&s_fd, &bytes_cap, &r, NULL, err, sizeof err), -EFBIG);
 	close(fd);
-	/* nothing above was allowed to allocate what the headers promised */
-	long rss_mb = max_rss_kb() / 1024;
-	EXPECT_MSG(rss_mb < 200, "peak RSS %ld MB", rss_mb);
+	/* nothing above was allowed to allocate what the headers promised (a
+	 * single 20000 x 20000 float buffer would be 1.6 GB); under ASan the
+	 * shadow memory and the quarantine inflate the absolute figure, so only
+	 * the growth is checked there */
+	long growth_mb = (max_rss_kb() - rss_before_kb) / 1024;
+	EXPECT_MSG(growth_mb < 64, "peak RSS grew by %ld MB while decoding malformed files", growth_mb);
+#ifndef __SANITIZE_ADDRESS__
+	EXPECT_MSG(max_rss_kb() / 1024 < 200, "peak RSS %ld MB", max_rss_kb() / 1024);
+#endif
 	bytes_t *all[] = { &good, &huge, &wide, &zero, &truncated, &corrupt, &pgm_short, &pgm_huge, &text, &tiff_junk };
 	for (size_t i = 0; i < ARRAY_SIZE(all); i++)
 		free(all[i]->p);
