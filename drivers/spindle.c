@@ -607,6 +607,9 @@ int spindle_open(const spindle_config_t *cfg, spindle_event_fn on_event, void *u
 	sp->usb_device = !strncmp(cfg->device, "usb:", 4);
 	if (sp->usb_device && usb_match_parse(cfg->device + 4, &sp->usb, err, sizeof err) < 0)
 		return log_error(-EINVAL, "[spindle] device = '%s': %s", cfg->device, err);
+	log_info("spindle: %s, slave %u, on %s %s", sp->map.description, cfg->slave,
+		 cfg->transport == SPINDLE_TRANSPORT_TCP ? "tcp" : "rtu",
+		 cfg->transport == SPINDLE_TRANSPORT_TCP ? cfg->host : cfg->device);
 	r = pthread_create(&sp->thread, NULL, worker, sp);
 	if (r)
 		return -r;

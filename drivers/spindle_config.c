@@ -104,7 +104,7 @@ void spindle_config_defaults(spindle_config_t *cfg)
 		.timeout_ms = 250,
 		.generic = {
 			.name = "generic",
-			.description = "generic Modbus drive (from pitmill.conf)",
+			.description = "generic Modbus drive",
 			.fault_mask = 0xFFFF,
 			.baud = 9600, .parity = 'N', .stop_bits = 1,
 		},
@@ -206,13 +206,13 @@ int spindle_config_set(spindle_config_t *cfg, const char *key, const char *value
 			return bad(err, errsz, k, value, "expected rtu or tcp");
 		cfg->transport = (spindle_transport_t)c;
 		break;
-	case KEY_MAP:
-		if (strcasecmp(value, "generic") && !vfd_map_builtin(value))
+	case KEY_MAP: {
+		const vfd_map_t *m = vfd_map_builtin(value);
+		if (!m && strcasecmp(value, "generic"))
 			return bad(err, errsz, k, value, "expected gs2, wj200, vfs11, hy-gt or generic");
-		snprintf(cfg->map_name, sizeof cfg->map_name, "%s", value);
-		for (char *p = cfg->map_name; *p; p++)
-			*p = (char)(*p >= 'A' && *p <= 'Z' ? *p + 32 : *p);
+		snprintf(cfg->map_name, sizeof cfg->map_name, "%s", m ? m->name : "generic");
 		break;
+	}
 	case KEY_PARITY:
 		c = choice(value, (const char *const[]){ "N", "E", "O", "none", "even", "odd" }, 6);
 		if (c < 0)

@@ -59,7 +59,7 @@ typedef struct vfd_scale {
 
 typedef struct vfd_map {
 	const char *name;
-	const char *description;      /* drive and link default, for docs and errors */
+	const char *description;      /* the drive, for logs */
 	vfd_sequence_t run_forward;   /* written after the frequency command */
 	vfd_sequence_t stop;
 	vfd_sequence_t reset_fault;
@@ -81,8 +81,6 @@ typedef struct vfd_map {
 
 /* The built-in map called `name`, or NULL. */
 const vfd_map_t *vfd_map_builtin(const char *name);
-/* "gs2, wj200, vfs11, hy-gt" — for error messages. */
-const char *vfd_map_builtin_names(void);
 
 /* Parses "hr:0x091B", "ir:12", "coil:0", "di:0x17" into `ref`. */
 int vfd_ref_parse(const char *text, vfd_ref_t *ref);

@@ -28,7 +28,7 @@ static const vfd_map_t builtin_maps[] = {
 	 * current A ×10. */
 	{
 		.name = "gs2",
-		.description = "AutomationDirect GS2 (RTU 38400 8O1)",
+		.description = "AutomationDirect GS2",
 		.run_forward = SEQ({ HR(0x091C), 0 }, { HR(0x091B), 1 }),
 		.stop = SEQ({ HR(0x091B), 0 }),
 		.reset_fault = SEQ({ HR(0x091E), 1 }),
@@ -43,7 +43,7 @@ static const vfd_map_t builtin_maps[] = {
 	 * 0x1001 output frequency, 0x1002 output current, both ×100. */
 	{
 		.name = "wj200",
-		.description = "Hitachi WJ200 (RTU 9600 8N1)",
+		.description = "Hitachi WJ200",
 		.run_forward = SEQ({ COIL(1), 0 }, { COIL(0), 1 }),
 		.stop = SEQ({ COIL(0), 0 }),
 		.reset_fault = SEQ({ COIL(3), 1 }),
@@ -60,7 +60,7 @@ static const vfd_map_t builtin_maps[] = {
 	 * tripped), 0xFC90 trip code, 0xFE03 output current in 0.01 % of rated. */
 	{
 		.name = "vfs11",
-		.description = "Toshiba VF-S11 (RTU 19200 8E1, or TCP)",
+		.description = "Toshiba VF-S11",
 		.run_forward = SEQ({ HR(0xFA00), 0xC400 }),
 		.stop = SEQ({ HR(0xFA00), 0xC000 }),
 		.reset_fault = SEQ({ HR(0xFA00), 0xE000 }),
@@ -76,7 +76,7 @@ static const vfd_map_t builtin_maps[] = {
 	 * frequency ×100, 0x3004 output current ×10; fault code 0x5000. */
 	{
 		.name = "hy-gt",
-		.description = "Huanyang GT (RTU 9600 8N1)",
+		.description = "Huanyang GT",
 		.run_forward = SEQ({ HR(0x1000), 1 }),
 		.stop = SEQ({ HR(0x1000), 5 }),
 		.reset_fault = SEQ({ HR(0x1000), 7 }),
@@ -94,11 +94,6 @@ const vfd_map_t *vfd_map_builtin(const char *name)
 		if (!strcasecmp(builtin_maps[i].name, name))
 			return &builtin_maps[i];
 	return NULL;
-}
-
-const char *vfd_map_builtin_names(void)
-{
-	return "gs2, wj200, vfs11, hy-gt";
 }
 
 static const struct {
