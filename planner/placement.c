@@ -249,7 +249,7 @@ static int finish(const place_params_t *p, const place_domain_t *d, place_result
 	if (p->method == PLACE_CCPD) {
 		r = place_build_nonempty(out->x, out->y, out->w, out->n, d, &out->cells);
 		if (r >= 0)
-			r = capacity_solve(out->x, out->y, out->w, out->n, d, 1e-10, 50, &out->cells, NULL);
+			r = capacity_solve(out->x, out->y, out->w, out->n, d, 1e-10, 0, 50, &out->cells, NULL);
 	} else
 		r = place_build(out->x, out->y, out->w, out->n, d, &out->cells);
 	if (r < 0)

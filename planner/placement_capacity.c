@@ -21,6 +21,13 @@
  * (2019): halve it until every cell keeps at least half of the smallest
  * starting area and the residual norm falls by a factor (1 - t/2).
  *
+ * Inside a Lloyd step the sites move right after, so the step's systems
+ * are solved only to a 5 % residual, by Jacobi-preconditioned conjugate
+ * gradient: the residual left by one centroid move is local (high
+ * frequency), which CG removes in a few dozen iterations, where a sparse
+ * factorisation of a 100,000-cell Laplacian costs ~0.5 s. The final solve
+ * at fixed sites uses the factorisation (planner/sparse.h) to 1e-10.
+ *
  * The paper's rule w += ±dA^2 moves one weight at a time by an amount with
  * no relation to the cell's neighbours; it is still 7 % off after 2,000
  * iterations. Newton reaches 1e-9 in about five.
@@ -72,8 +79,57 @@ int capacity_jacobian(const power_diagram_t *pd, const double *x, const double *
 	return 0;
 }
 
+/* Jacobi-preconditioned conjugate gradient from delta = 0, until the
+ * residual is `rel_tol` of the right-hand side's. Returns 0, or -EAGAIN
+ * when max_iter steps did not get there. */
+static int pcg_solve(size_t n, const size_t *start, const size_t *col, const double *val, const double *rhs,
+		     double rel_tol, unsigned max_iter, double *delta)
+{
+	_cleanup_free_ double *res = malloc(n * sizeof *res), *z = malloc(n * sizeof *z);
+	_cleanup_free_ double *dir = malloc(n * sizeof *dir), *adir = malloc(n * sizeof *adir);
+	if (!res || !z || !dir || !adir)
+		return -ENOMEM;
+	double rz = 0, rhs2 = 0;
+	for (size_t i = 0; i < n; i++) {
+		delta[i] = 0;
+		res[i] = rhs[i];
+		z[i] = dir[i] = res[i] / val[start[i]];
+		rz += res[i] * z[i];
+		rhs2 += rhs[i] * rhs[i];
+	}
+	const double goal = rel_tol * rel_tol * rhs2;
+	for (unsigned it = 0; it < max_iter; it++) {
+		double r2 = 0;
+		for (size_t i = 0; i < n; i++)
+			r2 += res[i] * res[i];
+		if (r2 <= goal)
+			return 0;
+		double pap = 0;
+		for (size_t i = 0; i < n; i++) {
+			double s = 0;
+			for (size_t k = start[i]; k < start[i + 1]; k++)
+				s += val[k] * dir[col[k]];
+			adir[i] = s;
+			pap += dir[i] * s;
+		}
+		const double alpha = rz / pap;
+		double rz_next = 0;
+		for (size_t i = 0; i < n; i++) {
+			delta[i] += alpha * dir[i];
+			res[i] -= alpha * adir[i];
+			z[i] = res[i] / val[start[i]];
+			rz_next += res[i] * z[i];
+		}
+		const double beta = rz_next / rz;
+		rz = rz_next;
+		for (size_t i = 0; i < n; i++)
+			dir[i] = z[i] + beta * dir[i];
+	}
+	return -EAGAIN;
+}
+
 int capacity_newton_direction(const power_diagram_t *pd, const double *x, const double *y, double domain_area,
-			      double *delta)
+			      double inexact, double *delta)
 {
 	const size_t n = pd->n_sites;
 	if (n == 0)
@@ -99,6 +155,8 @@ int capacity_newton_direction(const power_diagram_t *pd, const double *x, const 
 	val[start[0]] += mean_diag;
 	for (size_t i = 0; i < n; i++)
 		val[start[i]] += 1e-12 * mean_diag;
+	if (inexact > 0 && pcg_solve(n, start, col, val, rhs, inexact, 300, delta) == 0)
+		return 0;
 	return sparse_spd_solve(n, start, col, val, rhs, delta);
 }
 
@@ -121,7 +179,7 @@ static double min_area(const power_diagram_t *pd)
 static void power_diagram_freep(power_diagram_t *pd) { power_diagram_free(pd); }
 
 int capacity_solve(const double *x, const double *y, double *w, size_t n, const place_domain_t *d, double tol,
-		   unsigned max_iter, power_diagram_t *pd, unsigned *ret_steps)
+		   double inexact, unsigned max_iter, power_diagram_t *pd, unsigned *ret_steps)
 {
 	const double area = place_domain_area(d), target = area / (double)n;
 	const double floor_area = 0.5 * MIN(min_area(pd), target);
@@ -130,7 +188,7 @@ int capacity_solve(const double *x, const double *y, double *w, size_t n, const 
 		return -ENOMEM;
 	unsigned steps = 0;
 	for (; steps < max_iter && capacity_error(pd, area) > tol; steps++) {
-		int r = capacity_newton_direction(pd, x, y, area, delta);
+		int r = capacity_newton_direction(pd, x, y, area, inexact, delta);
 		if (r < 0)
 			return r;
 		const double norm = residual_norm(pd, target);

@@ -35,7 +35,9 @@
 
 #define CCPD_DEFAULT_ITERATIONS 40
 /* the areas each Lloyd step works with: equal to 0.1 % */
-#define STEP_TOLERANCE 1e-3
+#define STEP_TOLERANCE 5e-3
+/* and the relative residual its Newton systems are solved to */
+#define STEP_SOLVE 0.05
 
 unsigned place_threads(const place_params_t *p)
 {
@@ -152,7 +154,7 @@ int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t 
 				    .pixel = weighted ? MIN(rho.sx, rho.sy) : 1, .cx = cx, .cy = cy };
 	unsigned k = 0;
 	while (k < total) {
-		r = capacity_solve(x, y, w, n, d, STEP_TOLERANCE, 3, &pd, NULL);
+		r = capacity_solve(x, y, w, n, d, STEP_TOLERANCE, STEP_SOLVE, 3, &pd, NULL);
 		if (r < 0)
 			return r;
 		const double cap = capacity_error(&pd, area);

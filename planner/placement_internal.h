@@ -35,17 +35,21 @@ int capacity_jacobian(const power_diagram_t *pd, const double *x, const double *
 		      size_t **ret_col, double **ret_val);
 
 /* One Newton direction: solves J delta = (A/n) - A_i with the Laplacian's
- * null space removed (one weight pinned). */
+ * null space removed (one weight pinned). With `inexact` > 0 it first tries
+ * conjugate gradient to that relative residual (enough inside a Lloyd step,
+ * where the sites move next anyway), falling back to the sparse Cholesky
+ * solve, which is what inexact = 0 uses. */
 int capacity_newton_direction(const power_diagram_t *pd, const double *x, const double *y, double domain_area,
-			      double *delta);
+			      double inexact, double *delta);
 
 /* Damped Newton on the weights of fixed sites until capacity_error <= tol
  * or max_iter steps. `pd` holds the diagram of (x, y, w) on entry (every
  * cell non-empty) and of the final weights on return. The line search
  * halves the step until every cell keeps at least half of the smallest
- * area so far and the residual falls. Writes the steps taken. */
+ * area so far and the residual falls. `inexact` as for
+ * capacity_newton_direction(). Writes the steps taken. */
 int capacity_solve(const double *x, const double *y, double *w, size_t n, const place_domain_t *d, double tol,
-		   unsigned max_iter, power_diagram_t *pd, unsigned *ret_steps);
+		   double inexact, unsigned max_iter, power_diagram_t *pd, unsigned *ret_steps);
 
 /* A diagram of (x, y, w) in which every cell is non-empty; when the given
  * weights hide a cell they are reset to 0 (the Voronoi diagram, in which

@@ -65,10 +65,21 @@ struct Vertex {
 	size_t label;  /* what the edge from this vertex to the next lies on */
 };
 
+struct Edge {
+	size_t nbr;
+	double length;
+};
+
+/* Where cell i's results live: in the buffers of the thread that built it. */
 struct Cell {
-	std::vector<Vertex> poly;
+	size_t part = 0, poly = 0, n_poly = 0, edge = 0, n_edge = 0;
 	double area = 0, cx = 0, cy = 0;
-	std::vector<std::pair<size_t, double>> edges; /* neighbour, edge length; sorted by neighbour */
+};
+
+/* One thread's output, appended cell after cell. */
+struct Part {
+	std::vector<Vertex> polys;
+	std::vector<Edge> edges;
 };
 
 struct Input {
@@ -84,27 +95,28 @@ void clip(std::vector<Vertex> &poly, std::vector<Vertex> &scratch, double dx, do
 	scratch.clear();
 	const size_t m = poly.size();
 	for (size_t k = 0; k < m; k++) {
-		const Vertex &a = poly[k], &b = poly[(k + 1) % m];
+		const Vertex &a = poly[k], &b = poly[k + 1 < m ? k + 1 : 0];
 		const double fa = 2 * (a.x * dx + a.y * dy) - c, fb = 2 * (b.x * dx + b.y * dy) - c;
 		const bool ain = fa <= 0, bin = fb <= 0;
 		if (ain)
 			scratch.push_back(a);
 		if (ain != bin) {
 			const double t = fa / (fa - fb);
-			Vertex cut = { a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), ain ? label : a.label };
-			scratch.push_back(cut);
+			scratch.push_back({ a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), ain ? label : a.label });
 		}
 	}
 	poly.swap(scratch);
 }
 
-void measure(Cell &cell)
+/* Area, centroid and the neighbour edges of a clipped polygon; false when
+ * nothing with area is left. */
+bool measure(const std::vector<Vertex> &p, Cell &cell, std::vector<Edge> &edges)
 {
-	const std::vector<Vertex> &p = cell.poly;
 	const size_t m = p.size();
 	double a2 = 0, sx = 0, sy = 0;
+	edges.clear();
 	for (size_t k = 0; k < m; k++) {
-		const Vertex &a = p[k], &b = p[(k + 1) % m];
+		const Vertex &a = p[k], &b = p[k + 1 < m ? k + 1 : 0];
 		const double cross = a.x * b.y - b.x * a.y;
 		a2 += cross;
 		sx += (a.x + b.x) * cross;
@@ -112,42 +124,26 @@ void measure(Cell &cell)
 		if (a.label != RECTANGLE) {
 			const double ex = b.x - a.x, ey = b.y - a.y, len = std::sqrt(ex * ex + ey * ey);
 			if (len > 0)
-				cell.edges.emplace_back(a.label, len);
+				edges.push_back({ a.label, len });
 		}
 	}
-	if (!(a2 > 0) || m < 3) { /* clipped away, or degenerate to a segment */
-		cell.poly.clear();
-		cell.edges.clear();
-		return;
-	}
+	if (!(a2 > 0) || m < 3) /* clipped away, or degenerate to a segment */
+		return false;
 	cell.area = a2 / 2;
 	cell.cx = sx / (3 * a2);
 	cell.cy = sy / (3 * a2);
 	/* one entry per neighbour: a bisector meets a convex cell in one edge,
 	 * but clipping can split it at a rectangle corner */
-	std::sort(cell.edges.begin(), cell.edges.end());
+	std::sort(edges.begin(), edges.end(), [](const Edge &u, const Edge &v) { return u.nbr < v.nbr; });
 	size_t out = 0;
-	for (size_t k = 0; k < cell.edges.size(); k++) {
-		if (out > 0 && cell.edges[out - 1].first == cell.edges[k].first)
-			cell.edges[out - 1].second += cell.edges[k].second;
+	for (size_t k = 0; k < edges.size(); k++) {
+		if (out > 0 && edges[out - 1].nbr == edges[k].nbr)
+			edges[out - 1].length += edges[k].length;
 		else
-			cell.edges[out++] = cell.edges[k];
+			edges[out++] = edges[k];
 	}
-	cell.edges.resize(out);
-}
-
-void build_cell(const Input &in, size_t i, const std::vector<size_t> &nbrs, Cell &cell,
-		std::vector<Vertex> &scratch)
-{
-	const double px = in.x[i], py = in.y[i];
-	cell.poly = { { in.x0 - px, in.y0 - py, RECTANGLE }, { in.x1 - px, in.y0 - py, RECTANGLE },
-		      { in.x1 - px, in.y1 - py, RECTANGLE }, { in.x0 - px, in.y1 - py, RECTANGLE } };
-	for (size_t j : nbrs) {
-		if (cell.poly.empty())
-			break;
-		clip(cell.poly, scratch, in.x[j] - px, in.y[j] - py, in.w[j] - in.w[i], j);
-	}
-	measure(cell);
+	edges.resize(out);
+	return true;
 }
 
 /* The neighbours of vertex v: its triangulation neighbours, or every other
@@ -169,6 +165,39 @@ void neighbours_of(const Regular &rt, Regular::Vertex_handle v, const std::vecto
 	} while (++c != done);
 }
 
+/* Builds the cells of vertices[begin, end) into `part`. */
+void build_cells(const Input &in, const Regular &rt, const std::vector<Regular::Vertex_handle> &vertices,
+		 size_t begin, size_t end, size_t part_index, Part &part, std::vector<Cell> &cells)
+{
+	std::vector<size_t> nbrs;
+	std::vector<Vertex> poly, scratch;
+	std::vector<Edge> edges;
+	part.polys.reserve((end - begin) * 7);
+	part.edges.reserve((end - begin) * 6);
+	for (size_t k = begin; k < end; k++) {
+		const size_t i = vertices[k]->info();
+		neighbours_of(rt, vertices[k], vertices, nbrs);
+		const double px = in.x[i], py = in.y[i];
+		poly.assign({ { in.x0 - px, in.y0 - py, RECTANGLE }, { in.x1 - px, in.y0 - py, RECTANGLE },
+			      { in.x1 - px, in.y1 - py, RECTANGLE }, { in.x0 - px, in.y1 - py, RECTANGLE } });
+		for (size_t j : nbrs) {
+			if (poly.empty())
+				break;
+			clip(poly, scratch, in.x[j] - px, in.y[j] - py, in.w[j] - in.w[i], j);
+		}
+		Cell &cell = cells[i];
+		if (!measure(poly, cell, edges))
+			continue;
+		cell.part = part_index;
+		cell.poly = part.polys.size();
+		cell.n_poly = poly.size();
+		cell.edge = part.edges.size();
+		cell.n_edge = edges.size();
+		part.polys.insert(part.polys.end(), poly.begin(), poly.end());
+		part.edges.insert(part.edges.end(), edges.begin(), edges.end());
+	}
+}
+
 int build(const Input &in, power_diagram_t *out)
 {
 	std::vector<std::pair<Wpoint, size_t>> points;
@@ -186,33 +215,29 @@ int build(const Input &in, power_diagram_t *out)
 	unsigned threads = std::max(1u, std::min(8u, std::thread::hardware_concurrency()));
 	if (vertices.size() < 4096)
 		threads = 1;
+	std::vector<Part> parts(threads);
+	const size_t chunk = (vertices.size() + threads - 1) / threads;
 	bool failed = false; /* a worker's bad_alloc, reported once all have joined */
-	auto work = [&](size_t begin, size_t end) {
+	auto work = [&](unsigned t) {
 		try {
-			std::vector<size_t> nbrs;
-			std::vector<Vertex> scratch;
-			for (size_t k = begin; k < end; k++) {
-				neighbours_of(rt, vertices[k], vertices, nbrs);
-				build_cell(in, vertices[k]->info(), nbrs, cells[vertices[k]->info()], scratch);
-			}
+			build_cells(in, rt, vertices, std::min(vertices.size(), t * chunk),
+				    std::min(vertices.size(), (t + 1) * chunk), t, parts[t], cells);
 		} catch (...) {
 			__atomic_store_n(&failed, true, __ATOMIC_RELAXED);
 		}
 	};
 	std::vector<std::thread> pool;
-	const size_t chunk = (vertices.size() + threads - 1) / threads;
-	size_t done = chunk; /* the calling thread takes the first chunk */
-	for (unsigned t = 1; t < threads; t++) {
-		const size_t b = std::min(vertices.size(), t * chunk), e = std::min(vertices.size(), (t + 1) * chunk);
+	unsigned started = 1; /* the calling thread takes part 0 */
+	for (; started < threads; started++) {
 		try {
-			pool.emplace_back(work, b, e);
+			pool.emplace_back(work, started);
 		} catch (...) {
 			break; /* no more threads: the caller does the rest */
 		}
-		done = e;
 	}
-	work(0, std::min(vertices.size(), chunk));
-	work(std::min(vertices.size(), done), vertices.size());
+	work(0);
+	for (unsigned t = started; t < threads; t++)
+		work(t);
 	for (std::thread &t : pool)
 		t.join();
 	if (failed)
@@ -223,25 +248,26 @@ int build(const Input &in, power_diagram_t *out)
 	 * lower index, which writes the partner's entry negated to mark it
 	 * settled; an entry of a higher-index cell still positive when that
 	 * cell comes up was not matched, and is dropped. */
+	auto edges_of = [&](size_t i) { return parts[cells[i].part].edges.data() + cells[i].edge; };
 	auto entry_of = [&](size_t j, size_t i) -> double * {
-		auto &e = cells[j].edges;
-		auto it = std::lower_bound(e.begin(), e.end(), i,
-					   [](const std::pair<size_t, double> &a, size_t b) { return a.first < b; });
-		return it != e.end() && it->first == i ? &it->second : nullptr;
+		Edge *e = edges_of(j), *end = e + cells[j].n_edge;
+		Edge *it = std::lower_bound(e, end, i, [](const Edge &u, size_t v) { return u.nbr < v; });
+		return it != end && it->nbr == i ? &it->length : nullptr;
 	};
 	size_t n_vertices = 0, n_edges = 0;
 	for (size_t i = 0; i < in.n; i++) {
-		n_vertices += cells[i].poly.size();
-		for (auto &e : cells[i].edges) {
-			if (e.first < i) {
-				e.second = e.second < 0 ? -e.second : 0;
+		n_vertices += cells[i].n_poly;
+		Edge *e = edges_of(i);
+		for (size_t k = 0; k < cells[i].n_edge; k++) {
+			if (e[k].nbr < i) {
+				e[k].length = e[k].length < 0 ? -e[k].length : 0;
 			} else {
-				double *other = entry_of(e.first, i);
-				e.second = other ? (e.second + *other) / 2 : 0;
+				double *other = entry_of(e[k].nbr, i);
+				e[k].length = other ? (e[k].length + *other) / 2 : 0;
 				if (other)
-					*other = -e.second;
+					*other = -e[k].length;
 			}
-			n_edges += e.second > 0;
+			n_edges += e[k].length > 0;
 		}
 	}
 
@@ -265,21 +291,22 @@ int build(const Input &in, power_diagram_t *out)
 		const Cell &c = cells[i];
 		out->cell_start[i] = v;
 		out->nbr_start[i] = e;
-		for (const Vertex &p : c.poly) {
-			out->vx[v] = in.x[i] + p.x;
-			out->vy[v] = in.y[i] + p.y;
-			v++;
+		const Vertex *poly = parts[c.part].polys.data() + c.poly;
+		for (size_t k = 0; k < c.n_poly; k++, v++) {
+			out->vx[v] = in.x[i] + poly[k].x;
+			out->vy[v] = in.y[i] + poly[k].y;
 		}
-		for (const auto &edge : c.edges)
-			if (edge.second > 0) {
-				out->nbr[e] = edge.first;
-				out->nbr_edge[e] = edge.second;
+		const Edge *edge = edges_of(i);
+		for (size_t k = 0; k < c.n_edge; k++)
+			if (edge[k].length > 0) {
+				out->nbr[e] = edge[k].nbr;
+				out->nbr_edge[e] = edge[k].length;
 				e++;
 			}
 		out->area[i] = c.area;
 		out->cx[i] = in.x[i] + c.cx;
 		out->cy[i] = in.y[i] + c.cy;
-		out->n_hidden += c.poly.empty();
+		out->n_hidden += c.n_poly == 0;
 	}
 	out->cell_start[in.n] = v;
 	out->nbr_start[in.n] = e;

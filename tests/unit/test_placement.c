@@ -181,7 +181,7 @@ TEST(placement_newton_jacobian_matches_finite_differences)
 	EXPECT(before > 0.1);
 	for (int step = 0; step < 3; step++) {
 		double delta[N];
-		ASSERT_OK(capacity_newton_direction(&pd, x, y, area, delta));
+		ASSERT_OK(capacity_newton_direction(&pd, x, y, area, 0, delta));
 		for (size_t i = 0; i < N; i++)
 			w[i] += delta[i];
 		power_diagram_free(&pd);

@@ -1,0 +1,147 @@
+/*
+ * bench/placement.c — placement figures: wall time, capacity error, δ_X,
+ * repairs and peak memory, for 10,000 and 100,000 pits, uniform (λ = 0)
+ * and image-driven (λ = 4 on a synthetic image), ccpd against the paper's
+ * method (its iterations capped, since it never converges).
+ *
+ *   build/bench/placement [N ...]       default: 10000 100000
+ *
+ * Each case runs in its own child process so that its peak RSS (getrusage
+ * of the child) is its own. The plate is sized so that the pits' mean
+ * spacing is 1.3 x (diameter + wall), as a typical plan would be. The
+ * synthetic image is a field of bright discs on a dark ground; E is its
+ * eq. 3–4 standard deviation over the pit's disc, computed directly.
+ */
+#include "planner/placement.h"
+#include "common/macro.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <time.h>
+
+static const double DIAMETER = 0.8, WALL = 0.2, MARGIN = 1;
+
+static double now(void)
+{
+	struct timespec t;
+	clock_gettime(CLOCK_MONOTONIC, &t);
+	return (double)t.tv_sec + (double)t.tv_nsec * 1e-9;
+}
+
+static double plate_side(size_t n)
+{
+	const double pitch = 1.3 * (DIAMETER + WALL);
+	return sqrt((double)n * sqrt(3.0) / 2) * pitch + 2 * MARGIN;
+}
+
+/* Bright discs of radius 0.06 side on a 5x5 lattice, jittered; E over a
+ * disc of the pit's radius. Pixels: 0.25 mm. */
+static int synthetic_error_map(double side, raster_t *e)
+{
+	const size_t w = (size_t)(side / 0.25);
+	_cleanup_free_ float *img = malloc(w * w * sizeof *img);
+	if (!img || raster_alloc(e, w, w) < 0)
+		return -ENOMEM;
+	e->x0 = 0;
+	e->y1 = side;
+	e->sx = e->sy = side / (double)w;
+	for (size_t j = 0; j < w; j++)
+		for (size_t i = 0; i < w; i++) {
+			double x = ((double)i + 0.5) * e->sx, y = side - ((double)j + 0.5) * e->sy, v = 0;
+			for (int k = 0; k < 25; k++) {
+				double cx = side * ((k % 5) + 0.5 + 0.2 * sin(k * 1.7)) / 5;
+				double cy = side * ((k / 5) + 0.5 + 0.2 * cos(k * 2.3)) / 5;
+				if (hypot(x - cx, y - cy) < 0.06 * side)
+					v = 1;
+			}
+			img[j * w + i] = (float)v;
+		}
+	const int r = (int)ceil(DIAMETER / 2 / e->sx);
+	for (size_t j = 0; j < w; j++)
+		for (size_t i = 0; i < w; i++) {
+			double s = 0, s2 = 0, n = 0;
+			for (int dj = -r; dj <= r; dj++)
+				for (int di = -r; di <= r; di++) {
+					long ii = (long)i + di, jj = (long)j + dj;
+					if (di * di + dj * dj > r * r || ii < 0 || jj < 0 || ii >= (long)w || jj >= (long)w)
+						continue;
+					double v = img[(size_t)jj * w + (size_t)ii];
+					s += v;
+					s2 += v * v;
+					n++;
+				}
+			double mean = s / n;
+			e->v[j * w + i] = (float)sqrt(MAX(s2 / n - mean * mean, 0.0));
+		}
+	return 0;
+}
+
+static int run_case(size_t n, place_method_t method, double lambda)
+{
+	place_params_t p;
+	place_params_init(&p);
+	p.method = method;
+	p.width = p.height = plate_side(n);
+	p.margin = MARGIN;
+	p.diameter = DIAMETER;
+	p.wall = WALL;
+	p.n_pits = n;
+	p.lambda = lambda;
+	p.seed = 1;
+	if (method == PLACE_PAPER)
+		p.iterations = n > 50000 ? 20 : 50;
+	_cleanup_raster_ raster_t e = { 0 };
+	if (lambda > 0) {
+		if (synthetic_error_map(p.width, &e) < 0)
+			return 1;
+		p.error_map = &e;
+	}
+	place_result_t r;
+	char err[512];
+	const double t0 = now();
+	int rc = place_pits(&p, &r, err, sizeof err);
+	const double t = now() - t0;
+	if (rc < 0) {
+		fprintf(stderr, "placement failed: %s\n", err);
+		return 1;
+	}
+	double mean_e = 0;
+	for (size_t i = 0; lambda > 0 && i < r.n; i++)
+		mean_e += raster_sample(&e, r.x[i], r.y[i]) / (double)r.n;
+	printf("%-6s %7zu %4g %8.2f %6u %10.2e %7.3f %7zu %6zu %8.4f", place_method_name(method), r.n, lambda, t,
+	       r.iterations_run, r.capacity_error, r.min_spacing_norm, r.repaired, r.dropped, mean_e);
+	fflush(stdout);
+	place_result_free(&r);
+	return 0;
+}
+
+int main(int argc, char **argv)
+{
+	size_t sizes[8] = { 10000, 100000 }, n_sizes = 2;
+	if (argc > 1) {
+		n_sizes = 0;
+		for (int i = 1; i < argc && n_sizes < ARRAY_SIZE(sizes); i++)
+			sizes[n_sizes++] = strtoul(argv[i], NULL, 10);
+	}
+	printf("method      N   λ   wall_s  iters   capacity  δ_X    repaired dropped  mean_E  max_RSS_MB\n");
+	for (size_t s = 0; s < n_sizes; s++)
+		for (int m = 0; m < 2; m++)
+			for (int l = 0; l < 2; l++) {
+				fflush(stdout);
+				pid_t pid = fork();
+				if (pid < 0)
+					return perror("fork"), 1;
+				if (pid == 0)
+					_exit(run_case(sizes[s], m ? PLACE_PAPER : PLACE_CCPD, l ? 4 : 0));
+				int status;
+				struct rusage ru;
+				if (wait4(pid, &status, 0, &ru) < 0 || !WIFEXITED(status) || WEXITSTATUS(status))
+					return fprintf(stderr, "case failed\n"), 1;
+				printf(" %10.0f\n", (double)ru.ru_maxrss / 1024);
+			}
+	return 0;
+}
