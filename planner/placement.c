@@ -15,13 +15,13 @@
  *      consumer of a plan re-checks.
  * The iterative methods live in placement_ccpd.c and placement_paper.c.
  */
+#include "planner/errmsg.h"
 #include "planner/placement_internal.h"
 #include "planner/plan.h"
 #include "common/macro.h"
 
 #include <math.h>
 #include <pthread.h>
-#include <stdarg.h>
 #include <string.h>
 
 #define PLACE_MAX_PITS ((size_t)10000000)
@@ -58,17 +58,6 @@ void place_result_free(place_result_t *r)
 	free(r->area);
 	power_diagram_free(&r->cells);
 	memset(r, 0, sizeof *r);
-}
-
-_printf_(3, 4) static int fail(char *err, size_t errsz, const char *fmt, ...)
-{
-	if (err && errsz) {
-		va_list ap;
-		va_start(ap, fmt);
-		vsnprintf(err, errsz, fmt, ap);
-		va_end(ap);
-	}
-	return -EINVAL;
 }
 
 /* ---------------------------------------------------------------- hex grid */
@@ -210,28 +199,29 @@ int place_parallel(size_t n, unsigned threads, void (*fn)(void *ctx, size_t begi
 static int check_params(const place_params_t *p, char *err, size_t errsz)
 {
 	if ((size_t)p->method >= ARRAY_SIZE(method_names))
-		return fail(err, errsz, "placement method %d is not one of hex, paper, ccpd", (int)p->method);
+		return errmsg(err, errsz, -EINVAL, "placement method %d is not one of hex, paper, ccpd", (int)p->method);
 	if (!(p->width > 0 && p->height > 0 && isfinite(p->width) && isfinite(p->height)))
-		return fail(err, errsz, "plate size %gx%g mm: width and height must be positive", p->width, p->height);
+		return errmsg(err, errsz, -EINVAL, "plate size %gx%g mm: width and height must be positive", p->width,
+			      p->height);
 	if (!(p->margin >= 0) || 2 * p->margin >= MIN(p->width, p->height))
-		return fail(err, errsz, "margin %g mm leaves no room on a %gx%g mm plate", p->margin, p->width,
+		return errmsg(err, errsz, -EINVAL, "margin %g mm leaves no room on a %gx%g mm plate", p->margin, p->width,
 			    p->height);
 	if (!(p->diameter > 0) || !(p->wall >= 0) || !isfinite(p->diameter + p->wall))
-		return fail(err, errsz, "pit diameter %g mm and wall %g mm: the diameter must be positive, the "
+		return errmsg(err, errsz, -EINVAL, "pit diameter %g mm and wall %g mm: the diameter must be positive, the "
 			    "wall not negative", p->diameter, p->wall);
 	if (p->diameter > MIN(p->width, p->height) - 2 * p->margin)
-		return fail(err, errsz, "a pit of diameter %g mm does not fit inside the plate minus its margin",
+		return errmsg(err, errsz, -EINVAL, "a pit of diameter %g mm does not fit inside the plate minus its margin",
 			    p->diameter);
 	if (p->n_pits == 0 && !(p->pitch > 0 && isfinite(p->pitch)))
-		return fail(err, errsz, "give a pit count or a positive pitch (pitch %g mm)", p->pitch);
+		return errmsg(err, errsz, -EINVAL, "give a pit count or a positive pitch (pitch %g mm)", p->pitch);
 	if (p->n_pits == 0 && p->pitch < p->diameter + p->wall)
-		return fail(err, errsz, "pitch %g mm is less than diameter + wall = %g mm", p->pitch,
+		return errmsg(err, errsz, -EINVAL, "pitch %g mm is less than diameter + wall = %g mm", p->pitch,
 			    p->diameter + p->wall);
 	if (!(p->lambda >= 0 && isfinite(p->lambda)))
-		return fail(err, errsz, "lambda %g must be a finite number >= 0", p->lambda);
+		return errmsg(err, errsz, -EINVAL, "lambda %g must be a finite number >= 0", p->lambda);
 	if (p->lambda > 0 && p->error_map && (!p->error_map->v || !p->error_map->width || !p->error_map->height ||
 					      !(p->error_map->sx > 0) || !(p->error_map->sy > 0)))
-		return fail(err, errsz, "the error map is empty or has no pixel size");
+		return errmsg(err, errsz, -EINVAL, "the error map is empty or has no pixel size");
 	return 0;
 }
 
@@ -303,15 +293,14 @@ int place_pits(const place_params_t *p, place_result_t *out, char *err, size_t e
 	size_t n = p->n_pits;
 	if (n == 0)
 		n = hex_layout(&d, p->pitch, hex_layout(&d, p->pitch, true, 0, NULL, NULL) > 0, 0, NULL, NULL);
-	if (n > fit) {
-		fail(err, errsz, "%zu pits do not fit: at most %zu pits of diameter %g mm with a %g mm wall fit in "
-		     "the %gx%g mm plate minus its %g mm margin (a hexagonal packing at %g mm); ask for at most %zu "
-		     "pits or a smaller diameter or wall", n, fit, p->diameter, p->wall, p->width, p->height,
-		     p->margin, d.spacing, fit);
-		return -ENOSPC;
-	}
+	if (n > fit)
+		return errmsg(err, errsz, -ENOSPC,
+			      "%zu pits do not fit: at most %zu pits of diameter %g mm with a %g mm wall fit in the "
+			      "%gx%g mm plate minus its %g mm margin (a hexagonal packing at %g mm); ask for at most "
+			      "%zu pits or a smaller diameter or wall",
+			      n, fit, p->diameter, p->wall, p->width, p->height, p->margin, d.spacing, fit);
 	if (n > PLACE_MAX_PITS)
-		return fail(err, errsz, "%zu pits is more than the planner handles (%zu)", n, PLACE_MAX_PITS);
+		return errmsg(err, errsz, -EINVAL, "%zu pits is more than the planner handles (%zu)", n, PLACE_MAX_PITS);
 
 	out->n = n;
 	out->x = malloc(n * sizeof *out->x);
