@@ -335,17 +335,30 @@ static void print_event(const json_t *ev)
 	fflush(stdout);
 }
 
-/* Follows events until the job (0 = none: forever) finishes or the user
- * interrupts. Returns the exit status. */
-static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, const char *job_state)
+/* Whether waiting for the job can end: it finished, or it waits for a
+ * person (stopped, awaiting approval), or it is planned and there is no
+ * machine to cut it. */
+static bool wait_is_over(const char *state, bool no_machine)
+{
+	return !strcmp(state, "completed") || !strcmp(state, "failed") || !strcmp(state, "cancelled") ||
+	       !strcmp(state, "stopped") || !strcmp(state, "awaiting_approval") ||
+	       (no_machine && !strcmp(state, "planned"));
+}
+
+/* Follows events until the job (0 = none: forever) settles (wait_is_over)
+ * or the user interrupts. Returns the exit status. */
+static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, const json_t *job_now,
+		  bool no_machine)
 {
 	progress_bar_t bar;
 	progress_init(&bar);
 	bool quiet_bar = o->json || !job_id;
-	char final[32] = "";
-	if (job_state && (!strcmp(job_state, "completed") || !strcmp(job_state, "failed") ||
-			  !strcmp(job_state, "cancelled")))
+	char final[32] = "", reason[256] = "";
+	const char *job_state = str(job_now, "state");
+	if (job_now && wait_is_over(job_state, no_machine)) {
 		snprintf(final, sizeof final, "%s", job_state);
+		snprintf(reason, sizeof reason, "%s", str(job_now, "reason"));
+	}
 	while (!final[0] && !interrupted) {
 		json_t *ev;
 		int r = daemon_conn_next_event(c, -1, &ev);
@@ -365,27 +378,26 @@ static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, c
 		json_t *job = json_object_get(ev, "job");
 		if (job_id && !strcmp(name, "job") && json_integer_value(json_object_get(job, "id")) == job_id) {
 			const char *state = str(job, "state");
-			if (!strcmp(state, "completed") || !strcmp(state, "failed") || !strcmp(state, "cancelled"))
+			if (wait_is_over(state, no_machine)) {
 				snprintf(final, sizeof final, "%s", state);
-			if (!quiet_bar)
-				progress_draw(&bar, (unsigned)job_id, state, json_object_get(ev, "progress"));
-			if (final[0] && !o->json) {
-				progress_finish(&bar);
-				printf("job %lld: %s%s%s\n", (long long)job_id, state, *str(job, "reason") ? ": " : "",
-				       str(job, "reason"));
+				snprintf(reason, sizeof reason, "%s", str(job, "reason"));
 			}
+			if (!quiet_bar && !final[0])
+				progress_draw(&bar, (unsigned)job_id, state, json_object_get(ev, "progress"));
 		} else if (job_id && !strcmp(name, "progress") && json_integer_value(job) == job_id && !quiet_bar) {
 			progress_draw(&bar, (unsigned)job_id, str(ev, "state"), json_object_get(ev, "progress"));
 		}
 		json_decref(ev);
 	}
 	progress_finish(&bar);
+	if (final[0] && job_id && !o->json)
+		printf("job %lld: %s%s%s\n", (long long)job_id, final, reason[0] ? ": " : "", reason);
 	if (interrupted && !final[0]) {
 		if (job_id)
 			fprintf(stderr, "pitmill: stopped waiting; the job goes on in pitmilld\n");
 		return EXIT_INTERRUPTED;
 	}
-	return !final[0] || !strcmp(final, "completed") ? EXIT_OK : EXIT_JOB_FAILED;
+	return !final[0] || (strcmp(final, "failed") && strcmp(final, "cancelled")) ? EXIT_OK : EXIT_JOB_FAILED;
 }
 
 int cmd_watch(int argc, char **argv)
@@ -413,7 +425,7 @@ int cmd_watch(int argc, char **argv)
 	else
 		print_status(json_object_get(reply, "status"));
 	json_decref(reply);
-	r = follow(&c, &o, 0, NULL);
+	r = follow(&c, &o, 0, NULL, false);
 	daemon_conn_close(&c);
 	return r == EXIT_INTERRUPTED ? EXIT_OK : r;
 }
@@ -438,7 +450,7 @@ int cmd_submit(int argc, char **argv)
 		{ 0 },
 	};
 	common_opts_t o = { 0 };
-	bool wait = false, inline_image = false;
+	bool wait = false, inline_image = false, no_machine = false;
 	json_t *args = json_object();
 	optind = 1;
 	int idx;
@@ -518,6 +530,8 @@ int cmd_submit(int argc, char **argv)
 			daemon_conn_close(&c);
 			return r;
 		}
+		json_t *machine = json_object_get(json_object_get(json_object_get(reply, "status"), "machine"), "driver");
+		no_machine = !json_is_string(machine) || !strcmp(json_string_value(machine), "none");
 		json_decref(reply);
 		reply = NULL;
 	}
@@ -553,12 +567,7 @@ int cmd_submit(int argc, char **argv)
 	/* The job may have moved on before the reply: ask where it is now; later
 	 * events on this connection come after this answer. */
 	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);
-	const char *state = NULL;
-	if (r >= 0)
-		state = str(json_object_get(reply, "job"), "state");
-	if (r >= 0 && !o.json && state && !strcmp(state, "completed"))
-		printf("job %lld: completed\n", (long long)id);
-	r = r < 0 ? EXIT_NO_DAEMON : follow(&c, &o, id, state);
+	r = r < 0 ? EXIT_NO_DAEMON : follow(&c, &o, id, json_object_get(reply, "job"), no_machine);
 	json_decref(reply);
 	daemon_conn_close(&c);
 	return r;

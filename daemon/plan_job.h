@@ -5,22 +5,22 @@
  * plan_job_prepare() runs in the daemon and gathers what the child needs
  * (paths the daemon built, the job's parameters) into a context that
  * fork() copies; plan_job_run() is the worker function and runs in the
- * child under its resource limits; plan_job_collect() runs in the daemon
- * after a clean exit and takes the figures the job shows (pit count,
- * estimate) from what the child wrote.
+ * child under its resource limits and writes plan.json, metrics.json and
+ * the preview and pit-map PNGs; plan_job_collect() runs in the daemon after
+ * a clean exit, checks the plan and makes the program from it (program.h).
  */
 #ifndef PITMILL_DAEMON_PLAN_JOB_H
 #define PITMILL_DAEMON_PLAN_JOB_H
 
 #include "daemon/daemon.h"
+#include "planner/machine.h"
 
 #include <limits.h>
 
 typedef struct plan_job_ctx {
 	char dir[PATH_MAX];          /* the job's spool directory */
 	job_params_t params;
-	char machine_profile[128];   /* [machine] profile, "" for the default */
-	char dialect[16];            /* [machine] dialect */
+	machine_t machine;           /* [machine] profile: the drilling order's cost model */
 } plan_job_ctx_t;
 
 int plan_job_prepare(daemon_t *d, const job_t *job, plan_job_ctx_t *ctx, char *err, size_t errsz);

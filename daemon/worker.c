@@ -64,10 +64,12 @@ _noreturn_ static void child_main(int fd, const worker_limits_t *limits, worker_
 	if (dup2(fd, 3) < 0)
 		_exit(120);
 	close_range(4, ~0u, 0);
+#if !defined(__SANITIZE_ADDRESS__) /* ASan's shadow memory alone is terabytes of address space */
 	if (limits->address_space) {
 		struct rlimit rl = { limits->address_space, limits->address_space };
 		setrlimit(RLIMIT_AS, &rl);
 	}
+#endif
 	if (limits->cpu_seconds) {
 		/* The soft limit sends SIGXCPU, the hard one a second later SIGKILL. */
 		struct rlimit rl = { limits->cpu_seconds, limits->cpu_seconds + 1 };

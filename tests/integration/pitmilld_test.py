@@ -31,6 +31,7 @@ class Results:
     def run(self, fn, *args):
         name = fn.__name__
         self.problems = []
+        started = time.monotonic()
         try:
             outcome = fn(*args)
         except SkipTest as s:
@@ -45,7 +46,7 @@ class Results:
             print("FAIL %s: %s" % (name, "; ".join(self.problems)), flush=True)
             self.failed += 1
         else:
-            print("ok %s" % name, flush=True)
+            print("ok %s  (%.1fs)" % (name, time.monotonic() - started), flush=True)
             self.passed += 1
         return outcome
 
@@ -153,10 +154,18 @@ class Daemon:
         self.write_config()
 
     def write_config(self, extra=None):
+        """The test config: its own socket and spool, no groups, and a machine
+        profile of GRBL's defaults with a spindle fast enough for wood."""
         if extra is not None:
             self.extra = extra
+        profile = os.path.join(self.tmp, "test.machine")
+        with open(os.path.join(SOURCE, "etc", "machines", "grbl-default.machine")) as f:
+            text = f.read()
+        with open(profile, "w") as f:
+            f.write(text.replace("spindle_max = 1000", "spindle_max = 24000"))
         with open(self.config, "w") as f:
             f.write("[daemon]\nsocket = %s\nspool = %s\nsubmit_group =\noperator_group =\n" % (self.socket, self.spool))
+            f.write("[machine]\nprofile = %s\n" % profile)
             f.write(self.extra)
 
     def start(self, wait=True):
