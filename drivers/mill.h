@@ -99,9 +99,15 @@ typedef struct mill_config {
 	unsigned stall_timeout_ms;/* no reply for this long with lines outstanding -> STALLED */
 	unsigned connect_timeout_ms;
 	bool soft_reset_on_connect; /* send 0x18 if no banner arrives */
+	char device_buf[256];     /* where mill_config_set() keeps "device"; used when device is NULL */
 } mill_config_t;
 
 void mill_config_defaults(mill_config_t *cfg);
+/* Sets one [machine] key from its text form (driver, device, baud, dtr,
+ * protocol, check, status_hz, stall_timeout). -EINVAL with a message in
+ * `err` naming the key, the value and what is allowed; -ENOENT for a key
+ * that is not a mill key. */
+int mill_config_set(mill_config_t *cfg, const char *key, const char *value, char *err, size_t errsz);
 
 /* What the controller reported about itself once connected. */
 typedef struct mill_info {
@@ -114,6 +120,7 @@ typedef struct mill_info {
 	double junction_deviation;/* $11, mm */
 	bool soft_limits;         /* $20 */
 	bool homing_enabled;      /* $22 */
+	double steps_per_mm[3];   /* $100-$102 */
 } mill_info_t;
 
 typedef struct mill mill_t;

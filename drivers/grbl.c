@@ -1,0 +1,1084 @@
+/*
+ * grbl.c — the GRBL 1.1 streaming driver.
+ *
+ * One serial link, one state machine, no blocking. The caller's loop feeds
+ * it readiness and time (drivers/mill.h); everything the controller says
+ * comes back as events.
+ *
+ * Connecting. Opening the port may have reset the board (DTR), whose boot
+ * banner `Grbl 1.1x ['$' for help]` then arrives; if none arrives within the
+ * connect timeout a soft reset (0x18) asks for one. Then, one command at a
+ * time (the window is not known yet): `$I`, whose [OPT:...,blocks,rxbytes]
+ * gives the planner size and the receive-buffer size — GRBL builds differ,
+ * so 128 is never assumed: without that field the driver falls back to
+ * send-response — and `$$`, whose settings (rates, accelerations, travel,
+ * soft limits, homing) go to mill_info_t. If `$10` does not ask for buffer
+ * state in status reports, `$10` is rewritten (an EEPROM write, sent alone):
+ * progress needs Bf.
+ *
+ * Streaming. Character counting: GRBL's receive buffer holds rx_buffer
+ * bytes; the driver keeps the lengths (+1 for the newline) of lines sent but
+ * not answered and sends the next line while that sum stays below the buffer
+ * size. Each `ok` or `error:N` answers the oldest line. This keeps the
+ * buffer, and through it the 15-block planner, full; send-response (one line
+ * in flight) leaves the planner empty during every round trip, which on
+ * short pit moves means the machine waits for the wire. Lines that write
+ * EEPROM are sent with nothing else in flight: GRBL stops its serial
+ * interrupt while writing EEPROM, so bytes arriving then are lost.
+ *
+ * Real-time bytes (`?`, `!`, `~`, 0x18) bypass the line queue: they are
+ * written at once, between any two bytes of a line, and GRBL acts on them
+ * on arrival. Status is polled at status_hz (at most 5 Hz).
+ *
+ * Hold, resume, cancel. `!` decelerates to a stop (Hold:1 → Hold:0) keeping
+ * the planner; `~` resumes, and only from Hold:0. Cancel is the safe stop:
+ * `!`, wait for Hold:0 (position still valid), then 0x18 (clears the RX
+ * buffer and planner without losing position, because nothing moves), then
+ * a status report to confirm Idle.
+ *
+ * Never silent. With lines unanswered, two situations raise STALLED (the
+ * caller holds the job): the controller sends nothing at all for
+ * stall_timeout (hung, unplugged without EIO), or it reports Idle with empty
+ * buffers for stall_timeout while lines are still unanswered (an `ok` was
+ * lost or garbled on the wire: waiting longer would wait forever).
+ *
+ * Resets. A banner nobody asked for means the controller rebooted or was
+ * reset: its buffers and planner are gone, so everything in flight is
+ * forgotten and RESET is reported.
+ */
+#include "drivers/mill_driver.h"
+#include "drivers/gcode_line.h"
+#include "drivers/grbl.h"
+#include "drivers/grbl_progress.h"
+#include "drivers/serial.h"
+
+#include "common/log.h"
+
+#include <errno.h>
+#include <poll.h>
+#include <stdio.h>
+#include <string.h>
+#include <unistd.h>
+
+#define LINE_MAX_BYTES 256      /* a compacted program line; GRBL itself takes 80 */
+#define SENT_RING 512
+#define STATUS_REPLY_LOST_USEC 2000000u
+
+enum origin {
+	ORIGIN_PROGRAM,          /* a program line while cutting */
+	ORIGIN_CHECK,            /* a program line in check mode */
+	ORIGIN_CHECK_ENTER,      /* $C into check mode */
+	ORIGIN_CHECK_LEAVE,      /* $C out of check mode (GRBL resets after it) */
+	ORIGIN_INFO,             /* $I */
+	ORIGIN_SETTINGS,         /* $$ */
+	ORIGIN_REPORT_MASK,      /* $10=... */
+	ORIGIN_USER,             /* mill_command(), mill_home(), mill_unlock() */
+};
+
+enum phase {
+	PHASE_WAIT_BANNER,
+	PHASE_INIT,              /* $I, $$, $10 */
+	PHASE_WAIT_STATUS,       /* first status report, then CONNECTED */
+	PHASE_READY,
+	PHASE_OFFLINE,
+};
+
+enum job {
+	JOB_NONE,
+	JOB_CHECK_ENTER,         /* $C sent */
+	JOB_CHECKING,            /* streaming in check mode */
+	JOB_CHECK_LEAVE,         /* $C sent again, waiting for the reset banner */
+	JOB_CUTTING,
+	JOB_PAUSED,              /* a line was rejected: held, streaming stopped until resume */
+	JOB_STOPPED,             /* alarm / reset / stall: the caller decides */
+};
+
+enum cancel {
+	CANCEL_NONE,
+	CANCEL_HOLDING,          /* `!` sent, waiting for Hold:0 */
+	CANCEL_RESETTING,        /* 0x18 sent, waiting for the banner */
+	CANCEL_CONFIRMING,       /* `?` sent, waiting for Idle */
+};
+
+struct program_line {
+	char *text;
+	unsigned short len;
+	bool noop;               /* nothing left after compaction: never sent */
+	bool eeprom;
+	bool adds_block;
+};
+
+struct sent {
+	unsigned short len;      /* bytes on the wire, newline included */
+	unsigned char origin;
+	bool eeprom;
+	bool homing;
+	size_t index;            /* program line, for ORIGIN_PROGRAM / ORIGIN_CHECK */
+};
+
+struct command {
+	char *text;
+	enum origin origin;
+};
+
+typedef struct grbl {
+	int fd;
+	enum phase phase;
+	enum job job;
+	enum cancel cancel;
+	bool reset_sent;
+	bool connected_reported;
+	uint64_t now;
+	uint64_t phase_deadline;
+
+	char in[1024];
+	size_t in_len;
+	char *out;
+	size_t out_len, out_cap;
+	char rt[16];             /* real-time bytes not yet written (EAGAIN) */
+	size_t rt_len;
+
+	struct sent sent[SENT_RING];
+	size_t sent_head, sent_count, sent_bytes;
+
+	struct command *commands;
+	size_t n_commands, cap_commands;
+
+	struct program_line *prog;
+	size_t n_prog, next_line, acked;
+	block_ring_t blocks;
+	size_t check_errors;
+
+	int report_mask;
+	bool have_bf;
+	bool use_counting;
+	double wco[3];
+	bool have_wco;
+
+	uint64_t next_poll;
+	uint64_t status_sent_at;  /* 0: no reply pending */
+	uint64_t last_rx;
+	uint64_t idle_unanswered_since;
+	bool stall_reported;
+} grbl_t;
+
+static grbl_t *G(const mill_t *m) { return m->priv; }
+
+/* ---------------------------------------------------------------- output */
+
+static int out_append(grbl_t *g, const char *s, size_t n)
+{
+	if (g->out_len + n > g->out_cap) {
+		size_t cap = MAX(g->out_cap * 2, g->out_len + n + 256);
+		char *p = realloc(g->out, cap);
+		if (!p)
+			return -ENOMEM;
+		g->out = p;
+		g->out_cap = cap;
+	}
+	memcpy(g->out + g->out_len, s, n);
+	g->out_len += n;
+	return 0;
+}
+
+static void disconnect(mill_t *m, const char *why);
+
+/* Writes pending real-time bytes first (they may go between the bytes of a
+ * half-written line), then queued line bytes. */
+static void flush_output(mill_t *m)
+{
+	grbl_t *g = G(m);
+	while (g->fd >= 0 && (g->rt_len || g->out_len)) {
+		char *buf = g->rt_len ? g->rt : g->out;
+		size_t *len = g->rt_len ? &g->rt_len : &g->out_len;
+		ssize_t w = write(g->fd, buf, *len);
+		if (w < 0) {
+			if (errno == EAGAIN || errno == EINTR)
+				return;
+			char why[128];
+			snprintf(why, sizeof why, "write to %s failed: %s", m->device, strerror(errno));
+			disconnect(m, why);
+			return;
+		}
+		memmove(buf, buf + w, *len - (size_t)w);
+		*len -= (size_t)w;
+	}
+}
+
+static void send_realtime(mill_t *m, char c)
+{
+	grbl_t *g = G(m);
+	if (g->fd < 0)
+		return;
+	if (g->rt_len < sizeof g->rt)
+		g->rt[g->rt_len++] = c;
+	flush_output(m);
+	if (c == GRBL_RT_STATUS)
+		g->status_sent_at = g->now ? g->now : 1;
+}
+
+static int send_line(mill_t *m, const char *text, size_t len, enum origin origin, size_t index, bool eeprom)
+{
+	grbl_t *g = G(m);
+	if (g->sent_count == SENT_RING)
+		return -ENOBUFS;
+	int r = out_append(g, text, len);
+	if (r < 0)
+		return r;
+	r = out_append(g, "\n", 1);
+	if (r < 0)
+		return r;
+	struct sent *s = &g->sent[(g->sent_head + g->sent_count) % SENT_RING];
+	*s = (struct sent){ .len = (unsigned short)(len + 1), .origin = (unsigned char)origin,
+			    .eeprom = eeprom, .homing = !strcmp(text, "$H"), .index = index };
+	if (g->sent_count == 0)
+		g->idle_unanswered_since = 0;
+	g->sent_count++;
+	g->sent_bytes += len + 1;
+	return 0;
+}
+
+static struct sent *oldest_sent(grbl_t *g) { return g->sent_count ? &g->sent[g->sent_head] : NULL; }
+
+static void retire_oldest(grbl_t *g)
+{
+	g->sent_bytes -= g->sent[g->sent_head].len;
+	g->sent_head = (g->sent_head + 1) % SENT_RING;
+	g->sent_count--;
+}
+
+static void forget_in_flight(grbl_t *g)
+{
+	g->sent_head = g->sent_count = g->sent_bytes = 0;
+	g->out_len = 0;
+	g->idle_unanswered_since = 0;
+	g->stall_reported = false;
+}
+
+/* Whether a line of `len` bytes (newline included) may go out now. */
+static bool window_allows(const mill_t *m, size_t len, bool eeprom)
+{
+	const grbl_t *g = G(m);
+	if (g->sent_count && (eeprom || g->sent[(g->sent_head + g->sent_count - 1) % SENT_RING].eeprom))
+		return false;
+	if (!g->use_counting)
+		return g->sent_count == 0;
+	return g->sent_bytes + len < (size_t)m->info.rx_buffer;
+}
+
+/* ---------------------------------------------------------------- queue */
+
+static int queue_command(mill_t *m, const char *text, enum origin origin)
+{
+	grbl_t *g = G(m);
+	if (g->n_commands == g->cap_commands) {
+		size_t cap = MAX(8u, g->cap_commands * 2);
+		struct command *p = realloc(g->commands, cap * sizeof *p);
+		if (!p)
+			return -ENOMEM;
+		g->commands = p;
+		g->cap_commands = cap;
+	}
+	char *t = strdup(text);
+	if (!t)
+		return -ENOMEM;
+	g->commands[g->n_commands++] = (struct command){ t, origin };
+	return 0;
+}
+
+static void drop_commands(grbl_t *g)
+{
+	for (size_t i = 0; i < g->n_commands; i++)
+		free(g->commands[i].text);
+	g->n_commands = 0;
+}
+
+static void free_program(grbl_t *g)
+{
+	for (size_t i = 0; i < g->n_prog; i++)
+		free(g->prog[i].text);
+	free(g->prog);
+	g->prog = NULL;
+	g->n_prog = g->next_line = g->acked = 0;
+}
+
+/* Lines [0, acked) are answered; noop lines the sender skipped count too. */
+static void advance_acked(grbl_t *g)
+{
+	while (g->acked < g->next_line && g->prog[g->acked].noop)
+		g->acked++;
+}
+
+/* Every program line answered in check mode: leave it (GRBL resets then). */
+static void finish_check(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (g->job == JOB_CHECKING && g->next_line >= g->n_prog && g->acked >= g->n_prog) {
+		g->job = JOB_CHECK_LEAVE;
+		send_line(m, "$C", 2, ORIGIN_CHECK_LEAVE, SIZE_MAX, false);
+	}
+}
+
+static bool streaming_program(const grbl_t *g)
+{
+	return g->job == JOB_CHECKING || g->job == JOB_CUTTING;
+}
+
+static void fill_window(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (g->fd < 0 || g->cancel != CANCEL_NONE || g->phase == PHASE_WAIT_BANNER)
+		return;
+	while (g->n_commands) {
+		struct command *c = &g->commands[0];
+		size_t len = strlen(c->text);
+		bool eeprom = gcode_writes_eeprom(c->text);
+		if (!window_allows(m, len + 1, eeprom) || send_line(m, c->text, len, c->origin, SIZE_MAX, eeprom) < 0)
+			break;
+		free(c->text);
+		memmove(g->commands, g->commands + 1, --g->n_commands * sizeof *g->commands);
+	}
+	if (g->phase != PHASE_READY || !streaming_program(g) || g->n_commands)
+		goto flush;
+	while (g->next_line < g->n_prog) {
+		struct program_line *l = &g->prog[g->next_line];
+		if (l->noop) {
+			g->next_line++;
+			advance_acked(g);
+			continue;
+		}
+		if (!window_allows(m, l->len + 1u, l->eeprom))
+			break;
+		if (send_line(m, l->text, l->len, g->job == JOB_CHECKING ? ORIGIN_CHECK : ORIGIN_PROGRAM,
+			      g->next_line, l->eeprom) < 0)
+			break;
+		g->next_line++;
+	}
+	finish_check(m);
+flush:
+	flush_output(m);
+}
+
+/* ---------------------------------------------------------------- events */
+
+static void set_state(mill_t *m, mill_state_t state, bool hold_complete)
+{
+	if (m->status.state == state && m->status.hold_complete == hold_complete)
+		return;
+	m->status.state = state;
+	m->status.hold_complete = hold_complete;
+	mill_emit(m, MILL_EVENT_STATE, 0, 0, NULL);
+}
+
+static void disconnect(mill_t *m, const char *why)
+{
+	grbl_t *g = G(m);
+	if (g->fd < 0)
+		return;
+	close(g->fd);
+	g->fd = -1;
+	g->phase = PHASE_OFFLINE;
+	if (g->job != JOB_NONE)
+		g->job = JOB_STOPPED;
+	g->cancel = CANCEL_NONE;
+	forget_in_flight(g);
+	drop_commands(g);
+	g->rt_len = 0;
+	log_warning(-EIO, "%s: %s", m->device, why);
+	set_state(m, MILL_OFFLINE, false);
+	mill_emit(m, MILL_EVENT_DISCONNECTED, 0, 0, why);
+}
+
+static void stop_job(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (g->job != JOB_NONE)
+		g->job = JOB_STOPPED;
+}
+
+static void start_cutting(mill_t *m)
+{
+	grbl_t *g = G(m);
+	g->job = JOB_CUTTING;
+	g->next_line = g->acked = 0;
+	g->blocks.count = 0;
+	m->lines_executed = 0;
+}
+
+/* ---------------------------------------------------------------- replies */
+
+static void parse_triplet(const char *s, double v[3])
+{
+	sscanf(s, "%lf,%lf,%lf", &v[0], &v[1], &v[2]);
+}
+
+static mill_state_t parse_state(const char *s, bool *hold_complete)
+{
+	static const struct { const char *name; mill_state_t state; } states[] = {
+		{ "Idle", MILL_IDLE }, { "Run", MILL_RUN }, { "Hold", MILL_HOLD }, { "Jog", MILL_JOG },
+		{ "Alarm", MILL_ALARM }, { "Door", MILL_DOOR }, { "Check", MILL_CHECK },
+		{ "Home", MILL_HOMING }, { "Sleep", MILL_SLEEP },
+	};
+	*hold_complete = false;
+	for (size_t i = 0; i < ARRAY_SIZE(states); i++) {
+		size_t n = strlen(states[i].name);
+		if (strncmp(s, states[i].name, n) || (s[n] && s[n] != ':'))
+			continue;
+		if (states[i].state == MILL_HOLD)
+			*hold_complete = !strcmp(s + n, ":0");
+		return states[i].state;
+	}
+	return MILL_OFFLINE;
+}
+
+static void check_done(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (g->job != JOB_CUTTING || g->acked < g->n_prog || g->sent_count)
+		return;
+	if (m->status.state != MILL_IDLE || (g->have_bf && m->status.planner_blocks_free < m->info.planner_blocks))
+		return;
+	g->job = JOB_NONE;
+	mill_set_executed(m, g->n_prog);
+	mill_emit(m, MILL_EVENT_DONE, 0, 0, "program finished");
+}
+
+static void status_received(mill_t *m, char *body)
+{
+	grbl_t *g = G(m);
+	bool hold_complete = false, have_mpos = false, have_wpos = false;
+	double pos[3] = { 0, 0, 0 };
+	char *save = NULL;
+	mill_state_t state = MILL_OFFLINE;
+	g->status_sent_at = 0;
+	for (char *f = strtok_r(body, "|", &save); f; f = strtok_r(NULL, "|", &save)) {
+		if (state == MILL_OFFLINE) {
+			state = parse_state(f, &hold_complete);
+			if (state == MILL_OFFLINE) {
+				log_warning(-EBADMSG, "%s: status report with an unknown state '%s'", m->device, f);
+				return;
+			}
+		} else if (!strncmp(f, "MPos:", 5)) {
+			parse_triplet(f + 5, pos);
+			have_mpos = true;
+		} else if (!strncmp(f, "WPos:", 5)) {
+			parse_triplet(f + 5, pos);
+			have_wpos = true;
+		} else if (!strncmp(f, "WCO:", 4)) {
+			parse_triplet(f + 4, g->wco);
+			g->have_wco = true;
+		} else if (!strncmp(f, "Bf:", 3)) {
+			int blocks, bytes;
+			if (sscanf(f + 3, "%d,%d", &blocks, &bytes) == 2) {
+				m->status.planner_blocks_free = blocks;
+				m->status.rx_bytes_free = bytes;
+				g->have_bf = true;
+			}
+		} else if (!strncmp(f, "FS:", 3)) {
+			sscanf(f + 3, "%lf,%lf", &m->status.feed, &m->status.spindle);
+		} else if (!strncmp(f, "F:", 2)) {
+			sscanf(f + 2, "%lf", &m->status.feed);
+		}
+	}
+	for (int i = 0; i < 3; i++) {
+		if (have_mpos) {
+			m->status.mpos[i] = pos[i];
+			m->status.wpos[i] = pos[i] - g->wco[i];
+		} else if (have_wpos) {
+			m->status.wpos[i] = pos[i];
+			m->status.mpos[i] = pos[i] + g->wco[i];
+		}
+	}
+	if (state != MILL_ALARM)
+		m->status.alarm = 0;
+	set_state(m, state, hold_complete);
+
+	/* a lost answer: idle, buffers empty, yet lines unanswered */
+	bool empty = !g->have_bf || (m->status.rx_bytes_free >= m->info.rx_buffer &&
+				     m->status.planner_blocks_free >= m->info.planner_blocks);
+	struct sent *head = oldest_sent(g);
+	if (head && !head->homing && (state == MILL_IDLE || state == MILL_CHECK) && empty) {
+		if (!g->idle_unanswered_since)
+			g->idle_unanswered_since = g->now;
+	} else
+		g->idle_unanswered_since = 0;
+
+	if (g->phase == PHASE_WAIT_STATUS) {
+		g->phase = PHASE_READY;
+		if (!g->connected_reported) {
+			g->connected_reported = true;
+			mill_emit(m, MILL_EVENT_CONNECTED, 0, 0, m->info.firmware);
+		}
+	}
+	if (g->job == JOB_CUTTING || g->job == JOB_PAUSED) {
+		int in_use = g->have_bf ? m->info.planner_blocks - m->status.planner_blocks_free : -1;
+		if (in_use >= 0 || state == MILL_IDLE)
+			mill_set_executed(m, progress_executed(&g->blocks, MAX(in_use, 0), g->acked, m->lines_executed));
+		check_done(m);
+	}
+	switch (g->cancel) {
+	case CANCEL_HOLDING:
+		if ((state == MILL_HOLD && hold_complete) || state == MILL_IDLE || state == MILL_ALARM || state == MILL_CHECK) {
+			g->cancel = CANCEL_RESETTING;
+			send_realtime(m, GRBL_RT_RESET);
+		}
+		break;
+	case CANCEL_CONFIRMING:
+		g->cancel = CANCEL_NONE;
+		g->job = JOB_NONE;
+		mill_emit(m, MILL_EVENT_CANCELLED, 0, 0,
+			  state == MILL_IDLE ? "cancelled: machine idle, position kept"
+					     : "cancelled, but the controller is not idle (position may be lost)");
+		break;
+	default:
+		break;
+	}
+}
+
+static void banner_received(mill_t *m, const char *line)
+{
+	grbl_t *g = G(m);
+	const char *help = strstr(line, " [");
+	snprintf(m->info.firmware, sizeof m->info.firmware, "%.*s", (int)(help - line), line);
+	forget_in_flight(g);
+	m->status.planner_blocks_free = m->info.planner_blocks;
+	if (g->phase == PHASE_WAIT_BANNER) {
+		g->phase = PHASE_INIT;
+		queue_command(m, "$I", ORIGIN_INFO);
+		queue_command(m, "$$", ORIGIN_SETTINGS);
+		return;
+	}
+	if (g->phase == PHASE_INIT) {
+		/* reset again while reading settings: start the reading over */
+		drop_commands(g);
+		queue_command(m, "$I", ORIGIN_INFO);
+		queue_command(m, "$$", ORIGIN_SETTINGS);
+		return;
+	}
+	if (g->cancel == CANCEL_RESETTING) {
+		drop_commands(g);
+		g->cancel = CANCEL_CONFIRMING;
+		send_realtime(m, GRBL_RT_STATUS);
+		return;
+	}
+	if (g->job == JOB_CHECK_LEAVE) {
+		char text[96];
+		snprintf(text, sizeof text, "check mode found %zu error%s", g->check_errors, g->check_errors == 1 ? "" : "s");
+		if (g->check_errors) {
+			g->job = JOB_NONE;
+			mill_emit(m, MILL_EVENT_CHECK_DONE, 0, (int)g->check_errors, text);
+		} else {
+			start_cutting(m);
+			mill_emit(m, MILL_EVENT_CHECK_DONE, 0, 0, text);
+		}
+		send_realtime(m, GRBL_RT_STATUS);
+		return;
+	}
+	/* nobody asked for this reset */
+	bool job = g->job != JOB_NONE && g->job != JOB_STOPPED;
+	drop_commands(g);
+	stop_job(m);
+	send_realtime(m, GRBL_RT_STATUS);
+	mill_emit(m, MILL_EVENT_RESET, 0, 0,
+		  job ? "the controller reset during the job: every line in flight is lost"
+		      : "the controller reset");
+}
+
+static void parse_setting(mill_t *m, const char *line)
+{
+	int id;
+	double v;
+	if (sscanf(line, "$%d=%lf", &id, &v) != 2)
+		return;
+	mill_info_t *in = &m->info;
+	switch (id) {
+	case 10: G(m)->report_mask = (int)v; break;
+	case 11: in->junction_deviation = v; break;
+	case 20: in->soft_limits = v != 0; break;
+	case 22: in->homing_enabled = v != 0; break;
+	case 110: case 111: case 112: in->max_rate[id - 110] = v; break;
+	case 120: case 121: case 122: in->accel[id - 120] = v; break;
+	case 130: case 131: case 132: in->travel[id - 130] = v; break;
+	case 100: case 101: case 102: in->steps_per_mm[id - 100] = v; break;
+	default: break;
+	}
+}
+
+static void parse_options(mill_t *m, const char *line)
+{
+	/* [OPT:VL,15,128]: the last two fields are planner blocks and RX bytes */
+	const char *c2 = strrchr(line, ',');
+	if (!c2)
+		return;
+	const char *c1 = c2;
+	while (c1 > line && *--c1 != ',')
+		;
+	int blocks, rx;
+	if (*c1 != ',' || sscanf(c1 + 1, "%d,%d", &blocks, &rx) != 2 || blocks < 1 || rx < 16)
+		return;
+	m->info.planner_blocks = blocks;
+	m->info.rx_buffer = rx;
+}
+
+static void init_answered(mill_t *m, enum origin origin, bool ok)
+{
+	grbl_t *g = G(m);
+	if (origin == ORIGIN_INFO) {
+		if (m->info.rx_buffer <= 0) {
+			log_warning(-EPROTO, "%s: $I did not report the buffer sizes ([OPT:...,blocks,rx]); streaming with send-response", m->device);
+			m->info.planner_blocks = 15;
+			m->info.rx_buffer = 0;
+		}
+		g->use_counting = m->cfg.protocol == MILL_STREAM_COUNTING && m->info.rx_buffer > 0;
+		return;
+	}
+	if (origin == ORIGIN_SETTINGS) {
+		if (ok && !(g->report_mask & GRBL_REPORT_BUFFER)) {
+			char cmd[32];
+			snprintf(cmd, sizeof cmd, "$10=%d", g->report_mask | GRBL_REPORT_BUFFER);
+			log_info("%s: setting %s so status reports carry the planner fill", m->device, cmd);
+			queue_command(m, cmd, ORIGIN_REPORT_MASK);
+			return;
+		}
+	} else if (origin == ORIGIN_REPORT_MASK && !ok)
+		log_warning(-EPROTO, "%s: the controller refused $10; progress is only known when it is idle", m->device);
+	if (g->n_commands == 0) {
+		g->phase = PHASE_WAIT_STATUS;
+		send_realtime(m, GRBL_RT_STATUS);
+	}
+}
+
+/* An `ok` (code 0) or `error:N` answers the oldest line in flight. */
+static void answer_received(mill_t *m, int code)
+{
+	grbl_t *g = G(m);
+	struct sent *s = oldest_sent(g);
+	if (!s) {
+		log_debug("%s: an answer with nothing in flight (ignored)", m->device);
+		return;
+	}
+	struct sent line = *s;
+	retire_oldest(g);
+	g->idle_unanswered_since = 0;
+	g->stall_reported = false;
+	char text[256];
+	switch ((enum origin)line.origin) {
+	case ORIGIN_PROGRAM:
+		if (line.index >= g->n_prog)
+			break;
+		g->acked = line.index + 1;
+		advance_acked(g);
+		if (code == 0) {
+			if (g->prog[line.index].adds_block)
+				block_ring_push(&g->blocks, line.index);
+			break;
+		}
+		if (g->job != JOB_CUTTING)
+			break;
+		snprintf(text, sizeof text, "line %zu '%s': error:%d: %s", line.index + 1, g->prog[line.index].text,
+			 code, grbl_error_text(code));
+		g->job = JOB_PAUSED;
+		send_realtime(m, GRBL_RT_FEED_HOLD);
+		mill_emit(m, MILL_EVENT_LINE_ERROR, line.index, code, text);
+		break;
+	case ORIGIN_CHECK:
+		if (line.index >= g->n_prog)
+			break;
+		g->acked = line.index + 1;
+		advance_acked(g);
+		if (code == 0)
+			break;
+		g->check_errors++;
+		snprintf(text, sizeof text, "line %zu '%s': error:%d: %s", line.index + 1, g->prog[line.index].text,
+			 code, grbl_error_text(code));
+		mill_emit(m, MILL_EVENT_LINE_ERROR, line.index, code, text);
+		break;
+	case ORIGIN_CHECK_ENTER:
+		if (g->job != JOB_CHECK_ENTER)
+			break;
+		if (code) {
+			snprintf(text, sizeof text, "cannot enter check mode: error:%d: %s", code, grbl_error_text(code));
+			g->job = JOB_NONE;
+			mill_emit(m, MILL_EVENT_CHECK_DONE, SIZE_MAX, -1, text);
+		} else
+			g->job = JOB_CHECKING;
+		break;
+	case ORIGIN_CHECK_LEAVE:
+		break;
+	case ORIGIN_INFO:
+	case ORIGIN_SETTINGS:
+	case ORIGIN_REPORT_MASK:
+		init_answered(m, (enum origin)line.origin, code == 0);
+		break;
+	case ORIGIN_USER:
+		if (code) {
+			snprintf(text, sizeof text, "command rejected: error:%d: %s", code, grbl_error_text(code));
+			mill_emit(m, MILL_EVENT_LINE_ERROR, SIZE_MAX, code, text);
+		}
+		break;
+	}
+	finish_check(m);
+}
+
+static void alarm_received(mill_t *m, int code)
+{
+	char text[256];
+	snprintf(text, sizeof text, "ALARM:%d: %s", code, grbl_alarm_text(code));
+	m->status.alarm = code;
+	stop_job(m);
+	drop_commands(G(m));
+	set_state(m, MILL_ALARM, false);
+	mill_emit(m, MILL_EVENT_ALARM, 0, code, text);
+}
+
+static void line_received(mill_t *m, char *line)
+{
+	grbl_t *g = G(m);
+	int code;
+	if (!line[0])
+		return;
+	if (!strcmp(line, "ok"))
+		answer_received(m, 0);
+	else if (sscanf(line, "error:%d", &code) == 1)
+		answer_received(m, code > 0 ? code : 1);
+	else if (line[0] == '<') {
+		char *end = strrchr(line, '>');
+		if (end) {
+			*end = 0;
+			status_received(m, line + 1);
+		}
+	} else if (sscanf(line, "ALARM:%d", &code) == 1)
+		alarm_received(m, code);
+	else if (!strncmp(line, GRBL_BANNER_PREFIX, strlen(GRBL_BANNER_PREFIX)) && strstr(line, "['$' for help]"))
+		banner_received(m, line);
+	else if (line[0] == '$' && g->phase == PHASE_INIT)
+		parse_setting(m, line);
+	else if (!strncmp(line, "[OPT:", 5))
+		parse_options(m, line);
+	else if (!strncmp(line, "[MSG:", 5)) {
+		line[strcspn(line, "]")] = 0;
+		mill_emit(m, MILL_EVENT_MESSAGE, 0, 0, line + 5);
+	} else if (line[0] != '[' && line[0] != '$' && line[0] != '>')
+		log_warning(-EBADMSG, "%s: unrecognised reply '%s' (a garbled answer?)", m->device, line);
+}
+
+static void read_input(mill_t *m)
+{
+	grbl_t *g = G(m);
+	for (;;) {
+		if (g->in_len == sizeof g->in) {
+			log_warning(-EMSGSIZE, "%s: a reply longer than %zu bytes (discarded)", m->device, sizeof g->in);
+			g->in_len = 0;
+		}
+		ssize_t n = read(g->fd, g->in + g->in_len, sizeof g->in - g->in_len);
+		if (n == 0 || (n < 0 && errno == EIO)) {
+			disconnect(m, "the controller went away (end of file on the port)");
+			return;
+		}
+		if (n < 0) {
+			if (errno != EAGAIN && errno != EINTR) {
+				char why[128];
+				snprintf(why, sizeof why, "read failed: %s", strerror(errno));
+				disconnect(m, why);
+			}
+			return;
+		}
+		g->last_rx = g->now;
+		g->in_len += (size_t)n;
+		char *start = g->in, *nl;
+		while (g->fd >= 0 && (nl = memchr(start, '\n', g->in_len - (size_t)(start - g->in)))) {
+			*nl = 0;
+			if (nl > start && nl[-1] == '\r')
+				nl[-1] = 0;
+			line_received(m, start);
+			start = nl + 1;
+		}
+		if (g->fd < 0)
+			return;
+		g->in_len -= (size_t)(start - g->in);
+		memmove(g->in, start, g->in_len);
+	}
+}
+
+/* ---------------------------------------------------------------- timers */
+
+static void check_stall(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (g->stall_reported || g->phase != PHASE_READY)
+		return;
+	uint64_t limit = (uint64_t)m->cfg.stall_timeout_ms * 1000u;
+	struct sent *head = oldest_sent(g);
+	char text[256];
+	if (head && !head->homing && g->now - g->last_rx > limit) {
+		snprintf(text, sizeof text, "the controller has not answered for %.1f s with %zu line%s unanswered",
+			 (double)(g->now - g->last_rx) / 1e6, g->sent_count, g->sent_count == 1 ? "" : "s");
+	} else if (head && g->idle_unanswered_since && g->now - g->idle_unanswered_since >= limit) {
+		snprintf(text, sizeof text, "no acknowledgement for %zu line%s although the controller has been idle with "
+			 "empty buffers for %.1f s (a lost or garbled 'ok')", g->sent_count, g->sent_count == 1 ? "" : "s",
+			 (double)(g->now - g->idle_unanswered_since) / 1e6);
+	} else
+		return;
+	g->stall_reported = true;
+	log_warning(-ETIMEDOUT, "%s: %s", m->device, text);
+	mill_emit(m, MILL_EVENT_STALLED, 0, 0, text);
+}
+
+static void run_timers(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (g->phase == PHASE_WAIT_BANNER && g->now >= g->phase_deadline) {
+		if (m->cfg.soft_reset_on_connect && !g->reset_sent) {
+			log_info("%s: no banner within %u ms; sending a soft reset", m->device, m->cfg.connect_timeout_ms);
+			g->reset_sent = true;
+			g->phase_deadline = g->now + (uint64_t)m->cfg.connect_timeout_ms * 1000u;
+			send_realtime(m, GRBL_RT_RESET);
+		} else {
+			char why[160];
+			snprintf(why, sizeof why, "no GRBL banner from %s within %u ms%s: is a GRBL controller connected at %u baud?",
+				 m->device, m->cfg.connect_timeout_ms, g->reset_sent ? " after a soft reset" : "", m->cfg.baud);
+			disconnect(m, why);
+			return;
+		}
+	}
+	if (g->phase >= PHASE_WAIT_STATUS && g->phase != PHASE_OFFLINE && g->now >= g->next_poll) {
+		if (!g->status_sent_at || g->now - g->status_sent_at > STATUS_REPLY_LOST_USEC)
+			send_realtime(m, GRBL_RT_STATUS);
+		g->next_poll = g->now + 1000000u / m->cfg.status_hz;
+	}
+	check_stall(m);
+}
+
+/* ---------------------------------------------------------------- ops */
+
+static int grbl_open(mill_t *m)
+{
+	char err[256];
+	grbl_t *g = calloc(1, sizeof *g);
+	if (!g)
+		return -ENOMEM;
+	int fd;
+	if (m->cfg.fd >= 0) {
+		fd = m->cfg.fd;
+		int r = serial_configure(fd, m->cfg.baud, m->cfg.dtr, err, sizeof err);
+		if (r < 0) {
+			free(g);
+			return log_error(r, "%s: %s", m->device, err);
+		}
+	} else {
+		fd = serial_open(m->device, m->cfg.baud, m->cfg.dtr, err, sizeof err);
+		if (fd < 0) {
+			free(g);
+			return log_error(fd, "%s", err);
+		}
+	}
+	g->fd = fd;
+	g->now = mill_now_usec();
+	g->last_rx = g->now;
+	/* An adopted descriptor is a link that was already talking: no banner will come. */
+	g->phase = m->cfg.fd >= 0 ? PHASE_INIT : PHASE_WAIT_BANNER;
+	g->phase_deadline = g->now + (uint64_t)m->cfg.connect_timeout_ms * 1000u;
+	m->priv = g;
+	m->info.planner_blocks = 15;
+	if (g->phase == PHASE_INIT) {
+		queue_command(m, "$I", ORIGIN_INFO);
+		queue_command(m, "$$", ORIGIN_SETTINGS);
+	}
+	m->status.state = MILL_CONNECTING;
+	return 0;
+}
+
+static void grbl_close(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (!g)
+		return;
+	if (g->fd >= 0)
+		close(g->fd);
+	drop_commands(g);
+	free(g->commands);
+	free_program(g);
+	free(g->out);
+	free(g);
+}
+
+static int grbl_detach_fd(mill_t *m)
+{
+	grbl_t *g = G(m);
+	return g->fd >= 0 ? TAKE_FD(g->fd) : -EBADF;
+}
+
+static int grbl_fd(const mill_t *m) { return G(m)->fd; }
+
+static short grbl_poll_events(const mill_t *m)
+{
+	const grbl_t *g = G(m);
+	return g->fd < 0 ? 0 : (short)(POLLIN | (g->out_len || g->rt_len ? POLLOUT : 0));
+}
+
+static uint64_t grbl_next_deadline(const mill_t *m)
+{
+	const grbl_t *g = G(m);
+	if (g->fd < 0)
+		return UINT64_MAX;
+	uint64_t d = g->phase == PHASE_WAIT_BANNER ? g->phase_deadline : g->next_poll;
+	uint64_t limit = (uint64_t)m->cfg.stall_timeout_ms * 1000u;
+	if (g->sent_count && !g->stall_reported)
+		d = MIN(d, g->last_rx + limit);
+	if (g->idle_unanswered_since && !g->stall_reported)
+		d = MIN(d, g->idle_unanswered_since + limit);
+	return d;
+}
+
+static int grbl_dispatch(mill_t *m, uint64_t now)
+{
+	grbl_t *g = G(m);
+	g->now = now;
+	if (g->fd < 0)
+		return 0;
+	read_input(m);
+	if (g->fd < 0)
+		return 0;
+	run_timers(m);
+	fill_window(m);
+	return 0;
+}
+
+static int grbl_start(mill_t *m, const char *const *lines, size_t n_lines)
+{
+	grbl_t *g = G(m);
+	g->now = mill_now_usec();
+	if (g->phase != PHASE_READY)
+		return -ENOTCONN;
+	if (g->job != JOB_NONE && g->job != JOB_STOPPED)
+		return -EBUSY;
+	if (m->status.state != MILL_IDLE)
+		return -EBUSY;
+	struct program_line *prog = calloc(n_lines ? n_lines : 1, sizeof *prog);
+	if (!prog)
+		return -ENOMEM;
+	gcode_tracker_t tracker;
+	gcode_tracker_init(&tracker, m->status.wpos, g->have_wco, m->info.steps_per_mm);
+	size_t window = g->use_counting ? (size_t)m->info.rx_buffer - 1 : SIZE_MAX;
+	for (size_t i = 0; i < n_lines; i++) {
+		char buf[LINE_MAX_BYTES];
+		size_t n = gcode_compact(lines[i], buf, sizeof buf);
+		if (n >= sizeof buf || n + 1 > window) {
+			log_error(-EMSGSIZE, "program line %zu is %zu bytes after removing spaces and comments; "
+				  "the controller's buffer takes %zu", i + 1, n, MIN(window, sizeof buf - 1));
+			g->prog = prog;
+			g->n_prog = i;
+			free_program(g);
+			return -EMSGSIZE;
+		}
+		prog[i].text = strdup(buf);
+		if (!prog[i].text) {
+			g->prog = prog;
+			g->n_prog = i;
+			free_program(g);
+			return -ENOMEM;
+		}
+		prog[i].len = (unsigned short)n;
+		prog[i].noop = n == 0 || !strcmp(buf, "%");
+		prog[i].eeprom = gcode_writes_eeprom(buf);
+		prog[i].adds_block = !prog[i].noop && gcode_tracker_adds_block(&tracker, buf);
+	}
+	free_program(g);
+	g->prog = prog;
+	g->n_prog = n_lines;
+	g->check_errors = 0;
+	g->blocks.count = 0;
+	if (m->cfg.check_first) {
+		g->job = JOB_CHECK_ENTER;
+		g->next_line = g->acked = 0;
+		send_line(m, "$C", 2, ORIGIN_CHECK_ENTER, SIZE_MAX, false);
+	} else
+		start_cutting(m);
+	fill_window(m);
+	return 0;
+}
+
+static int grbl_hold(mill_t *m)
+{
+	grbl_t *g = G(m);
+	g->now = mill_now_usec();
+	if (g->fd < 0)
+		return -ENOTCONN;
+	send_realtime(m, GRBL_RT_FEED_HOLD);
+	send_realtime(m, GRBL_RT_STATUS);
+	return 0;
+}
+
+static int grbl_resume(mill_t *m)
+{
+	grbl_t *g = G(m);
+	g->now = mill_now_usec();
+	if (g->fd < 0)
+		return -ENOTCONN;
+	if (m->status.state != MILL_HOLD || !m->status.hold_complete)
+		return -EAGAIN;
+	if (g->job == JOB_PAUSED)
+		g->job = JOB_CUTTING;
+	send_realtime(m, GRBL_RT_CYCLE_START);
+	send_realtime(m, GRBL_RT_STATUS);
+	fill_window(m);
+	return 0;
+}
+
+static int grbl_cancel(mill_t *m)
+{
+	grbl_t *g = G(m);
+	g->now = mill_now_usec();
+	if (g->fd < 0)
+		return -ENOTCONN;
+	if (g->cancel != CANCEL_NONE)
+		return 0;
+	stop_job(m);
+	drop_commands(g);
+	g->out_len = 0;  /* unsent line bytes never reach the controller */
+	mill_state_t s = m->status.state;
+	if ((s == MILL_HOLD && m->status.hold_complete) || s == MILL_IDLE || s == MILL_ALARM || s == MILL_CHECK) {
+		g->cancel = CANCEL_RESETTING;
+		send_realtime(m, GRBL_RT_RESET);
+	} else {
+		g->cancel = CANCEL_HOLDING;
+		send_realtime(m, GRBL_RT_FEED_HOLD);
+		send_realtime(m, GRBL_RT_STATUS);
+	}
+	return 0;
+}
+
+static int grbl_command(mill_t *m, const char *line)
+{
+	grbl_t *g = G(m);
+	g->now = mill_now_usec();
+	if (g->fd < 0)
+		return -ENOTCONN;
+	char buf[LINE_MAX_BYTES];
+	size_t n = gcode_compact(line, buf, sizeof buf);
+	if (n == 0)
+		return -EINVAL;
+	if (n >= sizeof buf || (g->use_counting && n + 1 >= (size_t)m->info.rx_buffer))
+		return -EMSGSIZE;
+	int r = queue_command(m, buf, ORIGIN_USER);
+	if (r < 0)
+		return r;
+	fill_window(m);
+	return 0;
+}
+
+const struct mill_ops mill_grbl_ops = {
+	.name = "grbl",
+	.open = grbl_open,
+	.close = grbl_close,
+	.detach_fd = grbl_detach_fd,
+	.fd = grbl_fd,
+	.poll_events = grbl_poll_events,
+	.next_deadline = grbl_next_deadline,
+	.dispatch = grbl_dispatch,
+	.start = grbl_start,
+	.hold = grbl_hold,
+	.resume = grbl_resume,
+	.cancel = grbl_cancel,
+	.command = grbl_command,
+};
