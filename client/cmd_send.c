@@ -18,7 +18,6 @@
 
 #include <getopt.h>
 #include <inttypes.h>
-#include <poll.h>
 #include <signal.h>
 #include <stdarg.h>
 #include <string.h>
@@ -33,6 +32,7 @@ struct send {
 	size_t n_lines;
 	bool quiet, bar;
 	bool started, finished, ok, interrupted, stopping;
+	bool checking;           /* the check-mode dry run has not reported yet */
 	size_t errors, alarms, executed;
 	uint64_t begin, last_draw;
 	const char *failure;
@@ -108,10 +108,11 @@ static void on_event(void *userdata, const mill_event_t *ev)
 	case MILL_EVENT_LINE_ERROR:
 		s->errors++;
 		say(s, "%s", ev->text);
-		if (mill_status(s->mill)->state != MILL_CHECK)
+		if (!s->checking)
 			safe_stop(s, "a line was rejected");
 		break;
 	case MILL_EVENT_CHECK_DONE:
+		s->checking = false;
 		if (ev->code != 0) {
 			say(s, "%s: nothing was cut", ev->text);
 			s->failure = "the check found errors";
@@ -195,26 +196,19 @@ static int split_lines(char *text, const char ***ret, size_t *ret_n)
 static int run(struct send *s, int sfd)
 {
 	while (!s->finished) {
-		uint64_t deadline = mill_next_deadline(s->mill), now = now_usec();
-		int timeout = deadline == UINT64_MAX ? 1000 : deadline <= now ? 0 : (int)MIN((deadline - now + 999) / 1000, 1000u);
-		struct pollfd p[2] = { { .fd = sfd, .events = POLLIN },
-				       { .fd = mill_fd(s->mill), .events = mill_poll_events(s->mill) } };
-		int n = poll(p, p[1].fd >= 0 ? 2 : 1, timeout);
-		if (n < 0 && errno != EINTR)
-			return log_error(negative_errno(), "poll: %m");
-		if (p[0].revents & POLLIN) {
-			struct signalfd_siginfo si;
-			while (read(sfd, &si, sizeof si) == sizeof si) {
-				if (s->interrupted) {
-					say(s, "second interrupt: leaving without waiting for the machine to stop");
-					return -EINTR;
-				}
-				s->interrupted = true;
-				say(s, "interrupted: stopping safely (feed hold, then reset; Ctrl-C again to leave at once)");
-				safe_stop(s, "interrupted");
+		int ready = mill_poll_once(s->mill, sfd, 1000);
+		if (ready < 0)
+			return log_error(ready, "poll: %s", strerror(-ready));
+		struct signalfd_siginfo si;
+		while (ready && read(sfd, &si, sizeof si) == sizeof si) {
+			if (s->interrupted) {
+				say(s, "second interrupt: leaving without waiting for the machine to stop");
+				return -EINTR;
 			}
+			s->interrupted = true;
+			say(s, "interrupted: stopping safely (feed hold, then reset; Ctrl-C again to leave at once)");
+			safe_stop(s, "interrupted");
 		}
-		mill_dispatch(s->mill, now_usec());
 		if (mill_fd(s->mill) < 0 && !s->finished) {
 			s->failure = s->failure ? s->failure : "disconnected";
 			s->finished = true;
@@ -271,6 +265,7 @@ int cmd_send(int argc, char **argv)
 	if (split_lines(text, &lines, &s.n_lines) < 0)
 		return EXIT_FAILED;
 	s.lines = lines;
+	s.checking = cfg.check_first;
 	s.bar = !s.quiet && isatty(STDERR_FILENO);
 
 	sigset_t mask;

@@ -64,6 +64,11 @@
 #define SENT_RING 512
 #define STATUS_REPLY_LOST_USEC 2000000u
 
+#define RT_STATUS "?"
+#define RT_RESET "\x18"
+#define RT_HOLD_AND_STATUS "!?"
+#define RT_RESUME_AND_STATUS "~?"
+
 enum origin {
 	ORIGIN_PROGRAM,          /* a program line while cutting */
 	ORIGIN_CHECK,            /* a program line in check mode */
@@ -205,16 +210,19 @@ static void flush_output(mill_t *m)
 	}
 }
 
-static void send_realtime(mill_t *m, char c)
+/* Real-time bytes go out in one write, so "!?" reaches GRBL as one burst and
+ * the status report describes the moment of the hold. */
+static void send_realtime(mill_t *m, const char *bytes)
 {
 	grbl_t *g = G(m);
 	if (g->fd < 0)
 		return;
-	if (g->rt_len < sizeof g->rt)
-		g->rt[g->rt_len++] = c;
+	for (const char *c = bytes; *c && g->rt_len < sizeof g->rt; c++) {
+		g->rt[g->rt_len++] = *c;
+		if (*c == GRBL_RT_STATUS)
+			g->status_sent_at = g->now ? g->now : 1;
+	}
 	flush_output(m);
-	if (c == GRBL_RT_STATUS)
-		g->status_sent_at = g->now ? g->now : 1;
 }
 
 static int send_line(mill_t *m, const char *text, size_t len, enum origin origin, size_t index, bool eeprom)
@@ -520,7 +528,7 @@ static void status_received(mill_t *m, char *body)
 	case CANCEL_HOLDING:
 		if ((state == MILL_HOLD && hold_complete) || state == MILL_IDLE || state == MILL_ALARM || state == MILL_CHECK) {
 			g->cancel = CANCEL_RESETTING;
-			send_realtime(m, GRBL_RT_RESET);
+			send_realtime(m, RT_RESET);
 		}
 		break;
 	case CANCEL_CONFIRMING:
@@ -540,6 +548,7 @@ static void banner_received(mill_t *m, const char *line)
 	grbl_t *g = G(m);
 	const char *help = strstr(line, " [");
 	snprintf(m->info.firmware, sizeof m->info.firmware, "%.*s", (int)(help - line), line);
+	bool lost = g->sent_count || (g->job != JOB_NONE && g->job != JOB_STOPPED);
 	forget_in_flight(g);
 	m->status.planner_blocks_free = m->info.planner_blocks;
 	if (g->phase == PHASE_WAIT_BANNER) {
@@ -558,7 +567,7 @@ static void banner_received(mill_t *m, const char *line)
 	if (g->cancel == CANCEL_RESETTING) {
 		drop_commands(g);
 		g->cancel = CANCEL_CONFIRMING;
-		send_realtime(m, GRBL_RT_STATUS);
+		send_realtime(m, RT_STATUS);
 		return;
 	}
 	if (g->job == JOB_CHECK_LEAVE) {
@@ -571,17 +580,16 @@ static void banner_received(mill_t *m, const char *line)
 			start_cutting(m);
 			mill_emit(m, MILL_EVENT_CHECK_DONE, 0, 0, text);
 		}
-		send_realtime(m, GRBL_RT_STATUS);
+		send_realtime(m, RT_STATUS);
 		return;
 	}
 	/* nobody asked for this reset */
-	bool job = g->job != JOB_NONE && g->job != JOB_STOPPED;
 	drop_commands(g);
 	stop_job(m);
-	send_realtime(m, GRBL_RT_STATUS);
+	send_realtime(m, RT_STATUS);
 	mill_emit(m, MILL_EVENT_RESET, 0, 0,
-		  job ? "the controller reset during the job: every line in flight is lost"
-		      : "the controller reset");
+		  lost ? "the controller reset: every line in flight is lost"
+		       : "the controller reset");
 }
 
 static void parse_setting(mill_t *m, const char *line)
@@ -644,7 +652,7 @@ static void init_answered(mill_t *m, enum origin origin, bool ok)
 		log_warning(-EPROTO, "%s: the controller refused $10; progress is only known when it is idle", m->device);
 	if (g->n_commands == 0) {
 		g->phase = PHASE_WAIT_STATUS;
-		send_realtime(m, GRBL_RT_STATUS);
+		send_realtime(m, RT_STATUS);
 	}
 }
 
@@ -678,7 +686,7 @@ static void answer_received(mill_t *m, int code)
 		snprintf(text, sizeof text, "line %zu '%s': error:%d: %s", line.index + 1, g->prog[line.index].text,
 			 code, grbl_error_text(code));
 		g->job = JOB_PAUSED;
-		send_realtime(m, GRBL_RT_FEED_HOLD);
+		send_realtime(m, RT_HOLD_AND_STATUS);
 		mill_emit(m, MILL_EVENT_LINE_ERROR, line.index, code, text);
 		break;
 	case ORIGIN_CHECK:
@@ -832,7 +840,7 @@ static void run_timers(mill_t *m)
 			log_info("%s: no banner within %u ms; sending a soft reset", m->device, m->cfg.connect_timeout_ms);
 			g->reset_sent = true;
 			g->phase_deadline = g->now + (uint64_t)m->cfg.connect_timeout_ms * 1000u;
-			send_realtime(m, GRBL_RT_RESET);
+			send_realtime(m, RT_RESET);
 		} else {
 			char why[160];
 			snprintf(why, sizeof why, "no GRBL banner from %s within %u ms%s: is a GRBL controller connected at %u baud?",
@@ -843,7 +851,7 @@ static void run_timers(mill_t *m)
 	}
 	if (g->phase >= PHASE_WAIT_STATUS && g->phase != PHASE_OFFLINE && g->now >= g->next_poll) {
 		if (!g->status_sent_at || g->now - g->status_sent_at > STATUS_REPLY_LOST_USEC)
-			send_realtime(m, GRBL_RT_STATUS);
+			send_realtime(m, RT_STATUS);
 		g->next_poll = g->now + 1000000u / m->cfg.status_hz;
 	}
 	check_stall(m);
@@ -1004,8 +1012,7 @@ static int grbl_hold(mill_t *m)
 	g->now = mill_now_usec();
 	if (g->fd < 0)
 		return -ENOTCONN;
-	send_realtime(m, GRBL_RT_FEED_HOLD);
-	send_realtime(m, GRBL_RT_STATUS);
+	send_realtime(m, RT_HOLD_AND_STATUS);
 	return 0;
 }
 
@@ -1019,8 +1026,7 @@ static int grbl_resume(mill_t *m)
 		return -EAGAIN;
 	if (g->job == JOB_PAUSED)
 		g->job = JOB_CUTTING;
-	send_realtime(m, GRBL_RT_CYCLE_START);
-	send_realtime(m, GRBL_RT_STATUS);
+	send_realtime(m, RT_RESUME_AND_STATUS);
 	fill_window(m);
 	return 0;
 }
@@ -1039,11 +1045,10 @@ static int grbl_cancel(mill_t *m)
 	mill_state_t s = m->status.state;
 	if ((s == MILL_HOLD && m->status.hold_complete) || s == MILL_IDLE || s == MILL_ALARM || s == MILL_CHECK) {
 		g->cancel = CANCEL_RESETTING;
-		send_realtime(m, GRBL_RT_RESET);
+		send_realtime(m, RT_RESET);
 	} else {
 		g->cancel = CANCEL_HOLDING;
-		send_realtime(m, GRBL_RT_FEED_HOLD);
-		send_realtime(m, GRBL_RT_STATUS);
+		send_realtime(m, RT_HOLD_AND_STATUS);
 	}
 	return 0;
 }

@@ -16,6 +16,7 @@
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
+#include <poll.h>
 #include <stdarg.h>
 #include <string.h>
 #include <strings.h>
@@ -247,6 +248,21 @@ int mill_fd(const mill_t *m) { return m->ops->fd(m); }
 short mill_poll_events(const mill_t *m) { return m->ops->poll_events(m); }
 uint64_t mill_next_deadline(const mill_t *m) { return m->ops->next_deadline(m); }
 int mill_dispatch(mill_t *m, uint64_t now_usec) { return m->ops->dispatch(m, now_usec); }
+int mill_poll_once(mill_t *m, int extra_fd, int timeout_ms)
+{
+	uint64_t now = mill_now_usec(), deadline = mill_next_deadline(m);
+	if (deadline != UINT64_MAX)
+		timeout_ms = deadline <= now ? 0 : (int)MIN((deadline - now + 999) / 1000, (uint64_t)MAX(timeout_ms, 0));
+	struct pollfd p[2] = { { .fd = mill_fd(m), .events = mill_poll_events(m) }, { .fd = extra_fd, .events = POLLIN } };
+	int n = poll(p, 2, timeout_ms);
+	if (n < 0 && errno != EINTR)
+		return negative_errno();
+	int r = mill_dispatch(m, mill_now_usec());
+	if (r < 0)
+		return r;
+	return n > 0 ? p[1].revents : 0;
+}
+
 const mill_status_t *mill_status(const mill_t *m) { return &m->status; }
 const mill_info_t *mill_info(const mill_t *m) { return &m->info; }
 

@@ -135,6 +135,12 @@ short mill_poll_events(const mill_t *m);    /* POLLIN, plus POLLOUT while it has
 uint64_t mill_next_deadline(const mill_t *m); /* CLOCK_MONOTONIC usec, UINT64_MAX if none */
 int mill_dispatch(mill_t *m, uint64_t now_usec);
 
+/* One turn of a plain poll() loop, for callers without an event loop of
+ * their own (`pitmill send`, tests, benchmarks): waits at most timeout_ms for
+ * the port, `extra_fd` (if >= 0) or the driver's deadline, then dispatches.
+ * Returns extra_fd's revents (0 if it is not ready) or a negative errno. */
+int mill_poll_once(mill_t *m, int extra_fd, int timeout_ms);
+
 const mill_status_t *mill_status(const mill_t *m);
 const mill_info_t *mill_info(const mill_t *m);
 

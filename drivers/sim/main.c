@@ -45,6 +45,12 @@
 #include <termios.h>
 #include <time.h>
 
+#define MAX_STEP_SECONDS 0.002
+/* While moving, wake at least every 5 ms of machine time (real time / speed,
+ * within 50 µs .. 1 ms), so blocks finish and lines are taken from the
+ * receive buffer close to when the controller would. */
+#define TICK_SIM_SECONDS 0.005
+
 struct options {
 	const char *link, *state, *pit_log, *stats, *rt_log;
 	double speed, stall_for;
@@ -312,7 +318,10 @@ int main(int argc, char **argv)
 			last = now;  /* a hung controller's clock stood still */
 		}
 		if (!stalled) {
-			sim_advance(&sim, (now - last) * o.speed);
+			/* If the simulator itself was not scheduled for a while, its
+			 * clock slows down rather than jumping: a real controller never
+			 * pauses, and a jump would empty the planner in one step. */
+			sim_advance(&sim, MIN(now - last, MAX_STEP_SECONDS) * o.speed);
 			last = now;
 		}
 
@@ -333,14 +342,15 @@ int main(int argc, char **argv)
 
 		struct pollfd p[2] = { { .fd = sfd, .events = POLLIN },
 				       { .fd = master, .events = (short)(POLLIN | (sim.out_len ? POLLOUT : 0)) } };
-		int timeout = -1;
+		double timeout = -1;
 		if (stalled)
-			timeout = (int)ceil((stall_until - now) * 1000);
+			timeout = stall_until - now;
 		else if (!host)
-			timeout = 10;
+			timeout = 0.010;
 		else if (busy(&sim) || sim.hold)
-			timeout = 1;
-		int n = poll(p, host && !stalled ? 2 : 1, timeout);
+			timeout = CLAMP(TICK_SIM_SECONDS / o.speed, 50e-6, 1e-3);
+		struct timespec ts = { (time_t)timeout, (long)((timeout - floor(timeout)) * 1e9) };
+		int n = ppoll(p, host && !stalled ? 2 : 1, timeout < 0 ? NULL : &ts, NULL);
 		if (n < 0 && errno != EINTR)
 			return log_error(negative_errno(), "poll: %m"), 1;
 		if (p[0].revents & POLLIN) {

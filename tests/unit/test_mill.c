@@ -1,0 +1,761 @@
+/*
+ * test_mill.c — the GRBL driver against pitmill-sim, both real: every test
+ * starts build/pitmill-sim as a process on its own pseudo-terminal and drives
+ * it through drivers/mill.h on a poll() loop, like `pitmill send` does.
+ *
+ * Programs are written here (a grid of pits: rapid over, plunge, rise), so
+ * the plan is known exactly and the simulator's pit log can be compared with
+ * it: positions, depths and order. Time bounds are generous and only stop a
+ * broken test from hanging; nothing asserts how fast anything was.
+ */
+#include "drivers/mill.h"
+#include "tests/harness.h"
+
+#include "common/fileio.h"
+#include "common/macro.h"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <sys/wait.h>
+#include <termios.h>
+#include <time.h>
+#include <unistd.h>
+
+/* ---------------------------------------------------------------- the simulator */
+
+struct sim {
+	pid_t pid;
+	char tty[256], pits[512], stats[512];
+};
+
+static int sim_start(struct sim *s, const char *speed, const char *const *extra)
+{
+	const char *dir = harness_tmpdir();
+	static int serial;
+	serial++;
+	snprintf(s->pits, sizeof s->pits, "%s/pits-%d.txt", dir, serial);
+	snprintf(s->stats, sizeof s->stats, "%s/stats-%d.txt", dir, serial);
+	char prog[512];
+	snprintf(prog, sizeof prog, "%s/pitmill-sim", harness_build_dir());
+	const char *argv[32] = { prog, "--speed", speed, "--pit-log", s->pits, "--stats", s->stats };
+	int argc = 7;
+	for (; extra && *extra && argc < 30; extra++)
+		argv[argc++] = *extra;
+	argv[argc] = NULL;
+	int p[2];
+	if (pipe(p) < 0)
+		return -errno;
+	s->pid = fork();
+	if (s->pid < 0)
+		return -errno;
+	if (s->pid == 0) {
+		dup2(p[1], STDOUT_FILENO);
+		close(p[0]);
+		close(p[1]);
+		execv(prog, (char **)argv);
+		_exit(127);
+	}
+	close(p[1]);
+	struct pollfd pfd = { .fd = p[0], .events = POLLIN };
+	size_t n = 0;
+	while (n < sizeof s->tty - 1 && poll(&pfd, 1, 5000) == 1) {
+		ssize_t r = read(p[0], s->tty + n, 1);
+		if (r <= 0 || s->tty[n] == '\n')
+			break;
+		n++;
+	}
+	s->tty[n] = 0;
+	close(p[0]);
+	return n ? 0 : -EIO;
+}
+
+/* Stops the simulator (SIGTERM: it writes its stats and exits). */
+static void sim_stop(struct sim *s)
+{
+	if (s->pid <= 0)
+		return;
+	kill(s->pid, SIGTERM);
+	int status;
+	waitpid(s->pid, &status, 0);
+	s->pid = 0;
+}
+
+static double sim_stat(const struct sim *s, const char *key)
+{
+	_cleanup_free_ char *text = NULL;
+	if (read_file_full(s->stats, 1 << 16, &text, NULL) < 0)
+		return -1;
+	size_t n = strlen(key);
+	for (char *line = text; line && *line; line = strchr(line, '\n') ? strchr(line, '\n') + 1 : NULL)
+		if (!strncmp(line, key, n) && line[n] == ' ')
+			return atof(line + n + 1);
+	return -1;
+}
+
+/* Reads the pit log: x y z per line. */
+static size_t read_pits(const char *path, double (*pits)[3], size_t max)
+{
+	_cleanup_fclose_ FILE *f = fopen(path, "re");
+	size_t n = 0;
+	double t;
+	while (f && n < max && fscanf(f, "%lf %lf %lf %lf", &pits[n][0], &pits[n][1], &pits[n][2], &t) == 4)
+		n++;
+	return n;
+}
+
+/* ---------------------------------------------------------------- programs */
+
+struct program {
+	char **lines;
+	size_t n;
+	double (*pits)[3];
+	size_t n_pits;
+	size_t *rise_line;       /* the line that lifts the tool out of pit i */
+};
+
+static void add_line(struct program *p, size_t *cap, const char *fmt, ...) _printf_(3, 4);
+static void add_line(struct program *p, size_t *cap, const char *fmt, ...)
+{
+	if (p->n == *cap) {
+		*cap = *cap ? *cap * 2 : 256;
+		p->lines = realloc(p->lines, *cap * sizeof *p->lines);
+	}
+	va_list ap;
+	va_start(ap, fmt);
+	if (vasprintf(&p->lines[p->n], fmt, ap) < 0)
+		abort();
+	va_end(ap);
+	p->n++;
+}
+
+/* A serpentine grid of pits with pseudo-random depths. */
+static void make_program(struct program *p, size_t n_pits, unsigned seed)
+{
+	size_t cap = 0;
+	*p = (struct program){ .pits = calloc(n_pits, sizeof *p->pits), .rise_line = calloc(n_pits, sizeof(size_t)) };
+	add_line(p, &cap, "G21 G90 G94 (pit program)");
+	add_line(p, &cap, "M3 S12000");
+	add_line(p, &cap, "G0 Z2");
+	size_t cols = 45;
+	for (size_t i = 0; i < n_pits; i++) {
+		size_t row = i / cols, col = i % cols;
+		if (row % 2)
+			col = cols - 1 - col;
+		double x = 2 + 1.2 * (double)col, y = 2 + 1.2 * (double)row;
+		seed = seed * 1103515245u + 12345u;
+		double z = -(0.05 + (double)((seed >> 8) % 750) / 1000.0);
+		p->pits[i][0] = x;
+		p->pits[i][1] = y;
+		p->pits[i][2] = z;
+		add_line(p, &cap, "G0 X%.3f Y%.3f", x, y);
+		add_line(p, &cap, "G1 Z%.3f F400", z);
+		p->rise_line[i] = p->n;
+		add_line(p, &cap, "G0 Z1");
+	}
+	add_line(p, &cap, "G0 Z5");
+	add_line(p, &cap, "M5");
+	add_line(p, &cap, "M2");
+	p->n_pits = n_pits;
+}
+
+static void free_program(struct program *p)
+{
+	for (size_t i = 0; i < p->n; i++)
+		free(p->lines[i]);
+	free(p->lines);
+	free(p->pits);
+	free(p->rise_line);
+}
+
+/* Expects the pit log to equal the plan: same pits, same order, same depths. */
+static void expect_pits_equal_plan(const struct sim *s, const struct program *p)
+{
+	double (*got)[3] = calloc(p->n_pits + 16, sizeof *got);
+	size_t n = read_pits(s->pits, got, p->n_pits + 16);
+	EXPECT_INT_EQ(n, p->n_pits);
+	size_t bad = 0;
+	for (size_t i = 0; i < MIN(n, p->n_pits); i++)
+		for (int k = 0; k < 3; k++)
+			if (fabs(got[i][k] - p->pits[i][k]) > 0.0015) {
+				if (bad++ < 5)
+					harness_fail(__FILE__, __LINE__, "pit %zu axis %d: logged %.4f, planned %.4f", i, k,
+						     got[i][k], p->pits[i][k]);
+			}
+	EXPECT_INT_EQ(bad, 0);
+	free(got);
+}
+
+/* ---------------------------------------------------------------- the driver loop */
+
+struct run;
+typedef void (*hook_fn)(struct run *r, const mill_event_t *ev);
+
+struct run {
+	mill_t *m;
+	const struct program *prog;
+	const struct sim *sim;
+	unsigned count[16];
+	char text[16][512];
+	mill_event_t last[16];
+	hook_fn hook;
+	bool start_on_connect;
+	int start_result;
+	void *data;
+};
+
+static void on_event(void *userdata, const mill_event_t *ev)
+{
+	struct run *r = userdata;
+	r->count[ev->kind]++;
+	r->last[ev->kind] = *ev;
+	snprintf(r->text[ev->kind], sizeof r->text[0], "%s", ev->text);
+	r->last[ev->kind].text = r->text[ev->kind];
+	if (ev->kind == MILL_EVENT_CONNECTED && r->start_on_connect && r->prog)
+		r->start_result = mill_start(r->m, (const char *const *)r->prog->lines, r->prog->n);
+	if (r->hook)
+		r->hook(r, ev);
+}
+
+static uint64_t mono_usec(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
+}
+
+/* Runs the driver until `kind` has happened `times` times in all, or the
+ * bound passes (then false). kind < 0: just run for the bound. */
+static bool run_until(struct run *r, int kind, unsigned times, double bound_s)
+{
+	uint64_t end = mono_usec() + (uint64_t)(bound_s * 1e6);
+	while (kind < 0 || r->count[kind] < times) {
+		uint64_t now = mono_usec();
+		if (now >= end)
+			return kind < 0;
+		mill_poll_once(r->m, -1, (int)MIN((end - now) / 1000, 100u));
+	}
+	return true;
+}
+
+static int open_driver(struct run *r, const struct sim *s, mill_stream_protocol_t protocol, bool check_first)
+{
+	mill_config_t cfg;
+	mill_config_defaults(&cfg);
+	cfg.device = s->tty;
+	cfg.protocol = protocol;
+	cfg.check_first = check_first;
+	cfg.stall_timeout_ms = 500;
+	cfg.connect_timeout_ms = 1000;
+	r->sim = s;
+	return mill_open(&cfg, on_event, r, &r->m);
+}
+
+/* Starts a simulator and a connected driver streaming `prog`. */
+static bool start_job(struct run *r, struct sim *s, const struct program *prog, const char *speed,
+		      const char *const *extra, mill_stream_protocol_t protocol, bool check_first)
+{
+	if (sim_start(s, speed, extra) < 0) {
+		harness_fail(__FILE__, __LINE__, "cannot start pitmill-sim");
+		return false;
+	}
+	r->prog = prog;
+	r->start_on_connect = true;
+	if (open_driver(r, s, protocol, check_first) < 0) {
+		harness_fail(__FILE__, __LINE__, "cannot open %s", s->tty);
+		return false;
+	}
+	if (!run_until(r, MILL_EVENT_CONNECTED, 1, 10)) {
+		harness_fail(__FILE__, __LINE__, "no CONNECTED event");
+		return false;
+	}
+	EXPECT_INT_EQ(r->start_result, 0);
+	return r->start_result == 0;
+}
+
+static void finish(struct run *r, struct sim *s)
+{
+	if (r->m)
+		mill_close(r->m);
+	r->m = NULL;
+	sim_stop(s);
+}
+
+/* ---------------------------------------------------------------- tests */
+
+struct progress_check {
+	bool saw_partial;
+	size_t violations;
+};
+
+/* Progress must never run ahead of the machine: if the line that lifts the
+ * tool out of pit i counts as executed, the simulator has logged pit i. */
+static void check_progress(struct run *r, const mill_event_t *ev)
+{
+	struct progress_check *pc = r->data;
+	if (ev->kind != MILL_EVENT_PROGRESS)
+		return;
+	if (ev->lines_executed > 0 && ev->lines_executed < r->prog->n)
+		pc->saw_partial = true;
+	size_t implied = 0;
+	while (implied < r->prog->n_pits && r->prog->rise_line[implied] < ev->lines_executed)
+		implied++;
+	double (*got)[3] = calloc(r->prog->n_pits + 1, sizeof *got);
+	size_t logged = read_pits(r->sim->pits, got, r->prog->n_pits + 1);
+	free(got);
+	if (logged < implied && pc->violations++ < 3)
+		harness_fail(__FILE__, __LINE__, "%zu lines reported executed imply %zu pits, the machine has drilled %zu",
+			     ev->lines_executed, implied, logged);
+}
+
+TEST(stream_2000_pits_pit_log_equals_plan)
+{
+	struct program prog;
+	make_program(&prog, 2000, 7);
+	struct sim s = { 0 };
+	struct run r = { .hook = check_progress };
+	struct progress_check pc = { 0 };
+	r.data = &pc;
+	if (start_job(&r, &s, &prog, "200", NULL, MILL_STREAM_COUNTING, true)) {
+		const mill_info_t *info = mill_info(r.m);
+		EXPECT_INT_EQ(info->planner_blocks, 15);
+		EXPECT_INT_EQ(info->rx_buffer, 128);
+		EXPECT_NEAR(info->max_rate[0], 3000, 1e-9);
+		EXPECT_NEAR(info->accel[2], 100, 1e-9);
+		EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 90));
+		EXPECT_INT_EQ(r.count[MILL_EVENT_CHECK_DONE], 1);
+		EXPECT_INT_EQ(r.last[MILL_EVENT_CHECK_DONE].code, 0);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_RESET], 0);
+		EXPECT_INT_EQ(r.last[MILL_EVENT_DONE].lines_executed, prog.n);
+		EXPECT(pc.saw_partial);
+		EXPECT_INT_EQ(pc.violations, 0);
+	}
+	finish(&r, &s);
+	expect_pits_equal_plan(&s, &prog);
+	EXPECT_NEAR(sim_stat(&s, "overflow_bytes"), 0, 0);
+	EXPECT_NEAR(sim_stat(&s, "errors"), 0, 0);
+	free_program(&prog);
+}
+
+struct holds {
+	size_t at[10];
+	int next;
+	bool holding, seen_hold;
+	double p0[3], v0;
+	double a_min;
+	int moving, checked;
+	double worst_excess;
+};
+
+static void hold_hook(struct run *r, const mill_event_t *ev)
+{
+	struct holds *h = r->data;
+	if (ev->kind == MILL_EVENT_PROGRESS && !h->holding && h->next < 10 && ev->lines_executed >= h->at[h->next]) {
+		h->holding = true;
+		h->seen_hold = false;
+		h->next++;
+		EXPECT_OK(mill_hold(r->m));
+		return;
+	}
+	if (ev->kind != MILL_EVENT_STATE || !h->holding || ev->status.state != MILL_HOLD)
+		return;
+	if (!h->seen_hold) {
+		/* the report that answered the '?' sent with the '!' */
+		h->seen_hold = true;
+		memcpy(h->p0, ev->status.mpos, sizeof h->p0);
+		h->v0 = ev->status.feed / 60;
+	}
+	if (!ev->status.hold_complete)
+		return;
+	double d = 0;
+	for (int k = 0; k < 3; k++)
+		d += (ev->status.mpos[k] - h->p0[k]) * (ev->status.mpos[k] - h->p0[k]);
+	d = sqrt(d);
+	double limit = h->v0 * h->v0 / (2 * h->a_min) + 0.05;
+	EXPECT_LE(d, limit);
+	h->worst_excess = MAX(h->worst_excess, d - limit);
+	h->moving += h->v0 > 0;
+	h->checked++;
+	h->holding = false;
+	EXPECT_OK(mill_resume(r->m));
+}
+
+TEST(hold_at_ten_points_stops_within_braking_distance_and_resumes)
+{
+	struct program prog;
+	make_program(&prog, 300, 11);
+	struct sim s = { 0 };
+	struct holds h = { .a_min = 100 };
+	srand(5);
+	for (int i = 0; i < 10; i++)
+		h.at[i] = 10 + (size_t)(i * (prog.n - 40) / 10) + (size_t)(rand() % 40);
+	struct run r = { .hook = hold_hook, .data = &h };
+	if (start_job(&r, &s, &prog, "40", NULL, MILL_STREAM_COUNTING, false)) {
+		const mill_info_t *info = mill_info(r.m);
+		h.a_min = MIN(info->accel[0], MIN(info->accel[1], info->accel[2]));
+		EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 90));
+		EXPECT_INT_EQ(h.checked, 10);
+		EXPECT_MSG(h.moving >= 3, "only %d of the holds caught the machine moving", h.moving);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_STALLED], 0);
+	}
+	finish(&r, &s);
+	expect_pits_equal_plan(&s, &prog);
+	free_program(&prog);
+}
+
+static void cancel_hook(struct run *r, const mill_event_t *ev)
+{
+	size_t *at = r->data;
+	if (ev->kind == MILL_EVENT_PROGRESS && *at && ev->lines_executed >= *at) {
+		*at = 0;
+		EXPECT_OK(mill_cancel(r->m));
+	}
+}
+
+TEST(cancel_leaves_machine_idle_with_position_kept)
+{
+	struct program prog;
+	make_program(&prog, 120, 3);
+	struct sim s = { 0 };
+	size_t at = 90;
+	struct run r = { .hook = cancel_hook, .data = &at };
+	if (start_job(&r, &s, &prog, "40", NULL, MILL_STREAM_COUNTING, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_CANCELLED, 1, 60));
+		mill_status_t at_cancel = r.last[MILL_EVENT_CANCELLED].status;
+		EXPECT_INT_EQ(at_cancel.state, MILL_IDLE);
+		run_until(&r, -1, 0, 1.0);  /* let a few status reports come in */
+		const mill_status_t *now = mill_status(r.m);
+		EXPECT_INT_EQ(now->state, MILL_IDLE);
+		for (int k = 0; k < 3; k++)
+			EXPECT_NEAR(now->mpos[k], at_cancel.mpos[k], 0.001);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_ALARM], 0);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_RESET], 0);
+	}
+	finish(&r, &s);
+	EXPECT_NEAR(sim_stat(&s, "alarms"), 0, 0);
+	/* nothing replayed: what was drilled is a prefix of the plan */
+	double got[200][3];
+	size_t n = read_pits(s.pits, got, 200);
+	EXPECT(n > 0 && n < prog.n_pits);
+	for (size_t i = 0; i < n; i++) {
+		EXPECT_NEAR(got[i][0], prog.pits[i][0], 0.0015);
+		EXPECT_NEAR(got[i][1], prog.pits[i][1], 0.0015);
+		EXPECT(got[i][2] >= prog.pits[i][2] - 0.0015);
+	}
+	free_program(&prog);
+}
+
+TEST(garbled_ok_raises_stalled)
+{
+	struct program prog;
+	make_program(&prog, 60, 1);
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	const char *const extra[] = { "--garble-ok-every", "50", NULL };
+	if (start_job(&r, &s, &prog, "100", extra, MILL_STREAM_COUNTING, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_STALLED, 1, 30));
+		EXPECT_MSG(strstr(r.text[MILL_EVENT_STALLED], "garbled") != NULL, "reason: %s", r.text[MILL_EVENT_STALLED]);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+		EXPECT_OK(mill_cancel(r.m));
+		EXPECT(run_until(&r, MILL_EVENT_CANCELLED, 1, 10));
+	}
+	finish(&r, &s);
+	free_program(&prog);
+}
+
+TEST(stalled_controller_raises_stalled_then_recovers)
+{
+	struct program prog;
+	make_program(&prog, 60, 2);
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	const char *const extra[] = { "--stall-at", "50", "--stall-for", "2", NULL };
+	if (start_job(&r, &s, &prog, "100", extra, MILL_STREAM_COUNTING, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_STALLED, 1, 30));
+		EXPECT_MSG(strstr(r.text[MILL_EVENT_STALLED], "not answered") != NULL, "reason: %s", r.text[MILL_EVENT_STALLED]);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+		EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 30));
+	}
+	finish(&r, &s);
+	expect_pits_equal_plan(&s, &prog);
+	free_program(&prog);
+}
+
+TEST(alarm_stops_the_job)
+{
+	struct program prog;
+	make_program(&prog, 60, 4);
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	const char *const extra[] = { "--alarm-at", "40", NULL };
+	if (start_job(&r, &s, &prog, "100", extra, MILL_STREAM_COUNTING, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_ALARM, 1, 30));
+		EXPECT_INT_EQ(r.last[MILL_EVENT_ALARM].code, 1);
+		EXPECT(strstr(r.text[MILL_EVENT_ALARM], "Hard limit") != NULL);
+		run_until(&r, -1, 0, 1.0);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_ALARM);
+		EXPECT(mill_status(r.m)->alarm == 1);
+		EXPECT(r.last[MILL_EVENT_ALARM].lines_executed < 40);
+	}
+	finish(&r, &s);
+	EXPECT(sim_stat(&s, "pits") < 13);
+	free_program(&prog);
+}
+
+static void reset_hook(struct run *r, const mill_event_t *ev)
+{
+	bool *done = r->data;
+	if (ev->kind != MILL_EVENT_PROGRESS || *done || ev->lines_executed < 30)
+		return;
+	*done = true;
+	/* someone else resets the controller (a second program on the port) */
+	int fd = open(r->sim->tty, O_WRONLY | O_NOCTTY | O_CLOEXEC);
+	EXPECT(fd >= 0);
+	if (fd >= 0) {
+		EXPECT(write(fd, "\x18", 1) == 1);
+		close(fd);
+	}
+}
+
+TEST(reset_mid_job_is_detected)
+{
+	struct program prog;
+	make_program(&prog, 100, 5);
+	struct sim s = { 0 };
+	bool done = false;
+	struct run r = { .hook = reset_hook, .data = &done };
+	if (start_job(&r, &s, &prog, "40", NULL, MILL_STREAM_COUNTING, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_RESET, 1, 30));
+		EXPECT(strstr(r.text[MILL_EVENT_RESET], "in flight") != NULL);
+		run_until(&r, -1, 0, 1.0);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+		/* reset while moving: GRBL reports ALARM:3 */
+		EXPECT_INT_EQ(r.last[MILL_EVENT_ALARM].code, 3);
+	}
+	finish(&r, &s);
+	free_program(&prog);
+}
+
+/* Short straight feed moves (0.05 mm at 3000 mm/min: a few ms each) leave
+ * the planner little slack: whether it runs dry depends on how the host
+ * streams. At --speed 100 a host round trip of ~50 µs is 5 ms of machine
+ * time, longer than a block: one line per round trip (send-response) cannot
+ * keep up, a window of lines per round trip (counting) can. */
+static void make_short_moves(struct program *p, size_t n)
+{
+	size_t cap = 0;
+	*p = (struct program){ 0 };
+	add_line(p, &cap, "G21 G90 G94");
+	add_line(p, &cap, "G0 Z1");
+	for (size_t i = 0; i < n; i++)
+		add_line(p, &cap, "G1 X%.2f F3000", 0.05 * (double)(i + 1));
+}
+
+static double starved_time(mill_stream_protocol_t protocol, const struct program *prog)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (start_job(&r, &s, prog, "100", NULL, protocol, false))
+		EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 60));
+	finish(&r, &s);
+	EXPECT_NEAR(sim_stat(&s, "overflow_bytes"), 0, 0);
+	EXPECT_NEAR(sim_stat(&s, "errors"), 0, 0);
+	return sim_stat(&s, "starved_seconds");
+}
+
+TEST(character_counting_keeps_the_planner_fuller_than_send_response)
+{
+	struct program prog;
+	make_short_moves(&prog, 2000);
+	double counting = 0, response = 0;
+	for (int i = 0; i < 3; i++) {  /* alternate, so a busy machine hurts both alike */
+		counting += starved_time(MILL_STREAM_COUNTING, &prog);
+		response += starved_time(MILL_STREAM_RESPONSE, &prog);
+	}
+	printf("  planner-empty time over 3 runs: counting %.3f s, send-response %.3f s (simulated)\n", counting, response);
+	EXPECT(response > 0);
+	EXPECT_MSG(counting < response, "counting starved the planner %.3f s, send-response %.3f s", counting, response);
+	free_program(&prog);
+}
+
+TEST(check_mode_catches_an_unsupported_word_before_any_motion)
+{
+	struct program prog;
+	make_program(&prog, 20, 6);
+	free(prog.lines[30]);
+	prog.lines[30] = strdup("G81 X5 Y5 Z-1 R1 F100");
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (start_job(&r, &s, &prog, "100", NULL, MILL_STREAM_COUNTING, true)) {
+		EXPECT(run_until(&r, MILL_EVENT_CHECK_DONE, 1, 30));
+		EXPECT_INT_EQ(r.last[MILL_EVENT_CHECK_DONE].code, 1);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 1);
+		EXPECT_INT_EQ(r.last[MILL_EVENT_LINE_ERROR].line, 30);
+		EXPECT_INT_EQ(r.last[MILL_EVENT_LINE_ERROR].code, 20);
+		EXPECT(strstr(r.text[MILL_EVENT_LINE_ERROR], "line 31") != NULL);
+		run_until(&r, -1, 0, 0.8);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_RESET], 0);
+		const mill_status_t *st = mill_status(r.m);
+		EXPECT_INT_EQ(st->state, MILL_IDLE);
+		for (int k = 0; k < 3; k++)
+			EXPECT_NEAR(st->mpos[k], 0, 1e-9);
+	}
+	finish(&r, &s);
+	EXPECT_NEAR(sim_stat(&s, "pits"), 0, 0);
+	free_program(&prog);
+}
+
+TEST(naive_flood_overflows_the_receive_buffer)
+{
+	struct program prog;
+	make_program(&prog, 100, 8);
+	struct sim s = { 0 };
+	ASSERT_OK(sim_start(&s, "100", NULL));
+	int fd = open(s.tty, O_RDWR | O_NOCTTY | O_CLOEXEC);
+	ASSERT(fd >= 0);
+	struct termios t;
+	tcgetattr(fd, &t);
+	cfmakeraw(&t);
+	tcsetattr(fd, TCSANOW, &t);
+	size_t total = 0;
+	char *all = NULL;
+	for (size_t i = 0; i < prog.n; i++) {
+		size_t n = strlen(prog.lines[i]);
+		all = realloc(all, total + n + 2);
+		memcpy(all + total, prog.lines[i], n);
+		all[total + n] = '\n';
+		total += n + 1;
+	}
+	EXPECT(write(fd, all, total) == (ssize_t)total);
+	usleep(300000);
+	close(fd);
+	free(all);
+	sim_stop(&s);
+	EXPECT(sim_stat(&s, "overflow_bytes") > 0);
+	EXPECT(sim_stat(&s, "pits") < 100);
+	free_program(&prog);
+}
+
+TEST(reset_on_open_and_homing_power_up_in_alarm)
+{
+	struct sim s = { 0 };
+	const char *const extra[] = { "--reset-on-open", "--homing", NULL };
+	ASSERT_OK(sim_start(&s, "100", extra));
+	struct run r = { 0 };
+	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT_INT_EQ(mill_status(r.m)->state, MILL_ALARM);
+	EXPECT(mill_info(r.m)->homing_enabled);
+	const char *line = "G0 X-5";
+	EXPECT_INT_EQ(mill_start(r.m, &line, 1), -EBUSY);
+	EXPECT_OK(mill_home(r.m));
+	uint64_t end = mono_usec() + 10000000;
+	while (mill_status(r.m)->state != MILL_IDLE && mono_usec() < end)
+		run_until(&r, -1, 0, 0.05);
+	EXPECT_INT_EQ(mill_status(r.m)->state, MILL_IDLE);
+	for (int k = 0; k < 3; k++)
+		EXPECT_NEAR(mill_status(r.m)->mpos[k], -1, 1e-9);
+	finish(&r, &s);
+	EXPECT(sim_stat(&s, "resets") == 0);
+}
+
+TEST(settings_persist_in_the_state_file_and_soft_limits_need_homing)
+{
+	char state[512];
+	snprintf(state, sizeof state, "%s/grbl.state", harness_tmpdir());
+	const char *const extra[] = { "--state", state, NULL };
+	struct sim s = { 0 };
+	ASSERT_OK(sim_start(&s, "100", extra));
+	struct run r = { 0 };
+	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT_OK(mill_command(r.m, "$110=2500"));
+	EXPECT_OK(mill_command(r.m, "$20=1"));
+	EXPECT(run_until(&r, MILL_EVENT_LINE_ERROR, 1, 5));
+	EXPECT_INT_EQ(r.last[MILL_EVENT_LINE_ERROR].code, 10);
+	finish(&r, &s);
+	struct run r2 = { 0 };
+	ASSERT_OK(sim_start(&s, "100", extra));
+	ASSERT_OK(open_driver(&r2, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r2, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT_NEAR(mill_info(r2.m)->max_rate[0], 2500, 1e-9);
+	EXPECT(!mill_info(r2.m)->soft_limits);
+	finish(&r2, &s);
+}
+
+TEST(dropped_connection_is_reported)
+{
+	struct program prog;
+	make_program(&prog, 60, 10);
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	const char *const extra[] = { "--drop-after", "30", NULL };
+	if (start_job(&r, &s, &prog, "100", extra, MILL_STREAM_COUNTING, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_DISCONNECTED, 1, 30));
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+		EXPECT_INT_EQ(mill_fd(r.m), -1);
+	}
+	finish(&r, &s);
+	free_program(&prog);
+}
+
+TEST(file_driver_writes_the_program)
+{
+	char path[512];
+	snprintf(path, sizeof path, "%s/out.nc", harness_tmpdir());
+	mill_config_t cfg;
+	mill_config_defaults(&cfg);
+	char err[256];
+	EXPECT_OK(mill_config_set(&cfg, "driver", "file", err, sizeof err));
+	EXPECT_OK(mill_config_set(&cfg, "device", path, err, sizeof err));
+	struct run r = { 0 };
+	ASSERT_OK(mill_open(&cfg, on_event, &r, &r.m));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 1));
+	const char *lines[] = { "G21 G90", "G0 Z1", "M2" };
+	EXPECT_OK(mill_start(r.m, lines, 3));
+	EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 1));
+	EXPECT_INT_EQ(r.last[MILL_EVENT_DONE].lines_executed, 3);
+	_cleanup_free_ char *text = NULL;
+	EXPECT_OK(read_file_full(path, 4096, &text, NULL));
+	EXPECT_STR_EQ(text, "G21 G90\nG0 Z1\nM2\n");
+	mill_close(r.m);
+}
+
+TEST(config_set_names_key_value_and_what_is_allowed)
+{
+	static const struct { const char *key, *value, *allowed; } bad[] = {
+		{ "driver", "linuxcnc", "grbl, file" }, { "baud", "12345", "115200" }, { "baud", "fast", "115200" },
+		{ "dtr", "maybe", "keep" }, { "protocol", "xon", "counting" }, { "check", "perhaps", "yes or no" },
+		{ "status_hz", "10", "1 to 5" }, { "status_hz", "0", "1 to 5" }, { "stall_timeout", "-1", "duration" },
+		{ "stall_timeout", "2 minutes", "duration" }, { "device", "", "path" },
+	};
+	mill_config_t cfg;
+	mill_config_defaults(&cfg);
+	char err[512];
+	for (size_t i = 0; i < ARRAY_SIZE(bad); i++) {
+		err[0] = 0;
+		EXPECT_INT_EQ(mill_config_set(&cfg, bad[i].key, bad[i].value, err, sizeof err), -EINVAL);
+		EXPECT_MSG(strstr(err, bad[i].key) && strstr(err, bad[i].value) && strstr(err, bad[i].allowed),
+			   "message for %s = '%s': %s", bad[i].key, bad[i].value, err);
+	}
+	EXPECT_INT_EQ(mill_config_set(&cfg, "speed", "1", err, sizeof err), -ENOENT);
+	EXPECT_OK(mill_config_set(&cfg, "baud", "57600", err, sizeof err));
+	EXPECT_OK(mill_config_set(&cfg, "protocol", "response", err, sizeof err));
+	EXPECT_OK(mill_config_set(&cfg, "stall_timeout", "1500ms", err, sizeof err));
+	EXPECT_OK(mill_config_set(&cfg, "check", "no", err, sizeof err));
+	EXPECT_OK(mill_config_set(&cfg, "dtr", "low", err, sizeof err));
+	EXPECT_OK(mill_config_set(&cfg, "device", "/dev/ttyACM0", err, sizeof err));
+	EXPECT_INT_EQ(cfg.baud, 57600);
+	EXPECT_INT_EQ(cfg.protocol, MILL_STREAM_RESPONSE);
+	EXPECT_INT_EQ(cfg.stall_timeout_ms, 1500);
+	EXPECT(!cfg.check_first);
+	EXPECT_INT_EQ(cfg.dtr, MILL_DTR_LOW);
+	EXPECT_STR_EQ(cfg.device_buf, "/dev/ttyACM0");
+	EXPECT_STR_EQ(mill_state_name(MILL_HOLD), "hold");
+}
