@@ -165,11 +165,8 @@ static void fill_from_sysfs(const char *root, usb_device_info_t *d)
 		d->tty[0] = 0;
 }
 
-/* A growing array of devices. */
-typedef struct device_list {
-	usb_device_info_t *v;
-	size_t n, cap;
-} device_list_t;
+/* A growing array of devices (the same shape as a presence set). */
+typedef usb_presence_t device_list_t;
 
 static int list_add(device_list_t *l, const usb_device_info_t *d)
 {
@@ -331,6 +328,34 @@ int usb_find_tty(const char *sysfs_root, bool from_sysfs, const usb_match_t *m, 
 
 /* ------------------------------------------------------------ hotplug */
 
+int usb_presence_arrived(usb_presence_t *p, const usb_match_t *m, const usb_device_info_t *d)
+{
+	if (!usb_match_device(m, d))
+		return 0;
+	for (size_t i = 0; i < p->n; i++)
+		if (!strcmp(p->v[i].sysname, d->sysname))
+			return 0; /* enumerated and announced both: once is enough */
+	int r = list_add(p, d);
+	return r < 0 ? r : 1;
+}
+
+bool usb_presence_left(usb_presence_t *p, const char *sysname, usb_device_info_t *ret)
+{
+	for (size_t i = 0; i < p->n; i++)
+		if (!strcmp(p->v[i].sysname, sysname)) {
+			*ret = p->v[i];
+			p->v[i] = p->v[--p->n];
+			return true;
+		}
+	return false;
+}
+
+void usb_presence_done(usb_presence_t *p)
+{
+	free(p->v);
+	*p = (usb_presence_t){ .n = 0 };
+}
+
 struct usb_monitor {
 	libusb_context *ctx;
 	libusb_hotplug_callback_handle handle;
@@ -344,7 +369,7 @@ struct usb_monitor {
 	pthread_t thread;
 	bool thread_started;
 	int quit; /* read by libusb_handle_events_timeout_completed */
-	device_list_t present;   /* matching devices seen arriving (event thread only) */
+	usb_presence_t present;  /* event thread only */
 };
 
 static void monitor_post(usb_monitor_t *mon, usb_event_kind_t kind, const usb_device_info_t *d)
@@ -363,20 +388,10 @@ static int hotplug_cb(libusb_context *ctx, libusb_device *dev, libusb_hotplug_ev
 	info_from_libusb(dev, &d);
 	if (event == LIBUSB_HOTPLUG_EVENT_DEVICE_ARRIVED) {
 		fill_from_sysfs(mon->root, &d);
-		if (libusb_is_hub(dev) || !usb_match_device(mon->match_any ? NULL : &mon->match, &d))
-			return 0;
-		if (list_add(&mon->present, &d) == 0)
+		if (!libusb_is_hub(dev) && usb_presence_arrived(&mon->present, mon->match_any ? NULL : &mon->match, &d) > 0)
 			monitor_post(mon, USB_EVENT_ARRIVED, &d);
-		return 0;
-	}
-	/* Gone: its strings are gone too, so report what it arrived with. */
-	for (size_t i = 0; i < mon->present.n; i++)
-		if (!strcmp(mon->present.v[i].sysname, d.sysname)) {
-			d = mon->present.v[i];
-			mon->present.v[i] = mon->present.v[--mon->present.n];
-			monitor_post(mon, USB_EVENT_LEFT, &d);
-			break;
-		}
+	} else if (usb_presence_left(&mon->present, d.sysname, &d))
+		monitor_post(mon, USB_EVENT_LEFT, &d);
 	return 0;
 }
 
@@ -404,7 +419,7 @@ void usb_monitor_close(usb_monitor_t *mon)
 	if (mon->ctx)
 		libusb_exit(mon->ctx);
 	event_queue_done(&mon->events);
-	free(mon->present.v);
+	usb_presence_done(&mon->present);
 	free(mon);
 }
 

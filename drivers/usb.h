@@ -71,6 +71,21 @@ typedef struct usb_event {
 } usb_event_t;
 
 typedef void (*usb_event_fn)(void *userdata, const usb_event_t *ev);
+
+/* The matching devices the monitor has seen arrive: a departing device's
+ * serial and tty are gone from sysfs with it, so LEFT reports what it
+ * arrived with. Kept apart from libusb so it is tested without devices. */
+typedef struct usb_presence {
+	usb_device_info_t *v;
+	size_t n, cap;
+} usb_presence_t;
+
+/* 1 when `d` matches (m NULL: any) and was not yet present — report
+ * ARRIVED; 0 when it is to be ignored; -ENOMEM. */
+int usb_presence_arrived(usb_presence_t *p, const usb_match_t *m, const usb_device_info_t *d);
+/* true when the device at `sysname` was present — report LEFT with *ret. */
+bool usb_presence_left(usb_presence_t *p, const char *sysname, usb_device_info_t *ret);
+void usb_presence_done(usb_presence_t *p);
 typedef struct usb_monitor usb_monitor_t;
 
 /* -ENODEV when the machine has no USB, -EOPNOTSUPP when libusb has no

@@ -266,6 +266,36 @@ TEST(usb_discovery_without_devices_is_empty)
 	free(devs);
 }
 
+TEST(usb_hotplug_presence)
+{
+	usb_presence_t p = { .n = 0 };
+	usb_match_t m;
+	char err[128];
+	ASSERT_OK(usb_match_parse("0403:6001:A50285BI", &m, err, sizeof err));
+	usb_device_info_t ours = { .sysname = "1-1.2", .vid = 0x0403, .pid = 0x6001, .serial = "A50285BI",
+				   .tty = "/dev/ttyUSB0" };
+	usb_device_info_t twin = ours, other = { .sysname = "1-1.4", .vid = 0x1a86, .pid = 0x7523 }, gone;
+	snprintf(twin.sysname, sizeof twin.sysname, "1-1.3");
+	snprintf(twin.serial, sizeof twin.serial, "A6008isP");
+	EXPECT_INT_EQ(usb_presence_arrived(&p, &m, &other), 0);
+	EXPECT_INT_EQ(usb_presence_arrived(&p, &m, &twin), 0);  /* same VID:PID, other serial */
+	EXPECT_INT_EQ(usb_presence_arrived(&p, &m, &ours), 1);
+	EXPECT_INT_EQ(usb_presence_arrived(&p, &m, &ours), 0);  /* enumerated, then announced */
+	EXPECT(!usb_presence_left(&p, "1-1.3", &gone));
+	/* it leaves: what it arrived with comes back, though sysfs has forgotten it */
+	EXPECT(usb_presence_left(&p, "1-1.2", &gone));
+	EXPECT_STR_EQ(gone.serial, "A50285BI");
+	EXPECT_STR_EQ(gone.tty, "/dev/ttyUSB0");
+	EXPECT(!usb_presence_left(&p, "1-1.2", &gone));
+	/* plugged back in, maybe with another tty */
+	snprintf(ours.tty, sizeof ours.tty, "/dev/ttyUSB2");
+	EXPECT_INT_EQ(usb_presence_arrived(&p, &m, &ours), 1);
+	EXPECT_INT_EQ(usb_presence_arrived(&p, NULL, &other), 1); /* no match: any device */
+	EXPECT_INT_EQ(p.n, 2);
+	usb_presence_done(&p);
+	EXPECT_INT_EQ(p.n, 0);
+}
+
 static void count_event(void *userdata, const usb_event_t *ev)
 {
 	(*(int *)userdata)++;
