@@ -58,44 +58,50 @@ static int kernel_make(kernel_t *kn, double sigma_px, size_t n)
 	return 0;
 }
 
-/* One axis. Rows: `lines` rows of `len` contiguous values. Columns: done a
- * whole row at a time (out row j = sum_t k[t] in row j+t) so memory is
- * walked in order. `adjoint` divides by the mass before the convolution,
- * otherwise after it. */
-static void pass_rows(const kernel_t *kn, const float *in, float *out, size_t w, size_t h, bool adjoint, float *line)
+/* One axis at a time, both as sums of shifted, scaled copies (out +=
+ * k[t] * in shifted by t), so the inner loops run over contiguous memory
+ * without a branch and the compiler can vectorise them. `adjoint` divides
+ * by the mass before the convolution, otherwise after it. */
+static void pass_rows(const kernel_t *kn, const float *in, float *out, size_t w, size_t h, bool adjoint, float *line,
+		      float *acc)
 {
-	const int R = kn->radius;
+	const long R = kn->radius, W = (long)w;
 	for (size_t j = 0; j < h; j++) {
 		const float *src = in + j * w;
-		for (size_t i = 0; i < w; i++)
-			line[i] = adjoint ? src[i] / kn->mass[i] : src[i];
 		for (size_t i = 0; i < w; i++) {
-			long lo = MAX(-(long)R, -(long)i), hi = MIN((long)R, (long)(w - 1 - i));
-			double s = 0;
-			for (long t = lo; t <= hi; t++)
-				s += kn->k[t + R] * line[(long)i + t];
-			out[j * w + i] = adjoint ? (float)s : (float)(s / kn->mass[i]);
+			line[i] = adjoint ? src[i] / kn->mass[i] : src[i];
+			acc[i] = 0;
 		}
+		for (long t = -R; t <= R; t++) {
+			const float k = kn->k[t + R];
+			long lo = MAX(0L, -t), hi = MIN(W, W - t); /* i with 0 <= i + t < w */
+			const float *shifted = line + t;
+			for (long i = lo; i < hi; i++)
+				acc[i] += k * shifted[i];
+		}
+		float *dst = out + j * w;
+		for (size_t i = 0; i < w; i++)
+			dst[i] = adjoint ? acc[i] : acc[i] / kn->mass[i];
 	}
 }
 
-static void pass_columns(const kernel_t *kn, const float *in, float *out, size_t w, size_t h, bool adjoint,
-			 double *acc)
+static void pass_columns(const kernel_t *kn, const float *in, float *out, size_t w, size_t h, bool adjoint, float *acc)
 {
-	const int R = kn->radius;
+	const long R = kn->radius;
 	for (size_t j = 0; j < h; j++) {
 		memset(acc, 0, w * sizeof *acc);
-		long lo = MAX(-(long)R, -(long)j), hi = MIN((long)R, (long)(h - 1 - j));
+		long lo = MAX(-R, -(long)j), hi = MIN(R, (long)(h - 1 - j));
 		for (long t = lo; t <= hi; t++) {
 			size_t jj = (size_t)((long)j + t);
 			const float *src = in + jj * w;
-			const double k = kn->k[t + R], scale = adjoint ? k / kn->mass[jj] : k;
+			const float scale = adjoint ? kn->k[t + R] / kn->mass[jj] : kn->k[t + R];
 			for (size_t i = 0; i < w; i++)
 				acc[i] += scale * src[i];
 		}
 		float *dst = out + j * w;
+		const float norm = adjoint ? 1.0f : 1.0f / kn->mass[j];
 		for (size_t i = 0; i < w; i++)
-			dst[i] = adjoint ? (float)acc[i] : (float)(acc[i] / kn->mass[j]);
+			dst[i] = acc[i] * norm;
 	}
 }
 
@@ -112,14 +118,14 @@ static int blur(const raster_t *g, const float *src, float *dst, double sigma_mm
 	}
 	_cleanup_free_ float *tmp = malloc(w * h * sizeof *tmp);
 	_cleanup_free_ float *line = malloc(w * sizeof *line);
-	_cleanup_free_ double *acc = malloc(w * sizeof *acc);
+	_cleanup_free_ float *acc = malloc(w * sizeof *acc);
 	if (!tmp || !line || !acc) {
 		kernel_free(&kx);
 		kernel_free(&ky);
 		return -ENOMEM;
 	}
 	if (kx.k)
-		pass_rows(&kx, src, tmp, w, h, adjoint, line);
+		pass_rows(&kx, src, tmp, w, h, adjoint, line, acc);
 	else
 		memcpy(tmp, src, w * h * sizeof *tmp);
 	if (ky.k)

@@ -14,9 +14,10 @@
  * keeps the momentum from overshooting when bounds become active. Each
  * iteration costs two separable blurs and two sweeps of the sparse M. At
  * the default eye (sigma = half a pitch) the problem is well conditioned
- * (a checkerboard of pits keeps ~half its contrast through G) and a few
- * dozen iterations converge; a wider eye converges more slowly and the
- * iteration cap stops it. Warm-started from the cell means, every iterate
+ * (a checkerboard of pits keeps ~half its contrast through G): the error
+ * is within 0.2 % of its floor after ~20 iterations, and the fit stops
+ * when five iterations have improved it by less than `tolerance` (0.1 %)
+ * of itself. A wider eye converges more slowly and the cap stops it. Warm-started from the cell means, every iterate
  * stays inside the bounds by construction.
  */
 #include "planner/depth.h"
@@ -25,6 +26,8 @@
 
 #include <math.h>
 #include <string.h>
+
+#define DEPTH_FIT_WINDOW 5
 
 /* (a / A) (A_c / a_c): how much of a calibration pit's darkening a pit of
  * this diameter in a cell of this area shows. */
@@ -122,8 +125,9 @@ int depth_fit(const coverage_t *cov, const raster_t *target, double background, 
 {
 	const size_t n = cov->n_cells, np = cov->n_pixels;
 	const double sigma = opt->view_sigma_mm;
-	const int max_it = opt->max_iterations > 0 ? opt->max_iterations : 200;
-	const double tol = opt->tolerance > 0 ? opt->tolerance : 1e-5;
+	const int max_it = opt->max_iterations > 0 ? opt->max_iterations : 100;
+	const double tol = opt->tolerance > 0 ? opt->tolerance : 1e-3;
+	double recent[DEPTH_FIT_WINDOW];
 	memset(report, 0, sizeof *report);
 	if (n == 0)
 		return 0;
@@ -152,6 +156,10 @@ int depth_fit(const coverage_t *cov, const raster_t *target, double background, 
 		if ((r = residual(cov, target, GT, background, y, sigma, P, &rms)) < 0 ||
 		    (r = gradient(cov, target, P, sigma, grad)) < 0)
 			return r;
+		/* stop once a window of iterations has bought less than tol of the error */
+		if (it >= DEPTH_FIT_WINDOW && recent[it % DEPTH_FIT_WINDOW] - rms < tol * rms)
+			break;
+		recent[it % DEPTH_FIT_WINDOW] = rms;
 		double moved = 0, restart = 0;
 		for (size_t i = 0; i < n; i++) {
 			prev[i] = a[i];
@@ -159,7 +167,7 @@ int depth_fit(const coverage_t *cov, const raster_t *target, double background, 
 			moved = MAX(moved, fabs(a[i] - prev[i]));
 			restart += (y[i] - a[i]) * (a[i] - prev[i]);
 		}
-		if (moved < tol) {
+		if (moved == 0) {
 			it++;
 			break;
 		}

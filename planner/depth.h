@@ -43,8 +43,8 @@ double depth_for_albedo(const depth_cell_model_t *dm, double cell_area, double a
 
 typedef struct depth_fit_options {
 	double view_sigma_mm;  /* the eye's Gaussian, mm */
-	int max_iterations;    /* 0: 200 */
-	double tolerance;      /* stop when no albedo moves more than this in an iteration; 0: 1e-5 */
+	int max_iterations;    /* 0: 100 */
+	double tolerance;      /* stop when 5 iterations improve the RMS by less than this fraction; 0: 1e-3 */
 } depth_fit_options_t;
 
 typedef struct depth_fit_report {
