@@ -73,11 +73,12 @@ bool gcode_tracker_adds_block(gcode_tracker_t *t, const char *line)
 				t->unit = 1;
 			else if (g_is(v, 53))
 				machine_coords = true;
-			else if (g_is(v, 4) || g_is(v, 10) || g_is(v, 28) || g_is(v, 30) || g_is(v, 92) ||
-				 g_is(v, 28.1) || g_is(v, 30.1) || g_is(v, 92.1) || g_is(v, 43.1) || g_is(v, 38.2) ||
-				 (v >= 54 && v < 60)) {
-				/* dwell, offsets, stored positions, probing, coordinate system:
-				 * either not a motion or one the tracker cannot follow */
+			else if (g_is(v, 4) || g_is(v, 28.1) || g_is(v, 30.1))
+				non_motion_axis_use = true;  /* dwell, store a position: no move */
+			else if (g_is(v, 10) || g_is(v, 28) || g_is(v, 30) || g_is(v, 92) || g_is(v, 92.1) ||
+				 g_is(v, 43.1) || (v >= 38 && v < 39) || (v >= 54 && v < 60)) {
+				/* offsets, stored positions, probing, coordinate systems:
+				 * the work position afterwards is not followed */
 				non_motion_axis_use = true;
 				loses_position = true;
 			}
