@@ -19,11 +19,11 @@
 #include "planner/image.h"
 #include "planner/simulate.h"
 #include "common/fileio.h"
+#include "planner/errmsg.h"
 #include "common/macro.h"
 
 #include <jansson.h>
 #include <math.h>
-#include <stdarg.h>
 #include <string.h>
 
 #define FIDUCIAL_GAP 4.0     /* pitches from the array's corner to a fiducial's centre, along x and y */
@@ -31,18 +31,6 @@
 #define BARE_PITCHES 3.0     /* bare surface beyond the rosettes, pitches */
 #define PLATE_MARGIN 2.0     /* mm the clamps may cover */
 #define LAYOUT_MAX_BYTES (16u << 20)
-
-static int fail(char *err, size_t errsz, const char *fmt, ...) _printf_(3, 4);
-static int fail(char *err, size_t errsz, const char *fmt, ...)
-{
-	if (err && errsz) {
-		va_list ap;
-		va_start(ap, fmt);
-		vsnprintf(err, errsz, fmt, ap);
-		va_end(ap);
-	}
-	return -EINVAL;
-}
 
 void calib_pattern_options_init(calib_pattern_options_t *o)
 {
@@ -123,25 +111,25 @@ static int lay_out(calib_layout_t *l)
 static int check_parameters(const calib_layout_t *l, char *err, size_t errsz)
 {
 	if (l->n_depths < 2 || l->n_depths > CALIB_MAX_DEPTHS)
-		return fail(err, errsz, "depths: %zu given; between 2 and %d are needed", l->n_depths, CALIB_MAX_DEPTHS);
+		return errmsg(err, errsz, -EINVAL, "depths: %zu given; between 2 and %d are needed", l->n_depths, CALIB_MAX_DEPTHS);
 	if (l->depths[0] != 0)
-		return fail(err, errsz, "depths: the first depth must be 0 (the bare surface is the curve's first sample), "
+		return errmsg(err, errsz, -EINVAL, "depths: the first depth must be 0 (the bare surface is the curve's first sample), "
 			    "not %g", l->depths[0]);
 	for (size_t i = 1; i < l->n_depths; i++)
 		if (!(l->depths[i] > l->depths[i - 1]) || l->depths[i] > 100)
-			return fail(err, errsz, "depths: must increase and stay within 100 mm (%g after %g)", l->depths[i],
+			return errmsg(err, errsz, -EINVAL, "depths: must increase and stay within 100 mm (%g after %g)", l->depths[i],
 				    l->depths[i - 1]);
 	if (!(l->diameter >= 0.05 && l->diameter <= 20))
-		return fail(err, errsz, "diameter: %g mm; allowed 0.05 to 20 mm", l->diameter);
+		return errmsg(err, errsz, -EINVAL, "diameter: %g mm; allowed 0.05 to 20 mm", l->diameter);
 	if (!(l->pitch > l->diameter * 1.05 && l->pitch <= 10 * l->diameter))
-		return fail(err, errsz, "pitch: %g mm must exceed the diameter %g mm by at least 5%% (a wall between "
+		return errmsg(err, errsz, -EINVAL, "pitch: %g mm must exceed the diameter %g mm by at least 5%% (a wall between "
 			    "pits) and be at most 10 diameters", l->pitch, l->diameter);
 	if (l->rows_per_depth < 1 || l->rows_per_depth > 20)
-		return fail(err, errsz, "rows-per-depth: %zu; allowed 1 to 20", l->rows_per_depth);
+		return errmsg(err, errsz, -EINVAL, "rows-per-depth: %zu; allowed 1 to 20", l->rows_per_depth);
 	if (l->pits_per_row < 3 || l->pits_per_row > 200)
-		return fail(err, errsz, "pits-per-row: %zu; allowed 3 to 200", l->pits_per_row);
+		return errmsg(err, errsz, -EINVAL, "pits-per-row: %zu; allowed 3 to 200", l->pits_per_row);
 	if (!(l->plunge_feed > 0 && l->plunge_feed <= 1e5) || !(l->spindle_rpm >= 0 && l->spindle_rpm <= 1e6))
-		return fail(err, errsz, "plunge feed %g mm/min or spindle speed %g rpm out of range", l->plunge_feed,
+		return errmsg(err, errsz, -EINVAL, "plunge feed %g mm/min or spindle speed %g rpm out of range", l->plunge_feed,
 			    l->spindle_rpm);
 	return 0;
 }
@@ -193,7 +181,8 @@ int calib_layout_plan(const calib_layout_t *l, plan_t *ret)
 		for (size_t c = 0; c < l->pits_per_row; c++) {
 			size_t col = k % 2 ? l->pits_per_row - 1 - c : c;
 			const calib_pit_t *q = &l->pits[k * l->pits_per_row + col];
-			p.pits[p.n_pits++] = (pit_t){ .x = q->x, .y = q->y, .depth = l->depths[q->depth_index],
+			if (l->depths[q->depth_index] > 0) /* a depth-0 cell is bare surface, not a pit */
+				p.pits[p.n_pits++] = (pit_t){ .x = q->x, .y = q->y, .depth = l->depths[q->depth_index],
 						       .area = p.cell_area };
 		}
 	for (size_t f = 0; f < CALIB_FIDUCIALS; f++) {
@@ -250,7 +239,7 @@ int calib_layout_save(const calib_layout_t *l, const char *path, char *err, size
 	text = json_dumps(root, JSON_INDENT(1) | JSON_REAL_PRECISION(10));
 	r = text ? write_file_atomic(path, text, strlen(text), 0644) : -ENOMEM;
 	if (r < 0)
-		fail(err, errsz, "%s: cannot write the layout: %s", path, strerror(-r));
+		errmsg(err, errsz, -EINVAL, "%s: cannot write the layout: %s", path, strerror(-r));
 out:
 	json_decref(depths);
 	json_decref(pits);
@@ -264,10 +253,10 @@ static int get_number(json_t *obj, const char *origin, const char *key, double l
 {
 	json_t *v = json_object_get(obj, key);
 	if (!json_is_number(v))
-		return fail(err, errsz, "%s: \"%s\" must be a number", origin, key);
+		return errmsg(err, errsz, -EINVAL, "%s: \"%s\" must be a number", origin, key);
 	double x = json_number_value(v);
 	if (!isfinite(x) || x < lo || x > hi)
-		return fail(err, errsz, "%s: \"%s\" = %g is outside [%g, %g]", origin, key, x, lo, hi);
+		return errmsg(err, errsz, -EINVAL, "%s: \"%s\" = %g is outside [%g, %g]", origin, key, x, lo, hi);
 	*out = x;
 	return 0;
 }
@@ -279,7 +268,7 @@ static int get_count(json_t *obj, const char *origin, const char *key, size_t *o
 	if (r < 0)
 		return r;
 	if (v != floor(v))
-		return fail(err, errsz, "%s: \"%s\" = %g must be a whole number", origin, key, v);
+		return errmsg(err, errsz, -EINVAL, "%s: \"%s\" = %g must be a whole number", origin, key, v);
 	*out = (size_t)v;
 	return 0;
 }
@@ -291,7 +280,7 @@ static int check_listed_geometry(const calib_layout_t *l, json_t *root, const ch
 {
 	json_t *pits = json_object_get(root, "pits"), *fids = json_object_get(root, "fiducials");
 	if (!json_is_array(pits) || json_array_size(pits) != l->n_pits)
-		return fail(err, errsz, "%s: \"pits\" must list the %zu pits of %zu depths x %zu rows x %zu pits", origin,
+		return errmsg(err, errsz, -EINVAL, "%s: \"pits\" must list the %zu pits of %zu depths x %zu rows x %zu pits", origin,
 			    l->n_pits, l->n_depths, l->rows_per_depth, l->pits_per_row);
 	const double tol = 1e-4 * l->pitch;
 	for (size_t i = 0; i < l->n_pits; i++) {
@@ -300,16 +289,16 @@ static int check_listed_geometry(const calib_layout_t *l, json_t *root, const ch
 		double d = json_number_value(json_object_get(p, "depth"));
 		if (!json_is_object(p) || fabs(x - l->pits[i].x) > tol || fabs(y - l->pits[i].y) > tol ||
 		    fabs(d - l->depths[l->pits[i].depth_index]) > 1e-6)
-			return fail(err, errsz, "%s: pits[%zu] is not where this pattern puts it ((%.4f, %.4f) at %g mm)",
+			return errmsg(err, errsz, -EINVAL, "%s: pits[%zu] is not where this pattern puts it ((%.4f, %.4f) at %g mm)",
 				    origin, i, l->pits[i].x, l->pits[i].y, l->depths[l->pits[i].depth_index]);
 	}
 	if (!json_is_array(fids) || json_array_size(fids) != CALIB_FIDUCIALS)
-		return fail(err, errsz, "%s: \"fiducials\" must list %d fiducials", origin, CALIB_FIDUCIALS);
+		return errmsg(err, errsz, -EINVAL, "%s: \"fiducials\" must list %d fiducials", origin, CALIB_FIDUCIALS);
 	for (size_t f = 0; f < CALIB_FIDUCIALS; f++) {
 		json_t *fd = json_array_get(fids, f);
 		double x = json_number_value(json_object_get(fd, "x")), y = json_number_value(json_object_get(fd, "y"));
 		if (fabs(x - l->fiducials[f].x) > tol || fabs(y - l->fiducials[f].y) > tol)
-			return fail(err, errsz, "%s: fiducials[%zu] is not at (%.4f, %.4f) where this pattern puts it", origin,
+			return errmsg(err, errsz, -EINVAL, "%s: fiducials[%zu] is not at (%.4f, %.4f) where this pattern puts it", origin,
 				    f, l->fiducials[f].x, l->fiducials[f].y);
 	}
 	return 0;
@@ -321,21 +310,21 @@ int calib_layout_from_json(calib_layout_t *ret, const char *text, size_t len, co
 	json_error_t jerr;
 	json_t *root = json_loadb(text, len, 0, &jerr);
 	if (!root)
-		return fail(err, errsz, "%s:%d: not JSON: %s", origin, jerr.line, jerr.text);
+		return errmsg(err, errsz, -EINVAL, "%s:%d: not JSON: %s", origin, jerr.line, jerr.text);
 	calib_layout_t l = { 0 };
 	json_t *plate = json_object_get(root, "plate"), *pit = json_object_get(root, "pit");
 	json_t *cut = json_object_get(root, "cutting"), *depths = json_object_get(root, "depths");
 	json_t *material = json_object_get(root, "material"), *version = json_object_get(root, "version");
 	int r;
 	if (!json_is_integer(version) || json_integer_value(version) != CALIB_LAYOUT_VERSION)
-		r = fail(err, errsz, "%s: \"version\" must be %d (a layout written by pitmill calibrate pattern)", origin,
+		r = errmsg(err, errsz, -EINVAL, "%s: \"version\" must be %d (a layout written by pitmill calibrate pattern)", origin,
 			 CALIB_LAYOUT_VERSION);
 	else if (!json_is_string(material) || json_string_length(material) >= sizeof l.material)
-		r = fail(err, errsz, "%s: \"material\" must be a name of at most 63 characters", origin);
+		r = errmsg(err, errsz, -EINVAL, "%s: \"material\" must be a name of at most 63 characters", origin);
 	else if (!json_is_object(plate) || !json_is_object(pit) || !json_is_object(cut))
-		r = fail(err, errsz, "%s: \"plate\", \"pit\" and \"cutting\" must be objects", origin);
+		r = errmsg(err, errsz, -EINVAL, "%s: \"plate\", \"pit\" and \"cutting\" must be objects", origin);
 	else if (!json_is_array(depths) || json_array_size(depths) < 2 || json_array_size(depths) > CALIB_MAX_DEPTHS)
-		r = fail(err, errsz, "%s: \"depths\" must be an array of 2 to %d depths", origin, CALIB_MAX_DEPTHS);
+		r = errmsg(err, errsz, -EINVAL, "%s: \"depths\" must be an array of 2 to %d depths", origin, CALIB_MAX_DEPTHS);
 	else
 		r = 0;
 	if (r == 0) {
@@ -344,7 +333,7 @@ int calib_layout_from_json(calib_layout_t *ret, const char *text, size_t len, co
 		for (size_t i = 0; i < l.n_depths && r == 0; i++) {
 			json_t *d = json_array_get(depths, i);
 			if (!json_is_number(d))
-				r = fail(err, errsz, "%s: depths[%zu] must be a number", origin, i);
+				r = errmsg(err, errsz, -EINVAL, "%s: depths[%zu] must be a number", origin, i);
 			else
 				l.depths[i] = json_number_value(d);
 		}
@@ -369,11 +358,11 @@ int calib_layout_from_json(calib_layout_t *ret, const char *text, size_t len, co
 	if (r == 0) {
 		char inner[512];
 		if ((r = check_parameters(&l, inner, sizeof inner)) < 0)
-			fail(err, errsz, "%s: %s", origin, inner);
+			errmsg(err, errsz, -EINVAL, "%s: %s", origin, inner);
 	}
 	if (r == 0 && (r = lay_out(&l)) == 0) {
 		if (fabs(width - l.width) > 1e-6 || fabs(height - l.height) > 1e-6)
-			r = fail(err, errsz, "%s: plate %g x %g mm does not match the pattern's %g x %g mm", origin, width,
+			r = errmsg(err, errsz, -EINVAL, "%s: plate %g x %g mm does not match the pattern's %g x %g mm", origin, width,
 				 height, l.width, l.height);
 		else
 			r = check_listed_geometry(&l, root, origin, err, errsz);
@@ -393,7 +382,7 @@ int calib_layout_load(calib_layout_t *l, const char *path, char *err, size_t err
 	size_t len;
 	int r = read_file_full(path, LAYOUT_MAX_BYTES, &text, &len);
 	if (r < 0)
-		return fail(err, errsz, "%s: cannot read the layout: %s", path, strerror(-r)), r;
+		return errmsg(err, errsz, -EINVAL, "%s: cannot read the layout: %s", path, strerror(-r)), r;
 	return calib_layout_from_json(l, text, len, path, err, errsz);
 }
 

@@ -85,7 +85,7 @@ size_t calib_fiducial_pits(const calib_layout_t *l, size_t f, double xy[][2]);
 
 /* Lays the pattern out. -EINVAL with a message naming the option at fault. */
 int calib_layout_make(const calib_pattern_options_t *o, calib_layout_t *ret, char *err, size_t errsz);
-/* The pattern as a plan (pattern pits row by row, then the fiducials),
+/* The pattern as a plan (its drilled pits row by row, then the fiducials),
  * ready for the G-code generator; it passes plan_check_manufacturable(). */
 int calib_layout_plan(const calib_layout_t *l, plan_t *ret);
 

@@ -32,7 +32,7 @@
 
 #define MAX_CANDIDATES 32
 #define MIN_RESPONSE 0.08        /* contrast a rosette must show at least */
-#define MIN_TEMPLATE_SCORE 0.15  /* contrast of the predicted pits against bare surface */
+#define MIN_TEMPLATE_SCORE 0.3   /* contrast of the predicted pits against bare surface */
 #define SCALE_STEP 1.2
 
 typedef struct candidate {
@@ -61,14 +61,18 @@ static double box_mean(const sat_t *t, long x0, long y0, long x1, long y1)
 }
 
 /* R at (x, y) for a rosette of radius r pixels: centre box of half-size
- * 0.75 r, surround ring between half-sizes 1.4 r and 2.2 r. */
+ * 0.75 r against the darkest of the four sides of the ring between
+ * half-sizes 1.4 r and 2.2 r — a mark must stand in bright surface all
+ * round, so the edge of the plate against a dark table does not answer. */
 static double response(const sat_t *t, long x, long y, double r)
 {
 	long a = MAX(1L, lround(0.75 * r)), b = MAX(a + 1, lround(1.4 * r)), c = MAX(b + 1, lround(2.2 * r));
 	double centre = box_mean(t, x - a, y - a, x + a, y + a);
-	double outer = box_mean(t, x - c, y - c, x + c, y + c) * (double)(4 * c * c);
-	double inner = box_mean(t, x - b, y - b, x + b, y + b) * (double)(4 * b * b);
-	double ring = (outer - inner) / (double)(4 * c * c - 4 * b * b);
+	double sides[4] = {
+		box_mean(t, x - c, y - c, x + c, y - b), box_mean(t, x - c, y + b, x + c, y + c),
+		box_mean(t, x - c, y - b, x - b, y + b), box_mean(t, x + b, y - b, x + c, y + b),
+	};
+	double ring = MIN(MIN(sides[0], sides[1]), MIN(sides[2], sides[3]));
 	return ring > 0 ? 1 - centre / ring : 0;
 }
 
@@ -127,45 +131,77 @@ static double photo_at(const raster_t *p, double u, double v)
 	return raster_at(p, (size_t)i, (size_t)j);
 }
 
+/* A candidate's centre to within a pixel, not a scan stride: the
+ * darkness-weighted centroid of the box it answered with (darkness
+ * measured down from the box's brightest pixel), twice. */
+static void centre_candidate(const raster_t *p, candidate_t *c)
+{
+	for (int pass = 0; pass < 2; pass++) {
+		long h = lround(1.2 * c->radius), i0 = lround(c->u) - h, j0 = lround(c->v) - h;
+		double top = 0, sw = 0, su = 0, sv = 0;
+		for (long j = MAX(j0, 0L); j <= j0 + 2 * h && j < (long)p->height; j++)
+			for (long i = MAX(i0, 0L); i <= i0 + 2 * h && i < (long)p->width; i++)
+				top = MAX(top, raster_at(p, (size_t)i, (size_t)j));
+		for (long j = MAX(j0, 0L); j <= j0 + 2 * h && j < (long)p->height; j++)
+			for (long i = MAX(i0, 0L); i <= i0 + 2 * h && i < (long)p->width; i++) {
+				double w = top - raster_at(p, (size_t)i, (size_t)j);
+				sw += w;
+				su += w * ((double)i + 0.5);
+				sv += w * ((double)j + 0.5);
+			}
+		if (!(sw > 0))
+			return;
+		c->u = su / sw;
+		c->v = sv / sw;
+	}
+}
+
+/* Mean photo value at the plate points xy[0..n) under H; NAN if any
+ * falls outside the photo. */
+static double mean_at(const raster_t *photo, const homography_t *H, const double (*xy)[2], size_t n)
+{
+	double sum = 0, u, v;
+	for (size_t i = 0; i < n; i++) {
+		if (homography_apply(H, xy[i][0], xy[i][1], &u, &v) < 0 || !isfinite(photo_at(photo, u, v)))
+			return NAN;
+		sum += photo_at(photo, u, v);
+	}
+	return sum / (double)n;
+}
+
 /* How much darker the layout's pits are than its bare surface under H
- * (0 when nothing matches, towards 1 for black pits). */
+ * (0 when nothing matches, towards 1 for black pits): the least such
+ * contrast of the four fiducials (their pits against a ring of bare
+ * surface around each) and of the pattern (its deepest cells against its
+ * depth-0 cells), so that every part has to match. */
 static double template_score(const calib_layout_t *l, const raster_t *photo, const homography_t *H)
 {
-	double dark = 0, bright = 0, u, v;
-	size_t nd = 0, nb = 0;
+	double score = 1, xy[19][2], ring[8][2];
 	for (size_t f = 0; f < CALIB_FIDUCIALS; f++) {
-		double xy[19][2];
 		size_t n = calib_fiducial_pits(l, f, xy);
-		for (size_t i = 0; i < n; i++)
-			if (homography_apply(H, xy[i][0], xy[i][1], &u, &v) == 0 && isfinite(photo_at(photo, u, v))) {
-				dark += photo_at(photo, u, v);
-				nd++;
-			}
 		for (int k = 0; k < 8; k++) {
 			double a = k * M_PI / 4, reach = 3.5 * l->pitch;
-			if (homography_apply(H, l->fiducials[f].x + reach * cos(a), l->fiducials[f].y + reach * sin(a), &u, &v) ==
-				    0 && isfinite(photo_at(photo, u, v))) {
-				bright += photo_at(photo, u, v);
-				nb++;
-			}
+			ring[k][0] = l->fiducials[f].x + reach * cos(a);
+			ring[k][1] = l->fiducials[f].y + reach * sin(a);
 		}
+		double dark = mean_at(photo, H, (const double(*)[2])xy, n), bright = mean_at(photo, H, (const double(*)[2])ring, 8);
+		if (!(bright > 0) || !isfinite(dark))
+			return 0;
+		score = MIN(score, 1 - dark / bright);
 	}
-	for (size_t i = 0; i < l->n_pits; i++) {
-		size_t d = l->pits[i].depth_index;
-		if ((d != 0 && d != l->n_depths - 1) || homography_apply(H, l->pits[i].x, l->pits[i].y, &u, &v) < 0 ||
-		    !isfinite(photo_at(photo, u, v)))
-			continue;
-		if (d == 0) {
-			bright += photo_at(photo, u, v);
-			nb++;
-		} else {
-			dark += photo_at(photo, u, v);
-			nd++;
-		}
+	/* the first and last row of cells: depth 0 and the deepest */
+	const size_t N = l->pits_per_row;
+	for (size_t i = 0; i < N; i++) {
+		memcpy(xy[0], &l->pits[i].x, sizeof(double));
+		xy[0][1] = l->pits[i].y;
+		xy[1][0] = l->pits[l->n_pits - 1 - i].x;
+		xy[1][1] = l->pits[l->n_pits - 1 - i].y;
+		double bright = mean_at(photo, H, (const double(*)[2])xy, 1), dark = mean_at(photo, H, (const double(*)[2])xy + 1, 1);
+		if (!(bright > 0) || !isfinite(dark))
+			return 0;
+		score = MIN(score, 1 - dark / bright);
 	}
-	if (!nd || !nb || !(bright > 0))
-		return 0;
-	return 1 - (dark / (double)nd) / (bright / (double)nb);
+	return score;
 }
 
 /* The four in plate order: `big` first, then counter-clockwise as seen
@@ -230,6 +266,8 @@ int calib_locate_fiducials(const calib_layout_t *l, const raster_t *photo, doubl
 	for (double r = r_lo; r <= r_hi && r <= (double)MIN(w, h) / 6; r *= SCALE_STEP)
 		scan_scale(&t, r, cand, &n);
 	free(t.s);
+	for (size_t i = 0; i < n; i++)
+		centre_candidate(photo, &cand[i]);
 
 	double best = MIN_TEMPLATE_SCORE, plate[CALIB_FIDUCIALS][2];
 	bool found = false;

@@ -36,30 +36,18 @@
  *    as samples with linear interpolation between.
  */
 #include "planner/calibrate.h"
+#include "planner/errmsg.h"
 #include "common/macro.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <string.h>
 
 #define SATURATED_LEVEL 0.99       /* linear luminance a clipped 8-bit pixel decodes to (254, 255) */
 #define SATURATED_FRACTION 0.01    /* more saturated reference pixels than this and it is refused */
 #define REFINE_ITERATIONS 3
-#define REFINE_MAX_RESIDUAL 0.15   /* pitches: the refined fit must place pits this well */
+#define REFINE_MAX_RESIDUAL 0.10   /* pitches: the refined fit must place pits this well */
 #define VIGNETTE_MIN 0.2           /* a fitted falloff outside [MIN, MAX] is not a lens */
 #define VIGNETTE_MAX 2.0
-
-static int fail(int r, char *err, size_t errsz, const char *fmt, ...) _printf_(4, 5);
-static int fail(int r, char *err, size_t errsz, const char *fmt, ...)
-{
-	if (err && errsz) {
-		va_list ap;
-		va_start(ap, fmt);
-		vsnprintf(err, errsz, fmt, ap);
-		va_end(ap);
-	}
-	return r;
-}
 
 typedef struct photo_view {
 	const raster_t *photo;
@@ -183,7 +171,9 @@ static int refine_homography(const calib_layout_t *l, photo_view_t *pv, double *
 		return -ENOMEM;
 	const size_t n = landmarks(l, plate);
 	double residual = INFINITY;
-	for (int it = 0; it < REFINE_ITERATIONS; it++) {
+	/* each pass finds the pits under the current H, then re-fits H to them;
+	 * the last pass only measures how well the final H places them */
+	for (int it = 0; it <= REFINE_ITERATIONS; it++) {
 		const double step = MIN(l->pitch / 12, 0.5 / pixels_per_mm(pv, l->width / 2, l->height / 2));
 		size_t m = 0;
 		for (size_t i = 0; i < n; i++) {
@@ -199,19 +189,21 @@ static int refine_homography(const calib_layout_t *l, photo_view_t *pv, double *
 			m++;
 		}
 		if (m < n / 2 || m < 8)
-			return fail(-EDOM, err, errsz, "only %zu of the %zu pits the layout expects show in the photo where the "
+			return errmsg(err, errsz, -EDOM, "only %zu of the %zu pits the layout expects show in the photo where the "
 				    "fiducials put them: is this the photo of this layout, with the corners in order?", m, n);
 		double ss = 0;
 		for (size_t i = 0; i < m; i++)
 			ss += found[i][0] * found[i][0] + found[i][1] * found[i][1];
 		residual = sqrt(ss / (double)m);
+		if (it == REFINE_ITERATIONS)
+			break;
 		homography_t H;
 		if (homography_fit((const double(*)[2])seen, (const double(*)[2])photo, m, &H) < 0)
-			return fail(-EDOM, err, errsz, "the pits found in the photo give a degenerate homography");
+			return errmsg(err, errsz, -EDOM, "the pits found in the photo give a degenerate homography");
 		pv->H = H;
 	}
 	if (residual > REFINE_MAX_RESIDUAL * l->pitch)
-		return fail(-EDOM, err, errsz, "the pattern is not where the layout says: pits lie %.3f mm (RMS) from "
+		return errmsg(err, errsz, -EDOM, "the pattern is not where the layout says: pits lie %.3f mm (RMS) from "
 			    "their places, more than %.3f mm; is this the layout of this plate, with the corners in order "
 			    "lower-left, lower-right, upper-right, upper-left?", residual, REFINE_MAX_RESIDUAL * l->pitch);
 	*ret_residual = residual;
@@ -235,7 +227,7 @@ static int check_inside(const calib_layout_t *l, const photo_view_t *pv, char *e
 			double u, v;
 			if (homography_apply(&pv->H, xs[a], ys[b], &u, &v) < 0 || !(u >= 0 && v >= 0 &&
 			    u <= (double)pv->photo->width && v <= (double)pv->photo->height))
-				return fail(-EDOM, err, errsz, "the pattern reaches outside the photo (its corner (%.1f, %.1f) mm "
+				return errmsg(err, errsz, -EDOM, "the pattern reaches outside the photo (its corner (%.1f, %.1f) mm "
 					    "maps to pixel (%.0f, %.0f) of %zu x %zu); photograph the whole plate", xs[a], ys[b],
 					    u, v, pv->photo->width, pv->photo->height);
 		}
@@ -299,7 +291,7 @@ static int fit_vignette(const calib_layout_t *l, photo_view_t *pv, char *err, si
 			count++;
 		}
 	if (count < 20)
-		return fail(-EDOM, err, errsz, "too little bare surface (%zu samples) to see the light by", count);
+		return errmsg(err, errsz, -EDOM, "too little bare surface (%zu samples) to see the light by", count);
 	double A2[3][3], b2[3];
 	memcpy(A2, A, sizeof A);
 	memcpy(b2, b, sizeof b);
@@ -308,18 +300,18 @@ static int fit_vignette(const calib_layout_t *l, photo_view_t *pv, char *err, si
 		memcpy(A, A2, sizeof A);
 		memcpy(b, b2, sizeof b);
 		if (solve3(A, b, 2) < 0)
-			return fail(-EDOM, err, errsz, "cannot fit the light falloff to the bare surface");
+			return errmsg(err, errsz, -EDOM, "cannot fit the light falloff to the bare surface");
 		b[2] = 0;
 	}
 	if (!(b[0] > 0))
-		return fail(-ERANGE, err, errsz, "the bare surface is black in the photo; expose it properly");
+		return errmsg(err, errsz, -ERANGE, "the bare surface is black in the photo; expose it properly");
 	pv->k1 = b[1] / b[0];
 	pv->k2 = b[2] / b[0];
 	/* from the centre (r = 0) to the photo's corners (r = 1) it must look like a lens's falloff */
 	for (double r2 = 0; r2 <= 1 + 1e-9; r2 += 0.125) {
 		double f = 1 + pv->k1 * r2 + pv->k2 * r2 * r2;
 		if (f < VIGNETTE_MIN || f > VIGNETTE_MAX)
-			return fail(-EDOM, err, errsz, "the light across the bare surface varies too much to be lens falloff "
+			return errmsg(err, errsz, -EDOM, "the light across the bare surface varies too much to be lens falloff "
 				    "(a factor %.2f at r^2 = %.3f); light the plate evenly, or pass --vignette none if the photo "
 				    "is flat-fielded", f, r2);
 	}
@@ -333,7 +325,7 @@ static int reference_level(const calib_measure_options_t *o, const photo_view_t 
 	const raster_t *p = pv->photo;
 	if (!(R[0] >= 0 && R[1] >= 0 && R[2] >= 1 && R[3] >= 1 && R[0] + R[2] <= (double)p->width &&
 	      R[1] + R[3] <= (double)p->height))
-		return fail(-EINVAL, err, errsz, "--reference %g,%g,%g,%g is not inside the %zu x %zu photo", R[0], R[1], R[2],
+		return errmsg(err, errsz, -EINVAL, "--reference %g,%g,%g,%g is not inside the %zu x %zu photo", R[0], R[1], R[2],
 			    R[3], p->width, p->height);
 	size_t x0 = (size_t)R[0], y0 = (size_t)R[1], x1 = (size_t)(R[0] + R[2]), y1 = (size_t)(R[1] + R[3]);
 	double sum = 0;
@@ -346,11 +338,11 @@ static int reference_level(const calib_measure_options_t *o, const photo_view_t 
 			n++;
 		}
 	if ((double)saturated > SATURATED_FRACTION * (double)n)
-		return fail(-ERANGE, err, errsz, "the reference patch is saturated (%zu of %zu pixels clipped white); "
+		return errmsg(err, errsz, -ERANGE, "the reference patch is saturated (%zu of %zu pixels clipped white); "
 			    "expose less so the brightest thing in the photo stays below white", saturated, n);
 	*ret = sum / (double)n;
 	if (!(*ret > 0.01))
-		return fail(-ERANGE, err, errsz, "the reference patch is black (mean %.4f); is --reference where the "
+		return errmsg(err, errsz, -ERANGE, "the reference patch is black (mean %.4f); is --reference where the "
 			    "reference is, and the photo exposed?", *ret);
 	return 0;
 }
@@ -460,7 +452,7 @@ int calib_measure(const calib_layout_t *l, const raster_t *photo, const calib_me
 	photo_view_t pv = { .photo = photo, .cu = (double)photo->width / 2, .cv = (double)photo->height / 2,
 			    .r2norm = 4 / ((double)photo->width * photo->width + (double)photo->height * photo->height) };
 	if (!(o->reference_albedo > 0 && o->reference_albedo <= 1))
-		return fail(-EINVAL, err, errsz, "--reference-albedo %g must be in (0, 1]", o->reference_albedo);
+		return errmsg(err, errsz, -EINVAL, "--reference-albedo %g must be in (0, 1]", o->reference_albedo);
 
 	double corners[CALIB_FIDUCIALS][2], plate[CALIB_FIDUCIALS][2];
 	int r;
@@ -474,7 +466,7 @@ int calib_measure(const calib_layout_t *l, const raster_t *photo, const calib_me
 		plate[f][1] = l->fiducials[f].y;
 	}
 	if (homography_fit((const double(*)[2])plate, (const double(*)[2])corners, CALIB_FIDUCIALS, &pv.H) < 0)
-		return fail(-EDOM, err, errsz, "the four corners give a degenerate homography (three of them in a line, "
+		return errmsg(err, errsz, -EDOM, "the four corners give a degenerate homography (three of them in a line, "
 			    "or two the same)");
 	if ((r = check_inside(l, &pv, err, errsz)) < 0 || (r = refine_homography(l, &pv, &res.residual_mm, err, errsz)) < 0 ||
 	    (r = check_inside(l, &pv, err, errsz)) < 0)
@@ -513,7 +505,7 @@ int calib_measure(const calib_layout_t *l, const raster_t *photo, const calib_me
 	while (usable + 1 < l->n_depths && res.fit[usable] > res.fit[l->n_depths - 1])
 		usable++;
 	if (usable == 0)
-		return fail(-EDOM, err, errsz, "the albedo does not fall with depth (%.3f at %g mm, %.3f at %g mm): the "
+		return errmsg(err, errsz, -EDOM, "the albedo does not fall with depth (%.3f at %g mm, %.3f at %g mm): the "
 			    "photo shows no contrast between the depths", res.mean[0], res.depth[0],
 			    res.mean[l->n_depths - 1], res.depth[l->n_depths - 1]);
 	res.usable_depth = res.depth[usable];

@@ -17,59 +17,13 @@
 #include "planner/canvas.h"
 #include "planner/image.h"
 #include "common/fileio.h"
+#include "planner/errmsg.h"
 #include "common/macro.h"
 
 #include <math.h>
-#include <stdarg.h>
 #include <string.h>
 
 #define ALBEDO_OVER_WHITE 1.02   /* a fit brighter than this means the reference albedo is wrong */
-
-static int fail(int r, char *err, size_t errsz, const char *fmt, ...) _printf_(4, 5);
-static int fail(int r, char *err, size_t errsz, const char *fmt, ...)
-{
-	if (err && errsz) {
-		va_list ap;
-		va_start(ap, fmt);
-		vsnprintf(err, errsz, fmt, ap);
-		va_end(ap);
-	}
-	return r;
-}
-
-/* Text appended to a growing buffer; -ENOMEM sticks. */
-typedef struct text {
-	char *s;
-	size_t len, cap;
-	int error;
-} text_t;
-
-static void add(text_t *t, const char *fmt, ...) _printf_(2, 3);
-static void add(text_t *t, const char *fmt, ...)
-{
-	for (int pass = 0; pass < 2 && !t->error; pass++) {
-		va_list ap;
-		va_start(ap, fmt);
-		int n = vsnprintf(t->s ? t->s + t->len : NULL, t->s ? t->cap - t->len : 0, fmt, ap);
-		va_end(ap);
-		if (n < 0) {
-			t->error = -EINVAL;
-			return;
-		}
-		if (t->s && t->len + (size_t)n < t->cap) {
-			t->len += (size_t)n;
-			return;
-		}
-		size_t cap = MAX(2 * t->cap, t->len + (size_t)n + 256);
-		char *s = realloc(t->s, cap);
-		if (!s) {
-			t->error = -ENOMEM;
-			return;
-		}
-		t->s = s;
-		t->cap = cap;
-	}
-}
 
 /* The sprite file of sprite `k`: "DIR/STEM.sprite-K.png" for PATH = "DIR/STEM.material". */
 static void sprite_name(const char *path, size_t k, char *out, size_t outsz, const char **ret_base)
@@ -86,28 +40,31 @@ int calib_write_material(const calib_layout_t *l, const calib_result_t *r, const
 			 material_t *written, char *err, size_t errsz)
 {
 	if (r->fit[0] > ALBEDO_OVER_WHITE)
-		return fail(-ERANGE, err, errsz, "the bare surface measures albedo %.3f, brighter than white: is "
+		return errmsg(err, errsz, -ERANGE, "the bare surface measures albedo %.3f, brighter than white: is "
 			    "--reference-albedo the reference's albedo?", r->fit[0]);
 	size_t usable = 0;
 	while (usable + 1 < r->n_depths && r->depth[usable] < r->usable_depth)
 		usable++;
 
 	_cleanup_free_ char *body = NULL;
-	text_t t = { 0 };
-	add(&t, "# %s.material — measured by `pitmill calibrate measure` on a pattern of %zu depths x %zu rows x %zu "
+	size_t len = 0;
+	_cleanup_fclose_ FILE *t = open_memstream(&body, &len);
+	if (!t)
+		return -ENOMEM;
+	fprintf(t, "# %s.material — measured by `pitmill calibrate measure` on a pattern of %zu depths x %zu rows x %zu "
 	    "pits\n# (pitch %g mm); the homography placed the pits within %.4f mm RMS, the lens falloff\n# was "
 	    "1 %+.4f r^2 %+.4f r^4. Format: docs/material-format.md.\n\n", name, l->n_depths, l->rows_per_depth,
 	    l->pits_per_row, l->pitch, r->residual_mm, r->vignette[0], r->vignette[1]);
-	add(&t, "name = %s\nestimated = false\ncell_area = %.6f          # mm^2\npit_diameter = %g\n"
+	fprintf(t, "name = %s\nestimated = false\ncell_area = %.6f          # mm^2\npit_diameter = %g\n"
 	    "max_depth = %g             # the usable range ends here\nplunge_feed = %g\nspindle_rpm = %g\n\n"
 	    "#        depth   albedo    # measured mean, spread\n", name, calib_cell_area(l), l->diameter,
 	    r->usable_depth, l->plunge_feed, l->spindle_rpm);
 	for (size_t d = 0; d < r->n_depths; d++)
-		add(&t, "sample = %-7.4f %.5f   # %.5f +- %.5f\n", r->depth[d], CLAMP(r->fit[d], 1e-4, 1.0), r->mean[d],
+		fprintf(t, "sample = %-7.4f %.5f   # %.5f +- %.5f\n", r->depth[d], CLAMP(r->fit[d], 1e-4, 1.0), r->mean[d],
 		    r->stddev[d]);
 	size_t n_sprites = MIN(usable + 1, (size_t)MATERIAL_MAX_SPRITES);
 	if (n_sprites > 0)
-		add(&t, "\n");
+		fprintf(t, "\n");
 	for (size_t k = 0; k < n_sprites; k++) {
 		size_t d = n_sprites > 1 ? (k * usable + (n_sprites - 1) / 2) / (n_sprites - 1) : 0;
 		char file[1100];
@@ -117,14 +74,13 @@ int calib_write_material(const calib_layout_t *l, const calib_result_t *r, const
 		int rr = image_write_png(file, s->v, s->width, s->height, 1, err, errsz);
 		if (rr < 0)
 			return rr;
-		add(&t, "sprite = %-7.4f %s\n", r->depth[d], base);
+		fprintf(t, "sprite = %-7.4f %s\n", r->depth[d], base);
 	}
-	body = t.s;
-	if (t.error)
-		return t.error;
-	int rr = write_file_atomic(path, body, t.len, 0644);
+	if (fclose(TAKE_PTR(t)) != 0)
+		return -ENOMEM;
+	int rr = write_file_atomic(path, body, len, 0644);
 	if (rr < 0)
-		return fail(rr, err, errsz, "%s: cannot write the material: %s", path, strerror(-rr));
+		return errmsg(err, errsz, rr, "%s: cannot write the material: %s", path, strerror(-rr));
 	material_t m;
 	if ((rr = material_load(&m, path, err, errsz)) < 0)
 		return rr;

@@ -1,0 +1,481 @@
+/*
+ * test_calibrate.c — calibration from pattern to material table.
+ *
+ * Photos are synthesised from a known albedo(depth) curve: the pattern's
+ * plan is rendered by the simulator (planner/simulate.h: each pit a disc
+ * whose cell averages to the curve's albedo at its depth), then seen by a
+ * camera — a homography with rotation and perspective, lens falloff
+ * (cos^4 of the field angle), a dark table around the plate, a reference
+ * patch beside it, noise, and 8-bit sRGB quantisation — and written as a
+ * PNG that the measurement decodes like any photo. The recovered curve
+ * must lie within 0.01 albedo RMS of the truth, and the material file it
+ * writes must load and invert back to the depths.
+ */
+#include "common/macro.h"
+#include "planner/calibrate.h"
+#include "planner/gcode.h"
+#include "planner/image.h"
+#include "planner/machine.h"
+#include "planner/simulate.h"
+#include "tests/harness.h"
+
+#include <stdint.h>
+#include <stdlib.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+
+/* ---------------------------------------------------------------- the truth and the camera */
+
+static double truth_smooth(double d)
+{
+	return 0.24 + 0.26 * exp(-d / 0.6);
+}
+
+/* Brighter at one depth than the one before: a measurement PAV must fix. */
+static double truth_bump(double d)
+{
+	return truth_smooth(d) + (fabs(d - 0.75) < 1e-9 ? 0.06 : 0);
+}
+
+typedef struct camera {
+	size_t width, height;
+	double px_per_mm, rotation_deg, perspective, offset[2];
+	double falloff;          /* tan of the half field angle at the corners; 0: no vignetting */
+	double gain;             /* exposure: linear value = gain x albedo x falloff */
+	double noise;            /* standard deviation, in encoded (sRGB) units */
+	double reference[4];     /* x, y, w, h pixels */
+	double reference_albedo;
+	uint64_t seed;
+} camera_t;
+
+static void camera_init(camera_t *c)
+{
+	*c = (camera_t){ .width = 460, .height = 520, .px_per_mm = 10, .rotation_deg = 2.5, .perspective = 0.0015,
+			 .offset = { 40, 470 }, .falloff = 0.35, .gain = 1.0, .noise = 0.01,
+			 .reference = { 395, 200, 45, 45 }, .reference_albedo = 0.8, .seed = 7 };
+}
+
+static homography_t camera_homography(const camera_t *c)
+{
+	double a = c->rotation_deg * M_PI / 180, s = c->px_per_mm;
+	/* u right, v down; plate y up, so its axis is flipped */
+	homography_t H = { { s * cos(a), s * sin(a), c->offset[0], s * sin(a), -s * cos(a), c->offset[1],
+			     c->perspective, c->perspective / 2, 1 } };
+	return H;
+}
+
+static double gaussian(uint64_t *s)
+{
+	double u1 = ((double)((*s = *s * 6364136223846793005ull + 1442695040888963407ull) >> 11) + 1) * 0x1.0p-53;
+	double u2 = (double)((*s = *s * 6364136223846793005ull + 1442695040888963407ull) >> 11) * 0x1.0p-53;
+	return sqrt(-2 * log(u1)) * cos(2 * M_PI * u2);
+}
+
+/* Renders the layout's plate with albedo truth(depth) and photographs it. */
+static int synthesise_photo(const calib_layout_t *l, double (*truth)(double), const camera_t *c, const char *path,
+			    double corners[CALIB_FIDUCIALS][2])
+{
+	_cleanup_plan_ plan_t plan;
+	int r = calib_layout_plan(l, &plan);
+	if (r < 0)
+		return r;
+	for (size_t i = 0; i < plan.n_pits; i++)
+		plan.pits[i].albedo = truth(plan.pits[i].depth);
+	material_t m = { .n_samples = 1 };
+	m.albedo[0] = truth(0);
+	_cleanup_raster_ raster_t plate = { 0 };
+	char err[256];
+	if ((r = simulate_preview(&plan, &m, l->diameter / 10, &plate, err, sizeof err)) < 0)
+		return r;
+	homography_t H = camera_homography(c), Hinv;
+	if ((r = homography_invert(&H, &Hinv)) < 0)
+		return r;
+	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
+		homography_apply(&H, l->fiducials[f].x, l->fiducials[f].y, &corners[f][0], &corners[f][1]);
+	_cleanup_free_ float *img = malloc(c->width * c->height * sizeof *img);
+	if (!img)
+		return -ENOMEM;
+	uint64_t seed = c->seed;
+	const double half_diag = hypot((double)c->width, (double)c->height) / 2;
+	for (size_t j = 0; j < c->height; j++)
+		for (size_t i = 0; i < c->width; i++) {
+			double sum = 0;
+			for (int q = 0; q < 9; q++) { /* 3 x 3 samples a pixel */
+				double u = (double)i + (q % 3 + 0.5) / 3, v = (double)j + (q / 3 + 0.5) / 3, x, y;
+				const double *R = c->reference;
+				if (u >= R[0] && u < R[0] + R[2] && v >= R[1] && v < R[1] + R[3])
+					sum += c->reference_albedo;
+				else if (homography_apply(&Hinv, u, v, &x, &y) == 0 && x >= 0 && y >= 0 && x <= l->width &&
+					 y <= l->height)
+					sum += raster_sample(&plate, x, y);
+				else
+					sum += 0.06; /* the table */
+			}
+			double r_field = hypot((double)i + 0.5 - c->width / 2.0, (double)j + 0.5 - c->height / 2.0) / half_diag;
+			double t = r_field * c->falloff, cos4 = 1 / ((1 + t * t) * (1 + t * t));
+			double linear = c->gain * cos4 * sum / 9;
+			double encoded = linear_to_srgb(CLAMP(linear, 0.0, 1.0)) + c->noise * gaussian(&seed);
+			img[j * c->width + i] = (float)srgb_to_linear(CLAMP(encoded, 0.0, 1.0));
+		}
+	return image_write_png(path, img, c->width, c->height, 1, err, sizeof err);
+}
+
+static int small_layout(calib_layout_t *l, size_t rows_per_depth)
+{
+	calib_pattern_options_t o;
+	calib_pattern_options_init(&o);
+	snprintf(o.material, sizeof o.material, "testwood");
+	o.n_depths = 9;
+	for (size_t i = 0; i < o.n_depths; i++)
+		o.depths[i] = 0.25 * (double)i;
+	o.rows_per_depth = rows_per_depth;
+	o.pits_per_row = 10;
+	char err[256];
+	return calib_layout_make(&o, l, err, sizeof err);
+}
+
+static int load_photo(const char *path, raster_t *out)
+{
+	char err[256];
+	image_source_t src = { .path = path, .fd = -1 };
+	return image_load_luminance(&src, NULL, out, NULL, err, sizeof err);
+}
+
+/* The layout photographed by `cam`, decoded from its PNG like any photo. */
+static int photograph(const calib_layout_t *l, double (*truth)(double), const camera_t *cam, raster_t *photo,
+		      double corners[CALIB_FIDUCIALS][2])
+{
+	char path[512];
+	snprintf(path, sizeof path, "%s/photo.png", harness_tmpdir());
+	int r = synthesise_photo(l, truth, cam, path, corners);
+	return r < 0 ? r : load_photo(path, photo);
+}
+
+static void options_from_camera(const camera_t *c, calib_measure_options_t *o)
+{
+	*o = (calib_measure_options_t){ .reference_albedo = c->reference_albedo, .vignette = CALIB_VIGNETTE_RADIAL };
+	memcpy(o->reference, c->reference, sizeof o->reference);
+}
+
+static double rms_against(const calib_result_t *r, double (*truth)(double))
+{
+	double ss = 0;
+	for (size_t d = 0; d < r->n_depths; d++)
+		ss += (r->fit[d] - truth(r->depth[d])) * (r->fit[d] - truth(r->depth[d]));
+	return sqrt(ss / (double)r->n_depths);
+}
+
+/* ---------------------------------------------------------------- pieces */
+
+TEST(pav_pools_adjacent_violators)
+{
+	double y[] = { 0.5, 0.4, 0.45, 0.3, 0.35, 0.2 };
+	calib_pav_decreasing(y, NULL, ARRAY_SIZE(y));
+	const double want[] = { 0.5, 0.425, 0.425, 0.325, 0.325, 0.2 };
+	for (size_t i = 0; i < ARRAY_SIZE(y); i++)
+		EXPECT_NEAR(y[i], want[i], 1e-12);
+	/* weights pull a pooled block toward the heavier sample; a chain pools back */
+	double z[] = { 0.3, 0.5, 0.4 }, w[] = { 1, 3, 1 };
+	calib_pav_decreasing(z, w, 3);
+	EXPECT_NEAR(z[0], (0.3 + 1.5) / 4, 1e-12);
+	EXPECT_NEAR(z[1], z[0], 1e-12);
+	EXPECT_NEAR(z[2], 0.4, 1e-12);
+	double chain[] = { 0.3, 0.5, 0.6 };
+	calib_pav_decreasing(chain, w, 3);
+	for (int i = 0; i < 3; i++)
+		EXPECT_NEAR(chain[i], (0.3 + 1.5 + 0.6) / 5, 1e-12);
+	double mono[] = { 0.5, 0.5, 0.2 };
+	calib_pav_decreasing(mono, NULL, 3);
+	EXPECT_NEAR(mono[1], 0.5, 0);
+	EXPECT_NEAR(mono[2], 0.2, 0);
+}
+
+TEST(homography_recovers_a_perspective_map)
+{
+	homography_t H = { { 9.7, 0.4, 120, -0.5, -10.2, 900, 0.002, -0.001, 1 } }, G, Ginv;
+	double from[8][2], to[8][2];
+	for (int i = 0; i < 8; i++) {
+		from[i][0] = 5 + 30 * (i % 4) + (i / 4) * 3;
+		from[i][1] = 2 + 40 * (i / 4) + (i % 2);
+		ASSERT_OK(homography_apply(&H, from[i][0], from[i][1], &to[i][0], &to[i][1]));
+	}
+	ASSERT_OK(homography_fit((const double(*)[2])from, (const double(*)[2])to, 8, &G));
+	double u, v, x, y;
+	ASSERT_OK(homography_apply(&G, 17, 23, &u, &v));
+	ASSERT_OK(homography_apply(&H, 17, 23, &x, &y));
+	EXPECT_NEAR(u, x, 1e-6);
+	EXPECT_NEAR(v, y, 1e-6);
+	ASSERT_OK(homography_invert(&G, &Ginv));
+	ASSERT_OK(homography_apply(&Ginv, u, v, &x, &y));
+	EXPECT_NEAR(x, 17, 1e-6);
+	EXPECT_NEAR(y, 23, 1e-6);
+	/* three of four points in a line cannot fix a homography */
+	const double line[4][2] = { { 0, 0 }, { 1, 1 }, { 2, 2 }, { 5, 0 } };
+	EXPECT_INT_EQ(homography_fit(line, line, 4, &G), -EDOM);
+	EXPECT_INT_EQ(homography_fit(line, line, 3, &G), -EINVAL);
+}
+
+TEST(layout_is_manufacturable_and_round_trips)
+{
+	_cleanup_calib_layout_ calib_layout_t l = { 0 }, back = { 0 };
+	ASSERT_OK(small_layout(&l, 2));
+	EXPECT_INT_EQ(l.n_pits, 9 * 2 * 10);
+	/* depths ascend row by row; every depth has K rows of N pits */
+	for (size_t i = 1; i < l.n_pits; i++)
+		EXPECT(l.pits[i].depth_index >= l.pits[i - 1].depth_index && l.pits[i].y >= l.pits[i - 1].y - 1e-9);
+	_cleanup_plan_ plan_t plan;
+	ASSERT_OK(calib_layout_plan(&l, &plan));
+	char err[512] = "";
+	EXPECT_OK(plan_check_manufacturable(&plan, err, sizeof err));
+	/* the depth-0 cells are bare surface, not pits */
+	EXPECT_INT_EQ(plan.n_pits, l.n_pits - 2 * 10 + 3 * 7 + 19);
+
+	char path[512];
+	snprintf(path, sizeof path, "%s/layout.json", harness_tmpdir());
+	ASSERT_OK(calib_layout_save(&l, path, err, sizeof err));
+	ASSERT_OK(calib_layout_load(&back, path, err, sizeof err));
+	EXPECT_INT_EQ(back.n_pits, l.n_pits);
+	EXPECT_NEAR(back.width, l.width, 1e-9);
+	EXPECT_NEAR(back.pits[57].x, l.pits[57].x, 1e-9);
+	EXPECT_NEAR(back.depths[8], 2.0, 1e-12);
+
+	/* a pit moved by hand makes it another pattern: refused, naming the pit */
+	const char *text = "{\"version\": 1, \"material\": \"x\", \"plate\": {\"width\": 1, \"height\": 1, \"margin\": 1}}";
+	EXPECT(calib_layout_from_json(&back, text, strlen(text), "bad.json", err, sizeof err) == -EINVAL);
+	EXPECT(strstr(err, "bad.json") != NULL);
+	_cleanup_free_ char *json = NULL;
+	FILE *f = fopen(path, "r");
+	ASSERT(f);
+	json = calloc(1, 1 << 20);
+	size_t n = fread(json, 1, (1 << 20) - 1, f);
+	fclose(f);
+	char *x = strstr(json, "\"pits\"");
+	ASSERT(x && (x = strstr(x, "\"x\"")));
+	x[6] = x[6] == '9' ? '8' : '9'; /* a digit of the first pit's x */
+	EXPECT_INT_EQ(calib_layout_from_json(&back, json, n, "edited.json", err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "pits[0]") != NULL, "message: %s", err);
+}
+
+TEST(pattern_options_are_checked)
+{
+	calib_pattern_options_t o;
+	calib_pattern_options_init(&o);
+	o.n_depths = 3;
+	o.depths[0] = 0, o.depths[1] = 1, o.depths[2] = 2;
+	calib_layout_t l = { 0 };
+	char err[256];
+	o.pitch = o.diameter;
+	EXPECT_INT_EQ(calib_layout_make(&o, &l, err, sizeof err), -EINVAL);
+	EXPECT(strstr(err, "pitch") != NULL);
+	o.pitch = 1;
+	o.depths[0] = 0.5;
+	EXPECT_INT_EQ(calib_layout_make(&o, &l, err, sizeof err), -EINVAL);
+	EXPECT(strstr(err, "first depth must be 0") != NULL);
+}
+
+TEST(pattern_gcode_drills_the_pattern)
+{
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	ASSERT_OK(small_layout(&l, 2));
+	_cleanup_plan_ plan_t plan;
+	ASSERT_OK(calib_layout_plan(&l, &plan));
+	plan.spindle_rpm = 10000;
+	machine_t m;
+	machine_init_grbl_default(&m);
+	m.spindle_max = 24000;
+	gcode_options_t o;
+	gcode_options_init(&o);
+	o.dialect = GCODE_LINUXCNC;
+	_cleanup_gcode_program_ gcode_program_t prog = { 0 };
+	char err[512] = "";
+	ASSERT_OK(gcode_generate(&plan, &m, &o, &prog, err, sizeof err));
+	/* every pit is drilled, each completing on a later line than the one before */
+	EXPECT_INT_EQ(prog.n_pits, plan.n_pits);
+	for (size_t i = 1; i < prog.n_pits; i++)
+		EXPECT(prog.pit_line[i] != GCODE_NO_LINE && prog.pit_line[i] > prog.pit_line[i - 1]);
+	EXPECT(strstr(prog.text, "G81") || strstr(prog.text, "G83"));
+}
+
+TEST(sheet_is_a_picture_of_the_layout)
+{
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	ASSERT_OK(small_layout(&l, 2));
+	char path[512], err[256];
+	snprintf(path, sizeof path, "%s/sheet.png", harness_tmpdir());
+	ASSERT_OK(calib_write_sheet(&l, path, err, sizeof err));
+	_cleanup_raster_ raster_t sheet = { 0 };
+	ASSERT_OK(load_photo(path, &sheet));
+	EXPECT(sheet.width > l.width * 20 && sheet.height > l.height * 20);
+	/* the fiducials are black, the bare margin white */
+	double darkest = 1;
+	for (size_t p = 0; p < sheet.width * sheet.height; p++)
+		darkest = MIN(darkest, sheet.v[p]);
+	EXPECT_LE(darkest, 0.01);
+}
+
+/* ---------------------------------------------------------------- measuring */
+
+static void measure_synthetic(double (*truth)(double), const camera_t *cam, bool auto_locate, calib_result_t *res,
+			      calib_layout_t *l, int *ret)
+{
+	char err[512] = "";
+	double corners[CALIB_FIDUCIALS][2];
+	_cleanup_raster_ raster_t photo = { 0 };
+	if ((*ret = small_layout(l, 2)) < 0 || (*ret = photograph(l, truth, cam, &photo, corners)) < 0)
+		return;
+	calib_measure_options_t o;
+	options_from_camera(cam, &o);
+	o.auto_locate = auto_locate;
+	/* corners as a person clicks them: a pixel or two off */
+	for (size_t f = 0; f < CALIB_FIDUCIALS; f++) {
+		o.corners[f][0] = corners[f][0] + (f % 2 ? 1.5 : -1.0);
+		o.corners[f][1] = corners[f][1] + (f / 2 ? -1.0 : 1.5);
+	}
+	*ret = calib_measure(l, &photo, &o, res, err, sizeof err);
+	if (*ret < 0)
+		harness_fail(__FILE__, __LINE__, "calib_measure: %s", err);
+}
+
+TEST(measure_recovers_the_curve_from_given_corners)
+{
+	camera_t cam;
+	camera_init(&cam);
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	int r;
+	measure_synthetic(truth_smooth, &cam, false, &res, &l, &r);
+	ASSERT(r == 0);
+	double rms = rms_against(&res, truth_smooth);
+	EXPECT_LE(rms, 0.01);
+	EXPECT_LE(res.residual_mm, 0.05);
+	/* the lens falloff was seen: it darkens towards the corners */
+	EXPECT(res.vignette[0] < -0.05);
+
+	/* the material file loads, carries the curve, and inverts back to the depths */
+	char path[512], plot[512], err[512] = "";
+	snprintf(path, sizeof path, "%s/testwood.material", harness_tmpdir());
+	snprintf(plot, sizeof plot, "%s/fit.png", harness_tmpdir());
+	material_t m;
+	ASSERT_OK(calib_write_material(&l, &res, "testwood", path, &m, err, sizeof err));
+	material_t again;
+	ASSERT_OK(material_find(&again, path, err, sizeof err));
+	EXPECT_STR_EQ(again.name, "testwood");
+	EXPECT(!again.estimated);
+	EXPECT_NEAR(again.cell_area, sqrt(3) / 2, 1e-5);
+	EXPECT_INT_EQ(again.n_samples, 9);
+	EXPECT(again.n_sprites >= 2);
+	for (size_t d = 1; d < again.n_samples && again.depth[d] <= again.max_depth; d++) {
+		bool clamped;
+		double depth = material_depth_for(&again, truth_smooth(again.depth[d]), &clamped);
+		EXPECT_NEAR(depth, again.depth[d], 0.08);
+	}
+	struct stat st;
+	EXPECT(stat(again.sprite_path[0], &st) == 0 && st.st_size > 0);
+	ASSERT_OK(calib_write_plot(&res, plot, err, sizeof err));
+	EXPECT(stat(plot, &st) == 0 && st.st_size > 1000);
+}
+
+TEST(measure_finds_the_fiducials_itself)
+{
+	camera_t cam;
+	camera_init(&cam);
+	cam.rotation_deg = -4;
+	cam.offset[0] = 60;
+	cam.offset[1] = 480;
+	cam.perspective = -0.001;
+	cam.seed = 11;
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	int r;
+	measure_synthetic(truth_smooth, &cam, true, &res, &l, &r);
+	ASSERT(r == 0);
+	EXPECT_LE(rms_against(&res, truth_smooth), 0.01);
+	EXPECT_LE(res.residual_mm, 0.05);
+}
+
+TEST(measure_fixes_a_non_monotone_measurement)
+{
+	camera_t cam;
+	camera_init(&cam);
+	cam.seed = 5;
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	int r;
+	measure_synthetic(truth_bump, &cam, false, &res, &l, &r);
+	ASSERT(r == 0);
+	/* the bump is measured, and pooled away in the fit */
+	EXPECT(res.mean[3] > res.mean[2]);
+	for (size_t d = 1; d < res.n_depths; d++)
+		EXPECT_LE(res.fit[d], res.fit[d - 1]);
+	EXPECT_NEAR(res.fit[2], res.fit[3], 1e-12);
+	char path[512], err[512] = "";
+	snprintf(path, sizeof path, "%s/bump.material", harness_tmpdir());
+	EXPECT_OK(calib_write_material(&l, &res, "bump", path, NULL, err, sizeof err));
+}
+
+TEST(measure_refuses_a_photo_of_another_layout)
+{
+	camera_t cam;
+	camera_init(&cam);
+	_cleanup_calib_layout_ calib_layout_t l = { 0 }, other = { 0 };
+	ASSERT_OK(small_layout(&l, 2));
+	ASSERT_OK(small_layout(&other, 3));
+	char err[512] = "";
+	double corners[CALIB_FIDUCIALS][2];
+	_cleanup_raster_ raster_t photo = { 0 };
+	ASSERT_OK(photograph(&l, truth_smooth, &cam, &photo, corners));
+	calib_measure_options_t o;
+	options_from_camera(&cam, &o);
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+
+	/* the right corners, but the layout of a pattern with three rows a depth */
+	memcpy(o.corners, corners, sizeof corners);
+	int r = calib_measure(&other, &photo, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -EDOM, "r = %d: %s (residual %g)", r, err, res.residual_mm);
+	EXPECT_MSG(strstr(err, "layout") != NULL, "message: %s", err);
+	/* corners in the wrong order */
+	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
+		memcpy(o.corners[f], corners[(f + 1) % CALIB_FIDUCIALS], sizeof o.corners[f]);
+	r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -EDOM, "r = %d: %s", r, err);
+	/* three corners in a line */
+	memcpy(o.corners, corners, sizeof corners);
+	o.corners[1][0] = (o.corners[0][0] + o.corners[2][0]) / 2;
+	o.corners[1][1] = (o.corners[0][1] + o.corners[2][1]) / 2;
+	r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -EDOM, "r = %d: %s", r, err);
+	/* a pattern that would reach outside the photo */
+	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
+		o.corners[f][0] = corners[f][0] + 300;
+	r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -EDOM && strstr(err, "outside the photo"), "r = %d: %s", r, err);
+	/* auto: a photo of nothing has no fiducials */
+	_cleanup_free_ float *flat = malloc(300 * 300 * sizeof *flat);
+	ASSERT(flat);
+	for (size_t p = 0; p < 300 * 300; p++)
+		flat[p] = 0.4f + 0.1f * (float)((p * 7919) % 13) / 13;
+	raster_t blank = { 300, 300, flat, 0, 300, 1, 1 };
+	o.auto_locate = true;
+	o.reference[0] = o.reference[1] = 10;
+	r = calib_measure(&l, &blank, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -ENOENT && strstr(err, "fiducials"), "r = %d: %s", r, err);
+}
+
+TEST(measure_refuses_a_saturated_reference)
+{
+	camera_t cam;
+	camera_init(&cam);
+	cam.gain = 1.35; /* 0.8 x 1.35 clips */
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	ASSERT_OK(small_layout(&l, 2));
+	char err[512] = "";
+	double corners[CALIB_FIDUCIALS][2];
+	_cleanup_raster_ raster_t photo = { 0 };
+	ASSERT_OK(photograph(&l, truth_smooth, &cam, &photo, corners));
+	calib_measure_options_t o;
+	options_from_camera(&cam, &o);
+	memcpy(o.corners, corners, sizeof corners);
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	int r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -ERANGE && strstr(err, "saturated"), "r = %d: %s", r, err);
+}
