@@ -99,9 +99,15 @@ typedef struct mill_config {
 	unsigned stall_timeout_ms;/* no reply for this long with lines outstanding -> STALLED */
 	unsigned connect_timeout_ms;
 	bool soft_reset_on_connect; /* send 0x18 if no banner arrives */
+	char device_buf[256];     /* where mill_config_set() keeps "device"; used when device is NULL */
 } mill_config_t;
 
 void mill_config_defaults(mill_config_t *cfg);
+/* Sets one [machine] key from its text form (driver, device, baud, dtr,
+ * protocol, check, status_hz, stall_timeout). -EINVAL with a message in
+ * `err` naming the key, the value and what is allowed; -ENOENT for a key
+ * that is not a mill key. */
+int mill_config_set(mill_config_t *cfg, const char *key, const char *value, char *err, size_t errsz);
 
 /* What the controller reported about itself once connected. */
 typedef struct mill_info {
@@ -114,6 +120,7 @@ typedef struct mill_info {
 	double junction_deviation;/* $11, mm */
 	bool soft_limits;         /* $20 */
 	bool homing_enabled;      /* $22 */
+	double steps_per_mm[3];   /* $100-$102 */
 } mill_info_t;
 
 typedef struct mill mill_t;
@@ -127,6 +134,12 @@ int mill_fd(const mill_t *m);               /* -1 when the driver has nothing to
 short mill_poll_events(const mill_t *m);    /* POLLIN, plus POLLOUT while it has bytes to write */
 uint64_t mill_next_deadline(const mill_t *m); /* CLOCK_MONOTONIC usec, UINT64_MAX if none */
 int mill_dispatch(mill_t *m, uint64_t now_usec);
+
+/* One turn of a plain poll() loop, for callers without an event loop of
+ * their own (`pitmill send`, tests, benchmarks): waits at most timeout_ms for
+ * the port, `extra_fd` (if >= 0) or the driver's deadline, then dispatches.
+ * Returns extra_fd's revents (0 if it is not ready) or a negative errno. */
+int mill_poll_once(mill_t *m, int extra_fd, int timeout_ms);
 
 const mill_status_t *mill_status(const mill_t *m);
 const mill_info_t *mill_info(const mill_t *m);
