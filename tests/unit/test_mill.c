@@ -541,33 +541,32 @@ TEST(reset_mid_job_is_detected)
 	free_program(&prog);
 }
 
-/* Short straight feed moves (0.05 mm at 3000 mm/min: a few ms each) leave
- * the planner little slack: whether it runs dry depends on how the host
- * streams. At --speed 100 a host round trip of ~50 µs is 5 ms of machine
- * time, longer than a block: one line per round trip (send-response) cannot
- * keep up, a window of lines per round trip (counting) can. */
+/* Short straight feed moves (0.05 mm at 3000 mm/min: about 3 ms each, and
+ * only "X1.25" on the wire) leave the planner little slack. At --speed 1000
+ * a host round trip of 20-100 µs is 20-100 ms of machine time: one line per
+ * round trip (send-response) cannot keep the planner fed, a window of ~18
+ * lines per round trip (character counting) mostly can. */
 static void make_short_moves(struct program *p, size_t n)
 {
 	size_t cap = 0;
 	*p = (struct program){ 0 };
 	add_line(p, &cap, "G21 G90 G94");
-	add_line(p, &cap, "G0 Z1");
+	add_line(p, &cap, "G1 Z1 F3000");
 	for (size_t i = 0; i < n; i++)
-		add_line(p, &cap, "G1 X%.2f F3000", 0.05 * (double)(i + 1));
+		add_line(p, &cap, "X%.2f", 0.05 * (double)(i + 1));
 }
 
 static double starved_time(mill_stream_protocol_t protocol, const struct program *prog)
 {
 	struct sim s = { 0 };
 	struct run r = { 0 };
-	if (start_job(&r, &s, prog, "100", NULL, protocol, false))
+	if (start_job(&r, &s, prog, "1000", NULL, protocol, false))
 		EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 60));
 	finish(&r, &s);
 	EXPECT_NEAR(sim_stat(&s, "overflow_bytes"), 0, 0);
 	EXPECT_NEAR(sim_stat(&s, "errors"), 0, 0);
 	return sim_stat(&s, "starved_seconds");
 }
-
 TEST(character_counting_keeps_the_planner_fuller_than_send_response)
 {
 	struct program prog;
