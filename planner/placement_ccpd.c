@@ -2,25 +2,32 @@
  * placement_ccpd.c — the default method: an equal-area centroidal power
  * diagram, with centroids drawn away from high-error image regions.
  *
- * Each Lloyd step works from one power diagram of the current sites and
- * weights:
- *   - the Newton direction for the weights (placement_capacity.c) that would
- *     make the cells equal in area;
- *   - each cell's centroid under the density rho = exp(-λ E), integrated
- *     over the cell polygon: the cell is fanned into triangles and each
- *     triangle cut into m^2 congruent sub-triangles no wider than a pixel of
- *     the error map, rho sampled (bilinearly) at each sub-triangle's
- *     centroid. That is the midpoint rule at pixel resolution: exact for
- *     rho linear over a sub-triangle, which bilinear E nearly is;
- *   - the sites move to those centroids, then spacing_relax() projects them
- *     back onto the manufacturable set (inside the centre box, diameter +
- *     wall apart), so that large λ cannot pile pits up along an edge.
- * The next diagram is built once, at the moved sites with the corrected
- * weights; if that empties a cell, the weight step is halved (and as a last
- * resort the weights restart from zero, the Voronoi diagram, where no cell
- * of a distinct interior site is empty). Positions and areas converge
- * together; place_pits() then solves the areas of the final sites to
- * 1e-10.
+ * Each Lloyd step:
+ *   1. equal areas: when the diagram of the current sites and weights is
+ *      more than 0.5 % off equal areas, one damped Newton step on the
+ *      weights (placement_capacity.c, its system solved loosely by CG),
+ *      whose line-search diagram becomes the step's diagram. Reusing the
+ *      previous step's weights, one Newton step per Lloyd step keeps the
+ *      areas within ~0.5 %; more buys nothing, since the sites move next;
+ *   2. each cell's centroid under the density rho = exp(-λ E), integrated
+ *      over the cell polygon: the cell is fanned into triangles and each
+ *      triangle cut into m^2 congruent sub-triangles of about half a pixel
+ *      of the error map each, rho sampled (bilinearly) at each
+ *      sub-triangle's centroid. That is the midpoint rule at pixel
+ *      resolution, not one sample per triangle;
+ *   3. the sites move to those centroids, then spacing_relax() projects them
+ *      back onto the manufacturable set (inside the centre box, diameter +
+ *      wall apart), so that large λ cannot pile pits up along an edge;
+ *   4. the diagram of the moved sites with the same weights (if that hides
+ *      a cell, from zero weights: the Voronoi diagram, where no distinct
+ *      interior site has an empty cell).
+ * That is one or two diagram builds per step. The loop stops after the
+ * requested steps, or once no site moves by 1e-4 of the pitch; place_pits()
+ * then solves the areas of the final sites to 1e-10.
+ *
+ * Moving sites and solving weights together in one build per step (the
+ * Newton step computed before the move, applied after it) was tried: the
+ * areas then drift 20-60 % off and the loop does not settle.
  *
  * The centroid integration is independent per cell and is split across
  * threads; every cell's result depends only on its own polygon, so the
@@ -34,10 +41,12 @@
 #include <unistd.h>
 
 #define CCPD_DEFAULT_ITERATIONS 40
-/* the areas each Lloyd step works with: equal to 0.1 % */
+/* the areas each Lloyd step works with: equal to 0.5 % */
 #define STEP_TOLERANCE 5e-3
 /* and the relative residual its Newton systems are solved to */
 #define STEP_SOLVE 0.05
+/* projection sweeps after each centroid move (they stop once clean) */
+#define STEP_SWEEPS 50
 
 unsigned place_threads(const place_params_t *p)
 {
@@ -75,7 +84,8 @@ struct centroid_job {
 };
 
 /* ∫rho and ∫rho·x over triangle (a, b, c), midpoint rule on m^2
- * sub-triangles: (i, j) up-triangles have their centroid at barycentric
+ * sub-triangles, m chosen so that each has at most half a pixel's area
+ * (and m >= 2): (i, j) up-triangles have their centroid at barycentric
  * ((3i+1)/3m, (3j+1)/3m), down-triangles at ((3i+2)/3m, (3j+2)/3m). */
 static void integrate_triangle(const raster_t *rho, double pixel, double ax, double ay, double bx, double by,
 			       double cx, double cy, double *mass, double *mx, double *my)
@@ -154,12 +164,12 @@ int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t 
 				    .pixel = weighted ? MIN(rho.sx, rho.sy) : 1, .cx = cx, .cy = cy };
 	unsigned k = 0;
 	while (k < total) {
-		r = capacity_solve(x, y, w, n, d, STEP_TOLERANCE, STEP_SOLVE, 3, &pd, NULL);
+		r = capacity_solve(x, y, w, n, d, STEP_TOLERANCE, STEP_SOLVE, 1, &pd, NULL);
 		if (r < 0)
 			return r;
 		const double cap = capacity_error(&pd, area);
 		place_parallel(n, place_threads(p), centroid_range, &job);
-		r = spacing_relax(cx, cy, n, d, 3, NULL);
+		r = spacing_relax(cx, cy, n, d, STEP_SWEEPS, NULL);
 		if (r < 0)
 			return r;
 		double moved = 0;

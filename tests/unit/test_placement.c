@@ -127,6 +127,37 @@ TEST(placement_equal_areas_for_every_lambda_and_pits_leave_the_edge)
 	EXPECT_LE(mean_e[1], mean_e[0]);
 }
 
+/* One pit owns the whole domain, so one Lloyd step puts it at the domain's
+ * exp(-λE)-weighted centroid, which for E = 0.5 on the left half and 0 on
+ * the right is known in closed form. One sample per fan triangle (the
+ * paper's rule) misses it by far more than the tolerance. */
+TEST(placement_ccpd_centroid_integrates_the_density)
+{
+	_cleanup_raster_ raster_t e;
+	ASSERT_OK(raster_alloc(&e, 200, 200));
+	e.x0 = 0;
+	e.y1 = 10;
+	e.sx = e.sy = 0.05;
+	for (size_t j = 0; j < 200; j++)
+		for (size_t i = 0; i < 200; i++)
+			e.v[j * 200 + i] = i < 100 ? 0.5f : 0.0f;
+	place_params_t p;
+	base_params(&p, 1);
+	p.width = p.height = 10;
+	p.margin = 0;
+	p.diameter = 0.1;
+	p.lambda = 2;
+	p.error_map = &e;
+	p.iterations = 1;
+	_cleanup_place_result_ place_result_t r;
+	char err[256] = "";
+	ASSERT_OK(place_pits(&p, &r, err, sizeof err));
+	const double left = exp(-1.0) * 50, right = 50;
+	const double expect = (left * 2.5 + right * 7.5) / (left + right);
+	EXPECT_NEAR(r.x[0], expect, 0.01);
+	EXPECT_NEAR(r.y[0], 5, 0.01);
+}
+
 /* A Laplacian with the wrong factor (l/d instead of l/2d) fails here. */
 TEST(placement_newton_jacobian_matches_finite_differences)
 {
