@@ -5,6 +5,7 @@
 #include "common/macro.h"
 #include "planner/image.h"
 #include "planner/planner.h"
+#include "planner/simulate.h"
 #include "tests/harness.h"
 
 #include <stdlib.h>
@@ -152,4 +153,98 @@ TEST(planner_errors_name_what_is_wrong)
 	image_source_t src = { .path = image, .fd = -1 };
 	EXPECT(planner_run(&o, &src, NULL, &plan, err, sizeof err) < 0);
 	EXPECT_MSG(strstr(err, "5000 pits do not fit"), "%s", err);
+}
+
+/* One pit per 2 x 2 mm cell on a 10 x 10 mm plate, depths rising left to right. */
+static void grid_plan(plan_t *plan, const material_t *m)
+{
+	plan_init(plan);
+	plan->width = plan->height = 10;
+	plan->margin = 0;
+	plan->diameter = 0.8;
+	plan->wall = 0.2;
+	plan->max_depth = m->max_depth;
+	plan->n_pits = 25;
+	plan->pits = calloc(25, sizeof *plan->pits);
+	depth_cell_model_t dm = { m, 0.8 };
+	for (int k = 0; k < 25; k++) {
+		pit_t *p = &plan->pits[k];
+		p->x = 1 + 2 * (k % 5);
+		p->y = 1 + 2 * (k / 5);
+		p->area = 4;
+		p->depth = 0.4 * (k % 5);
+		p->albedo = depth_albedo_of(&dm, 4, p->depth);
+	}
+}
+
+TEST(preview_procedural_sprites_average_to_the_pit_albedo)
+{
+	material_t m;
+	char err[512], path[1024];
+	const char *src = getenv("PITMILL_SOURCE");
+	snprintf(path, sizeof path, "%s/etc/materials/wood.material", src ? src : ".");
+	ASSERT_OK(material_load(&m, path, err, sizeof err));
+	_cleanup_plan_ plan_t plan;
+	grid_plan(&plan, &m);
+	raster_t img;
+	ASSERT_OK(simulate_preview(&plan, &m, 0.05, &img, err, sizeof err));
+	for (int k = 0; k < 25; k++) { /* mean over the pit's 2 x 2 mm cell */
+		double s = 0;
+		size_t n = 0;
+		for (size_t j = 0; j < img.height; j++)
+			for (size_t i = 0; i < img.width; i++) {
+				double x, y;
+				raster_pixel_centre(&img, i, j, &x, &y);
+				if (fabs(x - plan.pits[k].x) < 1 && fabs(y - plan.pits[k].y) < 1) {
+					s += raster_at(&img, i, j);
+					n++;
+				}
+			}
+		EXPECT_NEAR(s / (double)n, plan.pits[k].albedo, 2e-3);
+	}
+	raster_free(&img);
+	/* the pit map is darker for deeper pits and white between them */
+	ASSERT_OK(simulate_pitmap(&plan, 0.05, &img));
+	EXPECT(raster_sample(&img, 1, 1) > raster_sample(&img, 9, 1));
+	EXPECT_NEAR(raster_sample(&img, 2, 2), 1.0, 1e-6);
+	raster_free(&img);
+}
+
+TEST(preview_composites_the_materials_own_sprites)
+{
+	/* two 8 x 8 sprites: uniform 0.4 at depth 0 and 0.1 at depth 1 */
+	char dir[1024], err[512];
+	snprintf(dir, sizeof dir, "%s", harness_tmpdir());
+	float px[64];
+	for (int k = 0; k < 2; k++) {
+		char p[1100];
+		for (int i = 0; i < 64; i++)
+			px[i] = k ? 0.1f : 0.4f;
+		snprintf(p, sizeof p, "%s/s%d.png", dir, k);
+		ASSERT_OK(image_write_png(p, px, 8, 8, 1, err, sizeof err));
+	}
+	char text[512], file[1100];
+	snprintf(text, sizeof text,
+		 "name = s\ncell_area = 1\npit_diameter = 0.8\nmax_depth = 1.6\nplunge_feed = 1\nspindle_rpm = 1\n"
+		 "sample = 0 0.5\nsample = 2 0.2\nsprite = 0 s0.png\nsprite = 1 s1.png\n");
+	snprintf(file, sizeof file, "%s/s.material", dir);
+	material_t m;
+	ASSERT_OK(material_parse(&m, text, strlen(text), file, err, sizeof err));
+	_cleanup_plan_ plan_t plan;
+	grid_plan(&plan, &m);
+	raster_t img;
+	ASSERT_OK(simulate_preview(&plan, &m, 0.05, &img, err, sizeof err));
+	/* depth 0 -> sprite 0, depth 0.4 -> 60/40 blend, depth 1.2 -> beyond the last: sprite 1 */
+	EXPECT_NEAR(raster_sample(&img, 1, 1), 0.4, 5e-3);
+	EXPECT_NEAR(raster_sample(&img, 3, 1), 0.6 * 0.4 + 0.4 * 0.1, 5e-3);
+	EXPECT_NEAR(raster_sample(&img, 7, 1), 0.1, 5e-3);
+	EXPECT_NEAR(raster_sample(&img, 2, 2), 0.5, 1e-6); /* between stamps: the bare surface */
+	raster_free(&img);
+	/* a sprite that cannot be read is an error naming it */
+	snprintf(text, sizeof text,
+		 "name = s\ncell_area = 1\npit_diameter = 0.8\nmax_depth = 1.6\nplunge_feed = 1\nspindle_rpm = 1\n"
+		 "sample = 0 0.5\nsample = 2 0.2\nsprite = 0 missing.png\n");
+	ASSERT_OK(material_parse(&m, text, strlen(text), file, err, sizeof err));
+	EXPECT(simulate_preview(&plan, &m, 0.05, &img, err, sizeof err) < 0);
+	EXPECT(strstr(err, "missing.png"));
 }
