@@ -67,9 +67,17 @@ int image_load_luminance(const image_source_t *src, const image_limits_t *limits
 			 image_info_t *info, char *err, size_t errsz);
 
 /* Writes `width` x `height` linear values in [0, 1] (`channels` = 1 grey or
- * 3 RGB, interleaved) as an 8-bit sRGB-encoded PNG, atomically. */
-int image_write_png(const char *path, const float *linear, size_t width, size_t height, size_t channels,
-		    char *err, size_t errsz);
+ * 3 RGB, interleaved) as an 8-bit sRGB-encoded image, atomically. `format`
+ * is "png" (previews), "jpg" or "bmp" (the tests make files to break with
+ * them); OpenImageIO 2.4's TIFF writer cannot write to memory, so it and
+ * other formats are refused with -EINVAL. */
+int image_write_8bit(const char *path, const char *format, const float *linear, size_t width, size_t height,
+		     size_t channels, char *err, size_t errsz);
+static inline int image_write_png(const char *path, const float *linear, size_t width, size_t height,
+				  size_t channels, char *err, size_t errsz)
+{
+	return image_write_8bit(path, "png", linear, width, height, channels, err, errsz);
+}
 
 /* The sRGB transfer function (IEC 61966-2-1) and its inverse, on [0, 1]. */
 double srgb_to_linear(double encoded);

@@ -375,11 +375,13 @@ extern "C" int image_load_luminance(const image_source_t *src, const image_limit
 	}
 }
 
-extern "C" int image_write_png(const char *path, const float *linear, size_t width, size_t height, size_t channels,
-			       char *err, size_t errsz)
+extern "C" int image_write_8bit(const char *path, const char *format, const float *linear, size_t width,
+				size_t height, size_t channels, char *err, size_t errsz)
 {
 	try {
 		configure_once();
+		if (strcmp(format, "png") && strcmp(format, "jpg") && strcmp(format, "bmp"))
+			fail(-EINVAL, std::string(path) + ": cannot write " + format + " images (png, jpg or bmp)");
 		if (width == 0 || height == 0 || (channels != 1 && channels != 3) || width > INT32_MAX ||
 		    height > INT32_MAX)
 			fail(-EINVAL, std::string(path) + ": cannot write a " + std::to_string(width) + " x " +
@@ -393,10 +395,10 @@ extern "C" int image_write_png(const char *path, const float *linear, size_t wid
 		Filesystem::IOVecOutput sink(encoded);
 		ImageSpec spec((int)width, (int)height, (int)channels, TypeUInt8);
 		spec.attribute("oiio:ColorSpace", "sRGB");
-		auto out = ImageOutput::create("png", &sink);
+		auto out = ImageOutput::create(format, &sink);
 		if (!out || !out->open(std::string(path), spec) || !out->write_image(TypeUInt8, px.data()) ||
 		    !out->close())
-			fail(-EIO, std::string(path) + ": cannot encode PNG: " +
+			fail(-EIO, std::string(path) + ": cannot encode " + format + ": " +
 					   one_line(out ? out->geterror() : OIIO::geterror()));
 		int r = write_file_atomic(path, encoded.data(), encoded.size(), 0644);
 		if (r < 0)
@@ -406,10 +408,10 @@ extern "C" int image_write_png(const char *path, const float *linear, size_t wid
 		put_err(err, errsz, f.message);
 		return f.code;
 	} catch (const std::exception &e) {
-		put_err(err, errsz, std::string(path) + ": cannot write PNG: " + e.what());
+		put_err(err, errsz, std::string(path) + ": cannot write image: " + e.what());
 		return -EIO;
 	} catch (...) {
-		put_err(err, errsz, std::string(path) + ": cannot write PNG");
+		put_err(err, errsz, std::string(path) + ": cannot write image");
 		return -EIO;
 	}
 }

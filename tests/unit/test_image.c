@@ -303,6 +303,40 @@ TEST(png_writer_round_trips_through_the_reader)
 	EXPECT(strstr(err, "/nonexistent-dir/x.png"));
 }
 
+TEST(jpeg_and_bmp_decode_and_their_truncations_are_refused)
+{
+	float v[32 * 24];
+	for (int i = 0; i < 32 * 24; i++)
+		v[i] = (float)((i % 32) / 31.0);
+	const char *formats[] = { "jpg", "bmp" };
+	for (size_t f = 0; f < ARRAY_SIZE(formats); f++) {
+		char path[1024], err[512];
+		snprintf(path, sizeof path, "%s/good.%s", harness_tmpdir(), formats[f]);
+		ASSERT_OK(image_write_8bit(path, formats[f], v, 32, 24, 1, err, sizeof err));
+		raster_t r;
+		image_source_t src = { .path = path, .fd = -1 };
+		int rc = image_load_luminance(&src, NULL, &r, NULL, err, sizeof err);
+		EXPECT_MSG(rc == 0, "%s: %s", formats[f], err);
+		if (rc < 0)
+			continue;
+		EXPECT_NEAR(r.v[5 * 32 + 16], v[5 * 32 + 16], 0.03); /* JPEG is lossy; BMP is exact */
+		raster_free(&r);
+		/* the same file cut in half, through all three sources */
+		FILE *fp = fopen(path, "rb");
+		ASSERT(fp);
+		unsigned char buf[65536];
+		size_t n = fread(buf, 1, sizeof buf, fp);
+		fclose(fp);
+		bytes_t half = { 0 };
+		put(&half, buf, n / 2);
+		rc = load_all_ways(&half, NULL, &r, err, sizeof err);
+		EXPECT_MSG(rc < 0, "%s cut in half was accepted", formats[f]);
+		if (rc == 0)
+			raster_free(&r);
+		free(half.p);
+	}
+}
+
 static long max_rss_kb(void)
 {
 	struct rusage ru;
