@@ -427,6 +427,11 @@ int calib_write_sheet(const calib_layout_t *l, const char *path, char *err, size
 		for (size_t i = 0; i < n; i++)
 			canvas_disc(&c, SX(xy[i][0]), SY(xy[i][1]), l->diameter / 2 / pits.sx, black);
 	}
+	/* depth-0 cells are not drilled: their places as rings */
+	for (size_t i = 0; i < l->n_pits && l->pits[i].depth_index == 0; i++) {
+		canvas_disc(&c, SX(l->pits[i].x), SY(l->pits[i].y), l->diameter / 2 / pits.sx, grey);
+		canvas_disc(&c, SX(l->pits[i].x), SY(l->pits[i].y), l->diameter / 2 / pits.sx - 1.5, white);
+	}
 	char text[96];
 	for (size_t d = 0; d < l->n_depths; d++) {
 		const calib_pit_t *first = &l->pits[d * l->rows_per_depth * l->pits_per_row];

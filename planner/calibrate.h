@@ -96,8 +96,9 @@ int calib_layout_from_json(calib_layout_t *l, const char *text, size_t len, cons
 			   size_t errsz);
 
 /* The sheet: a picture of the layout to print and keep with the sample —
- * plate outline and margin, pits shaded by depth, the fiducials black,
- * each depth group labelled in mm on the left. */
+ * plate outline and margin, pits shaded by depth (the undrilled depth-0
+ * cells as rings), the fiducials black, each depth group labelled in mm
+ * on the left. */
 int calib_write_sheet(const calib_layout_t *l, const char *path, char *err, size_t errsz);
 
 /* ---------------------------------------------------------------- measurement */

@@ -236,12 +236,20 @@ static int check_inside(const calib_layout_t *l, const photo_view_t *pv, char *e
 
 /* ---------------------------------------------------------------- 2. light */
 
+/* Distance from (x, y) to the nearest drilled pit: the pattern is a
+ * lattice, so only the pits of the nearest rows and columns can be it. */
 static double nearest_drilled(const calib_layout_t *l, const double (*fid)[2], size_t n_fid, double x, double y)
 {
+	const double P = l->pitch, r = sqrt(3) / 2 * P;
+	const long rows = (long)(l->n_pits / l->pits_per_row), cols = (long)l->pits_per_row;
+	const long k0 = lround((y - l->pits[0].y) / r), c0 = lround((x - l->pits[0].x) / P);
 	double best = INFINITY;
-	for (size_t i = 0; i < l->n_pits; i++)
-		if (is_drilled(l, &l->pits[i]))
-			best = MIN(best, hypot(l->pits[i].x - x, l->pits[i].y - y));
+	for (long k = MAX(k0 - 2, 0L); k <= MIN(k0 + 2, rows - 1); k++)
+		for (long c = MAX(c0 - 2, 0L); c <= MIN(c0 + 2, cols - 1); c++) {
+			const calib_pit_t *p = &l->pits[k * cols + c];
+			if (is_drilled(l, p))
+				best = MIN(best, hypot(p->x - x, p->y - y));
+		}
 	for (size_t i = 0; i < n_fid; i++)
 		best = MIN(best, hypot(fid[i][0] - x, fid[i][1] - y));
 	return best;

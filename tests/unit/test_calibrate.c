@@ -19,10 +19,18 @@
 #include "planner/simulate.h"
 #include "tests/harness.h"
 
+#include <fcntl.h>
+#include <limits.h>
+#include <signal.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+#define RS274 "/usr/bin/rs274"
+#define RUN_TIMEOUT_S 60
 
 /* ---------------------------------------------------------------- the truth and the camera */
 
@@ -478,4 +486,140 @@ TEST(measure_refuses_a_saturated_reference)
 	_cleanup_calib_result_ calib_result_t res = { 0 };
 	int r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
 	EXPECT_MSG(r == -ERANGE && strstr(err, "saturated"), "r = %d: %s", r, err);
+}
+
+/* ---------------------------------------------------------------- the command line and rs274 */
+
+/* Runs argv in `dir` (also its HOME), output into dir/LOG; the exit
+ * status, or -1 if it did not exit normally within RUN_TIMEOUT_S. */
+static int run_in(const char *dir, const char *log, char *const argv[])
+{
+	pid_t pid = fork();
+	if (pid < 0)
+		return -1;
+	if (pid == 0) {
+		char path[1024];
+		snprintf(path, sizeof path, "%s/%s", dir, log);
+		int in = open("/dev/null", O_RDONLY), out = open(path, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+		if (in < 0 || out < 0 || chdir(dir) < 0 || dup2(in, 0) < 0 || dup2(out, 1) < 0 || dup2(out, 2) < 0)
+			_exit(127);
+		setenv("HOME", dir, 1);
+		execv(argv[0], argv);
+		_exit(127);
+	}
+	for (int waited_ms = 0;; waited_ms += 10) {
+		int status;
+		pid_t r = waitpid(pid, &status, WNOHANG);
+		if (r == pid)
+			return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+		if (r < 0 || waited_ms > RUN_TIMEOUT_S * 1000) {
+			kill(pid, SIGKILL);
+			waitpid(pid, &status, 0);
+			return -1;
+		}
+		nanosleep(&(struct timespec){ 0, 10 * 1000 * 1000 }, NULL);
+	}
+}
+
+static bool file_contains(const char *dir, const char *file, const char *needle)
+{
+	char path[1024];
+	snprintf(path, sizeof path, "%s/%s", dir, file);
+	FILE *f = fopen(path, "r");
+	if (!f)
+		return false;
+	char line[2048];
+	bool found = false;
+	while (!found && fgets(line, sizeof line, f))
+		found = strstr(line, needle) != NULL;
+	fclose(f);
+	return found;
+}
+
+TEST(cli_pattern_then_measure)
+{
+	const char *dir = harness_tmpdir();
+	char relative[1024], pitmill[PATH_MAX];
+	snprintf(relative, sizeof relative, "%s/pitmill", harness_build_dir());
+	if (!realpath(relative, pitmill) || access(pitmill, X_OK) != 0)
+		SKIP("build/pitmill is not built");
+	char *pattern[] = { pitmill, "calibrate", "pattern", "--material", "oak", "--depths", "0:2:0.25",
+			    "--rows-per-depth", "2", "--pits-per-row", "10", "--spindle-rpm", "9000", "--dialect", "linuxcnc",
+			    "-o", "prog.ngc", "--layout", "layout.json", "--sheet", "sheet.png", NULL };
+	ASSERT(run_in(dir, "pattern.log", pattern) == 0);
+
+	/* LinuxCNC's interpreter runs the program and feeds to every pit once, at a pattern depth */
+	if (access(RS274, X_OK) == 0) {
+		char *rs274[] = { RS274, "-g", "-v", "rs274ngc.var", "prog.ngc", "out.canon", NULL };
+		EXPECT(run_in(dir, "rs274.log", rs274) == 0);
+		char path[1024], line[512];
+		snprintf(path, sizeof path, "%s/out.canon", dir);
+		FILE *f = fopen(path, "r");
+		ASSERT(f);
+		size_t plunges = 0;
+		while (fgets(line, sizeof line, f)) {
+			const char *call = strstr(line, "STRAIGHT_FEED(");
+			double x, y, z;
+			if (!call || sscanf(call + 14, "%lf, %lf, %lf", &x, &y, &z) != 3 || z >= 0)
+				continue;
+			plunges++;
+			EXPECT_MSG(fabs(z * 4 - round(z * 4)) < 1e-3 && z >= -2 - 1e-3, "plunge to %g", z);
+		}
+		fclose(f);
+		EXPECT_INT_EQ(plunges, 8 * 2 * 10 + 3 * 7 + 19);
+	}
+
+	/* the layout the command wrote, photographed */
+	char path[1024], err[512];
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	snprintf(path, sizeof path, "%s/layout.json", dir);
+	ASSERT_OK(calib_layout_load(&l, path, err, sizeof err));
+	camera_t cam;
+	camera_init(&cam);
+	double corners[CALIB_FIDUCIALS][2];
+	snprintf(path, sizeof path, "%s/photo.png", dir);
+	ASSERT_OK(synthesise_photo(&l, truth_smooth, &cam, path, corners));
+	char reference[64];
+	snprintf(reference, sizeof reference, "%g,%g,%g,%g", cam.reference[0], cam.reference[1], cam.reference[2],
+		 cam.reference[3]);
+	char *measure[] = { pitmill, "calibrate", "measure", "photo.png", "--layout", "layout.json", "--corners", "auto",
+			    "--reference", reference, "--reference-albedo", "0.8", "-o", "oak.material", "--plot", "fit.png",
+			    NULL };
+	EXPECT(run_in(dir, "measure.log", measure) == 0);
+	material_t m;
+	snprintf(path, sizeof path, "%s/oak.material", dir);
+	ASSERT_OK(material_load(&m, path, err, sizeof err));
+	EXPECT_STR_EQ(m.name, "oak");
+	EXPECT_NEAR(m.albedo[0], truth_smooth(0), 0.015);
+
+	/* bad options: exit 2, naming the option and what is allowed */
+	char *bad_depths[] = { pitmill, "calibrate", "pattern", "--material", "oak", "--depths", "0.5:2:0.25", "-o", "x.nc",
+			       "--layout", "x.json", NULL };
+	EXPECT_INT_EQ(run_in(dir, "bad.log", bad_depths), 2);
+	EXPECT(file_contains(dir, "bad.log", "--depths '0.5:2:0.25'"));
+	char *bad_dialect[] = { pitmill, "calibrate", "pattern", "--material", "oak", "--depths", "0:2:0.25",
+				"--dialect", "fanuc", "-o", "x.nc", "--layout", "x.json", NULL };
+	EXPECT_INT_EQ(run_in(dir, "bad.log", bad_dialect), 2);
+	EXPECT(file_contains(dir, "bad.log", "allowed grbl, linuxcnc, mach3"));
+	char *bad_corners[] = { pitmill, "calibrate", "measure", "photo.png", "--layout", "layout.json", "--corners",
+				"1,2,3", "--reference", reference, "--reference-albedo", "0.8", "-o", "y.material", NULL };
+	EXPECT_INT_EQ(run_in(dir, "bad.log", bad_corners), 2);
+	EXPECT(file_contains(dir, "bad.log", "--corners '1,2,3'"));
+	char *bad_albedo[] = { pitmill, "calibrate", "measure", "photo.png", "--layout", "layout.json", "--corners", "auto",
+			       "--reference", reference, "--reference-albedo", "1.5", "-o", "y.material", NULL };
+	EXPECT_INT_EQ(run_in(dir, "bad.log", bad_albedo), 2);
+	EXPECT(file_contains(dir, "bad.log", "--reference-albedo '1.5'"));
+
+	/* a reference off the photo, and a layout that is not this plate's: exit 1 */
+	char *off_photo[] = { pitmill, "calibrate", "measure", "photo.png", "--layout", "layout.json", "--corners", "auto",
+			      "--reference", "450,500,50,50", "--reference-albedo", "0.8", "-o", "y.material", NULL };
+	EXPECT_INT_EQ(run_in(dir, "bad.log", off_photo), 1);
+	EXPECT(file_contains(dir, "bad.log", "not inside"));
+	char *other[] = { pitmill, "calibrate", "pattern", "--material", "oak", "--depths", "0:2:0.5", "--spindle-rpm",
+			  "9000", "-o", "other.nc", "--layout", "other.json", NULL };
+	ASSERT(run_in(dir, "other.log", other) == 0);
+	char *mismatch[] = { pitmill, "calibrate", "measure", "photo.png", "--layout", "other.json", "--corners", "auto",
+			     "--reference", reference, "--reference-albedo", "0.8", "-o", "y.material", NULL };
+	EXPECT_INT_EQ(run_in(dir, "bad.log", mismatch), 1);
+	EXPECT(file_contains(dir, "bad.log", "photo.png: "));
 }
