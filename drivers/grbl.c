@@ -119,6 +119,7 @@ struct sent {
 	bool eeprom;
 	bool homing;
 	size_t index;            /* program line, for ORIGIN_PROGRAM / ORIGIN_CHECK */
+	char setting[24];        /* a "$N=value" command: applied to mill_info_t on `ok` */
 };
 
 struct command {
@@ -239,6 +240,8 @@ static int send_line(mill_t *m, const char *text, size_t len, enum origin origin
 	struct sent *s = &g->sent[(g->sent_head + g->sent_count) % SENT_RING];
 	*s = (struct sent){ .len = (unsigned short)(len + 1), .origin = (unsigned char)origin,
 			    .eeprom = eeprom, .homing = !strcmp(text, "$H"), .index = index };
+	if (text[0] == '$' && text[1] >= '0' && text[1] <= '9' && len < sizeof s->setting)
+		memcpy(s->setting, text, len + 1);
 	if (g->sent_count == 0)
 		g->idle_unanswered_since = 0;
 	g->sent_count++;
@@ -719,6 +722,8 @@ static void answer_received(mill_t *m, int code)
 		init_answered(m, (enum origin)line.origin, code == 0);
 		break;
 	case ORIGIN_USER:
+		if (code == 0 && line.setting[0])
+			parse_setting(m, line.setting);
 		if (code) {
 			snprintf(text, sizeof text, "command rejected: error:%d: %s", code, grbl_error_text(code));
 			mill_emit(m, MILL_EVENT_LINE_ERROR, SIZE_MAX, code, text);

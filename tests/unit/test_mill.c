@@ -758,3 +758,42 @@ TEST(config_set_names_key_value_and_what_is_allowed)
 	EXPECT_STR_EQ(cfg.device_buf, "/dev/ttyACM0");
 	EXPECT_STR_EQ(mill_state_name(MILL_HOLD), "hold");
 }
+
+TEST(work_offsets_in_the_pit_log_and_soft_limits_raise_alarm_2)
+{
+	char state[512];
+	snprintf(state, sizeof state, "%s/grbl.state", harness_tmpdir());
+	const char *const extra[] = { "--homing", "--state", state, NULL };
+	struct sim s = { 0 };
+	ASSERT_OK(sim_start(&s, "100", extra));
+	struct run r = { 0 };
+	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT_OK(mill_home(r.m));
+	EXPECT_OK(mill_command(r.m, "$20=1"));
+	EXPECT_OK(mill_command(r.m, "G10 L20 P1 X0 Y0 Z0"));  /* work zero where homing left the tool */
+	uint64_t end = mono_usec() + 10000000;
+	while ((mill_status(r.m)->state != MILL_IDLE || fabs(mill_status(r.m)->wpos[0]) > 1e-9) && mono_usec() < end)
+		run_until(&r, -1, 0, 0.05);
+	ASSERT(mill_status(r.m)->state == MILL_IDLE);
+	EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+	const char *pit[] = { "G21 G90", "G0 X-20 Y-30", "G1 Z-0.5 F300", "G0 Z0" };
+	EXPECT_OK(mill_start(r.m, pit, 4));
+	EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 10));
+	/* GRBL checks the travel when it plans a line, so the move before this one
+	 * is dropped with the planner: a separate program */
+	const char *outside[] = { "G0 X-40", "G0 X5", "G0 X-10" };
+	EXPECT_OK(mill_start(r.m, outside, 3));
+	EXPECT(run_until(&r, MILL_EVENT_ALARM, 1, 10));
+	EXPECT_INT_EQ(r.last[MILL_EVENT_ALARM].code, 2);
+	EXPECT(strstr(r.text[MILL_EVENT_ALARM], "exceeds machine travel") != NULL);
+	run_until(&r, -1, 0, 0.5);
+	EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 1);
+	EXPECT(mill_info(r.m)->soft_limits);
+	finish(&r, &s);
+	double pits[4][3];
+	EXPECT_INT_EQ(read_pits(s.pits, pits, 4), 1);
+	EXPECT_NEAR(pits[0][0], -20, 1e-3);
+	EXPECT_NEAR(pits[0][1], -30, 1e-3);
+	EXPECT_NEAR(pits[0][2], -0.5, 1e-3);
+}
