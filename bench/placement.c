@@ -6,8 +6,12 @@
  *
  *   build/bench/placement [N ...]       default: 10000 100000
  *
- * Each case runs in its own child process so that its peak RSS (getrusage
- * of the child) is its own. The plate is sized so that the pits' mean
+ * Each case runs in its own child process so that its peak RSS and CPU
+ * time (getrusage of the child) are its own; CPU time is printed beside
+ * the wall time because the machine is shared, and wall time alone then
+ * says more about the neighbours than about the placement. The synthetic
+ * image's error map is computed before either clock starts; mean_E (E at
+ * the pit centres) is reported for λ = 0 too, as the baseline. The plate is sized so that the pits' mean
  * spacing is 1.3 x (diameter + wall), as a typical plan would be. The
  * synthetic image is a field of bright discs on a dark ground; E is its
  * eq. 3–4 standard deviation over the pit's disc, computed directly.
@@ -30,6 +34,15 @@ static double now(void)
 	struct timespec t;
 	clock_gettime(CLOCK_MONOTONIC, &t);
 	return (double)t.tv_sec + (double)t.tv_nsec * 1e-9;
+}
+
+/* CPU seconds of the whole process, every thread. */
+static double cpu_seconds(void)
+{
+	struct rusage ru;
+	getrusage(RUSAGE_SELF, &ru);
+	return (double)ru.ru_utime.tv_sec + (double)ru.ru_utime.tv_usec * 1e-6 + (double)ru.ru_stime.tv_sec +
+	       (double)ru.ru_stime.tv_usec * 1e-6;
 }
 
 static double plate_side(size_t n)
@@ -95,25 +108,24 @@ static int run_case(size_t n, place_method_t method, double lambda)
 	if (method == PLACE_PAPER)
 		p.iterations = n > 50000 ? 20 : 50;
 	_cleanup_raster_ raster_t e = { 0 };
-	if (lambda > 0) {
-		if (synthetic_error_map(p.width, &e) < 0)
-			return 1;
+	if (synthetic_error_map(p.width, &e) < 0)
+		return 1;
+	if (lambda > 0)
 		p.error_map = &e;
-	}
 	place_result_t r;
 	char err[512];
-	const double t0 = now();
+	const double t0 = now(), c0 = cpu_seconds();
 	int rc = place_pits(&p, &r, err, sizeof err);
-	const double t = now() - t0;
+	const double t = now() - t0, cpu = cpu_seconds() - c0;
 	if (rc < 0) {
 		fprintf(stderr, "placement failed: %s\n", err);
 		return 1;
 	}
 	double mean_e = 0;
-	for (size_t i = 0; lambda > 0 && i < r.n; i++)
+	for (size_t i = 0; i < r.n; i++)
 		mean_e += raster_sample(&e, r.x[i], r.y[i]) / (double)r.n;
-	printf("%-6s %7zu %4g %8.2f %6u %10.2e %7.3f %7zu %6zu %8.4f", place_method_name(method), r.n, lambda, t,
-	       r.iterations_run, r.capacity_error, r.min_spacing_norm, r.repaired, r.dropped, mean_e);
+	printf("%-6s %7zu %4g %8.2f %6u %10.2e %7.3f %7zu %6zu %8.4f %7.2f", place_method_name(method), r.n, lambda,
+	       t, r.iterations_run, r.capacity_error, r.min_spacing_norm, r.repaired, r.dropped, mean_e, cpu);
 	fflush(stdout);
 	place_result_free(&r);
 	return 0;
@@ -127,7 +139,7 @@ int main(int argc, char **argv)
 		for (int i = 1; i < argc && n_sizes < ARRAY_SIZE(sizes); i++)
 			sizes[n_sizes++] = strtoul(argv[i], NULL, 10);
 	}
-	printf("method      N   λ   wall_s  iters   capacity  δ_X    repaired dropped  mean_E  max_RSS_MB\n");
+	printf("method      N   λ   wall_s  iters   capacity  δ_X    repaired dropped  mean_E   cpu_s  max_RSS_MB\n");
 	for (size_t s = 0; s < n_sizes; s++)
 		for (int m = 0; m < 2; m++)
 			for (int l = 0; l < 2; l++) {

@@ -92,11 +92,16 @@ static size_t hex_lattice(double bx0, double by0, double bx1, double by1, double
 	const double ox = bx0 + (W - ((cols - 1) * h + shift)) / 2, oy = by0 + (H - (rows - 1) * v) / 2;
 	size_t k = 0;
 	if (x && y)
-		for (size_t r = 0; r < (size_t)rows; r++)
-			for (size_t c = 0; c < (size_t)cols && k < max; c++, k++) {
+		for (size_t r = 0; r < (size_t)rows && k < max; r++) {
+			/* a last row that is only partly filled uses lattice places
+			 * spread evenly along it, not its left end */
+			const size_t in_row = MIN((size_t)cols, max - k);
+			for (size_t j = 0; j < in_row; j++, k++) {
+				const size_t c = (size_t)(((double)j + 0.5) * cols / (double)in_row);
 				x[k] = ox + (double)c * h + (r % 2 ? shift : 0);
 				y[k] = oy + (double)r * v;
 			}
+		}
 	return (size_t)(rows * cols);
 }
 
@@ -113,6 +118,12 @@ static size_t hex_layout(const place_domain_t *d, double h, bool tiling, size_t 
 	const double ax = tiling ? MAX(d->cx0 - d->x0, h / 2) : d->cx0 - d->x0;
 	const double ay = tiling ? MAX(d->cy0 - d->y0, h * sqrt(3.0) / 4) : d->cy0 - d->y0;
 	return hex_lattice(d->x0 + ax, d->y0 + ay, d->x1 - ax, d->y1 - ay, h, max, x, y);
+}
+
+/* The hex grid of exactly pitch h (as a tiling when there is room). */
+static size_t hex_pitch_grid(const place_domain_t *d, double h, size_t max, double *x, double *y)
+{
+	return hex_layout(d, h, hex_layout(d, h, true, 0, NULL, NULL) > 0, max, x, y);
 }
 
 /* Exactly n points of the largest-pitch hex grid that holds n. */
@@ -222,6 +233,10 @@ static int check_params(const place_params_t *p, char *err, size_t errsz)
 	if (p->lambda > 0 && p->error_map && (!p->error_map->v || !p->error_map->width || !p->error_map->height ||
 					      !(p->error_map->sx > 0) || !(p->error_map->sy > 0)))
 		return errmsg(err, errsz, -EINVAL, "the error map is empty or has no pixel size");
+	for (size_t k = 0; p->lambda > 0 && p->error_map && k < p->error_map->width * p->error_map->height; k++)
+		if (!isfinite(p->error_map->v[k]))
+			return errmsg(err, errsz, -EINVAL, "the error map has a non-finite value at pixel (%zu, %zu)",
+				      k % p->error_map->width, k / p->error_map->width);
 	return 0;
 }
 
@@ -292,7 +307,7 @@ int place_pits(const place_params_t *p, place_result_t *out, char *err, size_t e
 	const size_t fit = place_hex_capacity(d.cx0, d.cy0, d.cx1, d.cy1, d.spacing);
 	size_t n = p->n_pits;
 	if (n == 0)
-		n = hex_layout(&d, p->pitch, hex_layout(&d, p->pitch, true, 0, NULL, NULL) > 0, 0, NULL, NULL);
+		n = hex_pitch_grid(&d, p->pitch, 0, NULL, NULL);
 	if (n > fit)
 		return errmsg(err, errsz, -ENOSPC,
 			      "%zu pits do not fit: at most %zu pits of diameter %g mm with a %g mm wall fit in the "
@@ -314,7 +329,7 @@ int place_pits(const place_params_t *p, place_result_t *out, char *err, size_t e
 	switch (p->method) {
 	case PLACE_HEX:
 		if (p->n_pits == 0) /* the grid of exactly the pitch asked for */
-			hex_layout(&d, p->pitch, hex_layout(&d, p->pitch, true, 0, NULL, NULL) > 0, n, out->x, out->y);
+			hex_pitch_grid(&d, p->pitch, n, out->x, out->y);
 		else
 			hex_grid_of(n, &d, out->x, out->y);
 		break;

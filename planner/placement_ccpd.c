@@ -11,7 +11,7 @@
  *      areas within ~0.5 %; more buys nothing, since the sites move next;
  *   2. each cell's centroid under the density rho = exp(-λ E), integrated
  *      over the cell polygon: the cell is fanned into triangles and each
- *      triangle cut into m^2 congruent sub-triangles of about half a pixel
+ *      triangle cut into m^2 congruent sub-triangles of at most one pixel
  *      of the error map each, rho sampled (bilinearly) at each
  *      sub-triangle's centroid. That is the midpoint rule at pixel
  *      resolution, not one sample per triangle;
@@ -84,15 +84,15 @@ struct centroid_job {
 };
 
 /* ∫rho and ∫rho·x over triangle (a, b, c), midpoint rule on m^2
- * sub-triangles, m chosen so that each has at most half a pixel's area
- * (and m >= 2): (i, j) up-triangles have their centroid at barycentric
+ * sub-triangles, m chosen so that each has at most a pixel's area (and
+ * m >= 2, so never one sample per fan triangle): (i, j) up-triangles have their centroid at barycentric
  * ((3i+1)/3m, (3j+1)/3m), down-triangles at ((3i+2)/3m, (3j+2)/3m). */
 static void integrate_triangle(const raster_t *rho, double pixel, double ax, double ay, double bx, double by,
 			       double cx, double cy, double *mass, double *mx, double *my)
 {
 	const double ux = bx - ax, uy = by - ay, vx = cx - ax, vy = cy - ay;
 	const double area = fabs(ux * vy - uy * vx) / 2;
-	const int m = (int)CLAMP(ceil(sqrt(2 * area) / pixel), 2.0, 256.0);
+	const int m = (int)CLAMP(ceil(sqrt(area) / pixel), 2.0, 256.0);
 	double s = 0, sx = 0, sy = 0;
 	for (int i = 0; i < m; i++)
 		for (int j = 0; i + j < m; j++)

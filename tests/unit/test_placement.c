@@ -371,4 +371,16 @@ TEST(placement_rejects_bad_parameters_by_name)
 		EXPECT_MSG(strstr(err, cases[i].needle), "case %zu: \"%s\" does not name \"%s\"", i, err,
 			   cases[i].needle);
 	}
+	/* an error map with a hole in it */
+	_cleanup_raster_ raster_t e;
+	step_edge_error_map(&e);
+	e.v[1234] = NAN;
+	place_params_t p;
+	base_params(&p, 100);
+	p.lambda = 4;
+	p.error_map = &e;
+	place_result_t r;
+	char err[256] = "";
+	EXPECT_INT_EQ(place_pits(&p, &r, err, sizeof err), -EINVAL);
+	EXPECT(strstr(err, "non-finite"));
 }
