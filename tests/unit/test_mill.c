@@ -541,33 +541,32 @@ TEST(reset_mid_job_is_detected)
 	free_program(&prog);
 }
 
-/* Short straight feed moves (0.05 mm at 3000 mm/min: a few ms each) leave
- * the planner little slack: whether it runs dry depends on how the host
- * streams. At --speed 100 a host round trip of ~50 µs is 5 ms of machine
- * time, longer than a block: one line per round trip (send-response) cannot
- * keep up, a window of lines per round trip (counting) can. */
+/* Short straight feed moves (0.05 mm at 3000 mm/min: about 3 ms each, and
+ * only "X1.25" on the wire) leave the planner little slack. At --speed 1000
+ * a host round trip of 20-100 µs is 20-100 ms of machine time: one line per
+ * round trip (send-response) cannot keep the planner fed, a window of ~18
+ * lines per round trip (character counting) mostly can. */
 static void make_short_moves(struct program *p, size_t n)
 {
 	size_t cap = 0;
 	*p = (struct program){ 0 };
 	add_line(p, &cap, "G21 G90 G94");
-	add_line(p, &cap, "G0 Z1");
+	add_line(p, &cap, "G1 Z1 F3000");
 	for (size_t i = 0; i < n; i++)
-		add_line(p, &cap, "G1 X%.2f F3000", 0.05 * (double)(i + 1));
+		add_line(p, &cap, "X%.2f", 0.05 * (double)(i + 1));
 }
 
 static double starved_time(mill_stream_protocol_t protocol, const struct program *prog)
 {
 	struct sim s = { 0 };
 	struct run r = { 0 };
-	if (start_job(&r, &s, prog, "100", NULL, protocol, false))
+	if (start_job(&r, &s, prog, "1000", NULL, protocol, false))
 		EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 60));
 	finish(&r, &s);
 	EXPECT_NEAR(sim_stat(&s, "overflow_bytes"), 0, 0);
 	EXPECT_NEAR(sim_stat(&s, "errors"), 0, 0);
 	return sim_stat(&s, "starved_seconds");
 }
-
 TEST(character_counting_keeps_the_planner_fuller_than_send_response)
 {
 	struct program prog;
@@ -758,4 +757,43 @@ TEST(config_set_names_key_value_and_what_is_allowed)
 	EXPECT_INT_EQ(cfg.dtr, MILL_DTR_LOW);
 	EXPECT_STR_EQ(cfg.device_buf, "/dev/ttyACM0");
 	EXPECT_STR_EQ(mill_state_name(MILL_HOLD), "hold");
+}
+
+TEST(work_offsets_in_the_pit_log_and_soft_limits_raise_alarm_2)
+{
+	char state[512];
+	snprintf(state, sizeof state, "%s/grbl.state", harness_tmpdir());
+	const char *const extra[] = { "--homing", "--state", state, NULL };
+	struct sim s = { 0 };
+	ASSERT_OK(sim_start(&s, "100", extra));
+	struct run r = { 0 };
+	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT_OK(mill_home(r.m));
+	EXPECT_OK(mill_command(r.m, "$20=1"));
+	EXPECT_OK(mill_command(r.m, "G10 L20 P1 X0 Y0 Z0"));  /* work zero where homing left the tool */
+	uint64_t end = mono_usec() + 10000000;
+	while ((mill_status(r.m)->state != MILL_IDLE || fabs(mill_status(r.m)->wpos[0]) > 1e-9) && mono_usec() < end)
+		run_until(&r, -1, 0, 0.05);
+	ASSERT(mill_status(r.m)->state == MILL_IDLE);
+	EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+	const char *pit[] = { "G21 G90", "G0 X-20 Y-30", "G1 Z-0.5 F300", "G0 Z0" };
+	EXPECT_OK(mill_start(r.m, pit, 4));
+	EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 10));
+	/* GRBL checks the travel when it plans a line, so the move before this one
+	 * is dropped with the planner: a separate program */
+	const char *outside[] = { "G0 X-40", "G0 X5", "G0 X-10" };
+	EXPECT_OK(mill_start(r.m, outside, 3));
+	EXPECT(run_until(&r, MILL_EVENT_ALARM, 1, 10));
+	EXPECT_INT_EQ(r.last[MILL_EVENT_ALARM].code, 2);
+	EXPECT(strstr(r.text[MILL_EVENT_ALARM], "exceeds machine travel") != NULL);
+	run_until(&r, -1, 0, 0.5);
+	EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 1);
+	EXPECT(mill_info(r.m)->soft_limits);
+	finish(&r, &s);
+	double pits[4][3];
+	EXPECT_INT_EQ(read_pits(s.pits, pits, 4), 1);
+	EXPECT_NEAR(pits[0][0], -20, 1e-3);
+	EXPECT_NEAR(pits[0][1], -30, 1e-3);
+	EXPECT_NEAR(pits[0][2], -0.5, 1e-3);
 }
