@@ -272,7 +272,7 @@ static int calibrate_pattern(int argc, char **argv)
 	snprintf(g.job, sizeof g.job, "calibration %.40s", o.material);
 	_cleanup_gcode_program_ gcode_program_t prog = { 0 };
 	if (gcode_generate(&plan, &m, &g, &prog, err, sizeof err) < 0)
-		return failed("%s", err);
+		return failed("%s (--spindle-rpm, --plunge-feed and --machine choose others)", err);
 	if ((r = gcode_program_write(&prog, output)) < 0)
 		return failed("%s: cannot write the program: %s", output, strerror(-r));
 	if (calib_layout_save(&layout, layout_path, err, sizeof err) < 0 ||

@@ -1,13 +1,9 @@
 /*
  * test_calibrate.c — calibration from pattern to material table.
  *
- * Photos are synthesised from a known albedo(depth) curve: the pattern's
- * plan is rendered by the simulator (planner/simulate.h: each pit a disc
- * whose cell averages to the curve's albedo at its depth), then seen by a
- * camera — a homography with rotation and perspective, lens falloff
- * (cos^4 of the field angle), a dark table around the plate, a reference
- * patch beside it, noise, and 8-bit sRGB quantisation — and written as a
- * PNG that the measurement decodes like any photo. The recovered curve
+ * Photos are synthesised from a known albedo(depth) curve
+ * (tests/calib_synth.h: the simulator's rendering of the pattern seen
+ * through a camera with rotation, perspective, vignetting and noise). The recovered curve
  * must lie within 0.01 albedo RMS of the truth, and the material file it
  * writes must load and invert back to the depths.
  */
@@ -17,6 +13,7 @@
 #include "planner/image.h"
 #include "planner/machine.h"
 #include "planner/simulate.h"
+#include "tests/calib_synth.h"
 #include "tests/harness.h"
 
 #include <fcntl.h>
@@ -34,98 +31,10 @@
 
 /* ---------------------------------------------------------------- the truth and the camera */
 
-static double truth_smooth(double d)
-{
-	return 0.24 + 0.26 * exp(-d / 0.6);
-}
-
 /* Brighter at one depth than the one before: a measurement PAV must fix. */
 static double truth_bump(double d)
 {
-	return truth_smooth(d) + (fabs(d - 0.75) < 1e-9 ? 0.06 : 0);
-}
-
-typedef struct camera {
-	size_t width, height;
-	double px_per_mm, rotation_deg, perspective, offset[2];
-	double falloff;          /* tan of the half field angle at the corners; 0: no vignetting */
-	double gain;             /* exposure: linear value = gain x albedo x falloff */
-	double noise;            /* standard deviation, in encoded (sRGB) units */
-	double reference[4];     /* x, y, w, h pixels */
-	double reference_albedo;
-	uint64_t seed;
-} camera_t;
-
-static void camera_init(camera_t *c)
-{
-	*c = (camera_t){ .width = 460, .height = 520, .px_per_mm = 10, .rotation_deg = 2.5, .perspective = 0.0015,
-			 .offset = { 40, 470 }, .falloff = 0.35, .gain = 1.0, .noise = 0.01,
-			 .reference = { 395, 200, 45, 45 }, .reference_albedo = 0.8, .seed = 7 };
-}
-
-static homography_t camera_homography(const camera_t *c)
-{
-	double a = c->rotation_deg * M_PI / 180, s = c->px_per_mm;
-	/* u right, v down; plate y up, so its axis is flipped */
-	homography_t H = { { s * cos(a), s * sin(a), c->offset[0], s * sin(a), -s * cos(a), c->offset[1],
-			     c->perspective, c->perspective / 2, 1 } };
-	return H;
-}
-
-static double gaussian(uint64_t *s)
-{
-	double u1 = ((double)((*s = *s * 6364136223846793005ull + 1442695040888963407ull) >> 11) + 1) * 0x1.0p-53;
-	double u2 = (double)((*s = *s * 6364136223846793005ull + 1442695040888963407ull) >> 11) * 0x1.0p-53;
-	return sqrt(-2 * log(u1)) * cos(2 * M_PI * u2);
-}
-
-/* Renders the layout's plate with albedo truth(depth) and photographs it. */
-static int synthesise_photo(const calib_layout_t *l, double (*truth)(double), const camera_t *c, const char *path,
-			    double corners[CALIB_FIDUCIALS][2])
-{
-	_cleanup_plan_ plan_t plan;
-	int r = calib_layout_plan(l, &plan);
-	if (r < 0)
-		return r;
-	for (size_t i = 0; i < plan.n_pits; i++)
-		plan.pits[i].albedo = truth(plan.pits[i].depth);
-	material_t m = { .n_samples = 1 };
-	m.albedo[0] = truth(0);
-	_cleanup_raster_ raster_t plate = { 0 };
-	char err[256];
-	if ((r = simulate_preview(&plan, &m, l->diameter / 10, &plate, err, sizeof err)) < 0)
-		return r;
-	homography_t H = camera_homography(c), Hinv;
-	if ((r = homography_invert(&H, &Hinv)) < 0)
-		return r;
-	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
-		homography_apply(&H, l->fiducials[f].x, l->fiducials[f].y, &corners[f][0], &corners[f][1]);
-	_cleanup_free_ float *img = malloc(c->width * c->height * sizeof *img);
-	if (!img)
-		return -ENOMEM;
-	uint64_t seed = c->seed;
-	const double half_diag = hypot((double)c->width, (double)c->height) / 2;
-	for (size_t j = 0; j < c->height; j++)
-		for (size_t i = 0; i < c->width; i++) {
-			double sum = 0;
-			for (int q = 0; q < 9; q++) { /* 3 x 3 samples a pixel */
-				double u = (double)i + (q % 3 + 0.5) / 3, v = (double)j + (q / 3 + 0.5) / 3, x, y;
-				const double *R = c->reference;
-				if (u >= R[0] && u < R[0] + R[2] && v >= R[1] && v < R[1] + R[3])
-					sum += c->reference_albedo;
-				else if (homography_apply(&Hinv, u, v, &x, &y) == 0 && x >= 0 && y >= 0 && x <= l->width &&
-					 y <= l->height)
-					sum += raster_sample(&plate, x, y);
-				else
-					sum += 0.06; /* the table */
-			}
-			double r_field = hypot((double)i + 0.5 - c->width / 2.0, (double)j + 0.5 - c->height / 2.0) / half_diag;
-			double t = r_field * c->falloff, cos4 = 1 / ((1 + t * t) * (1 + t * t));
-			double linear = c->gain * cos4 * sum / 9;
-			double encoded = linear_to_srgb(CLAMP(linear, 0.0, 1.0)) + c->noise * gaussian(&seed);
-			img[j * c->width + i] = (float)srgb_to_linear(CLAMP(encoded, 0.0, 1.0));
-		}
-	return image_write_png(path, img, c->width, c->height, 1, err, sizeof err);
+	return synth_truth_smooth(d) + (fabs(d - 0.75) < 1e-9 ? 0.06 : 0);
 }
 
 static int small_layout(calib_layout_t *l, size_t rows_per_depth)
@@ -150,16 +59,16 @@ static int load_photo(const char *path, raster_t *out)
 }
 
 /* The layout photographed by `cam`, decoded from its PNG like any photo. */
-static int photograph(const calib_layout_t *l, double (*truth)(double), const camera_t *cam, raster_t *photo,
+static int photograph(const calib_layout_t *l, double (*truth)(double), const synth_camera_t *cam, raster_t *photo,
 		      double corners[CALIB_FIDUCIALS][2])
 {
 	char path[512];
 	snprintf(path, sizeof path, "%s/photo.png", harness_tmpdir());
-	int r = synthesise_photo(l, truth, cam, path, corners);
+	int r = synth_photo(l, truth, cam, path, corners);
 	return r < 0 ? r : load_photo(path, photo);
 }
 
-static void options_from_camera(const camera_t *c, calib_measure_options_t *o)
+static void options_from_camera(const synth_camera_t *c, calib_measure_options_t *o)
 {
 	*o = (calib_measure_options_t){ .reference_albedo = c->reference_albedo, .vignette = CALIB_VIGNETTE_RADIAL };
 	memcpy(o->reference, c->reference, sizeof o->reference);
@@ -323,7 +232,7 @@ TEST(sheet_is_a_picture_of_the_layout)
 
 /* ---------------------------------------------------------------- measuring */
 
-static void measure_synthetic(double (*truth)(double), const camera_t *cam, bool auto_locate, calib_result_t *res,
+static void measure_synthetic(double (*truth)(double), const synth_camera_t *cam, bool auto_locate, calib_result_t *res,
 			      calib_layout_t *l, int *ret)
 {
 	char err[512] = "";
@@ -346,14 +255,14 @@ static void measure_synthetic(double (*truth)(double), const camera_t *cam, bool
 
 TEST(measure_recovers_the_curve_from_given_corners)
 {
-	camera_t cam;
-	camera_init(&cam);
+	synth_camera_t cam;
+	synth_camera_init(&cam);
 	_cleanup_calib_layout_ calib_layout_t l = { 0 };
 	_cleanup_calib_result_ calib_result_t res = { 0 };
 	int r;
-	measure_synthetic(truth_smooth, &cam, false, &res, &l, &r);
+	measure_synthetic(synth_truth_smooth, &cam, false, &res, &l, &r);
 	ASSERT(r == 0);
-	double rms = rms_against(&res, truth_smooth);
+	double rms = rms_against(&res, synth_truth_smooth);
 	EXPECT_LE(rms, 0.01);
 	EXPECT_LE(res.residual_mm, 0.05);
 	/* the lens falloff was seen: it darkens towards the corners */
@@ -374,7 +283,7 @@ TEST(measure_recovers_the_curve_from_given_corners)
 	EXPECT(again.n_sprites >= 2);
 	for (size_t d = 1; d < again.n_samples && again.depth[d] <= again.max_depth; d++) {
 		bool clamped;
-		double depth = material_depth_for(&again, truth_smooth(again.depth[d]), &clamped);
+		double depth = material_depth_for(&again, synth_truth_smooth(again.depth[d]), &clamped);
 		EXPECT_NEAR(depth, again.depth[d], 0.08);
 	}
 	struct stat st;
@@ -385,8 +294,8 @@ TEST(measure_recovers_the_curve_from_given_corners)
 
 TEST(measure_finds_the_fiducials_itself)
 {
-	camera_t cam;
-	camera_init(&cam);
+	synth_camera_t cam;
+	synth_camera_init(&cam);
 	cam.rotation_deg = -4;
 	cam.offset[0] = 60;
 	cam.offset[1] = 480;
@@ -395,16 +304,16 @@ TEST(measure_finds_the_fiducials_itself)
 	_cleanup_calib_layout_ calib_layout_t l = { 0 };
 	_cleanup_calib_result_ calib_result_t res = { 0 };
 	int r;
-	measure_synthetic(truth_smooth, &cam, true, &res, &l, &r);
+	measure_synthetic(synth_truth_smooth, &cam, true, &res, &l, &r);
 	ASSERT(r == 0);
-	EXPECT_LE(rms_against(&res, truth_smooth), 0.01);
+	EXPECT_LE(rms_against(&res, synth_truth_smooth), 0.01);
 	EXPECT_LE(res.residual_mm, 0.05);
 }
 
 TEST(measure_fixes_a_non_monotone_measurement)
 {
-	camera_t cam;
-	camera_init(&cam);
+	synth_camera_t cam;
+	synth_camera_init(&cam);
 	cam.seed = 5;
 	_cleanup_calib_layout_ calib_layout_t l = { 0 };
 	_cleanup_calib_result_ calib_result_t res = { 0 };
@@ -423,15 +332,15 @@ TEST(measure_fixes_a_non_monotone_measurement)
 
 TEST(measure_refuses_a_photo_of_another_layout)
 {
-	camera_t cam;
-	camera_init(&cam);
+	synth_camera_t cam;
+	synth_camera_init(&cam);
 	_cleanup_calib_layout_ calib_layout_t l = { 0 }, other = { 0 };
 	ASSERT_OK(small_layout(&l, 2));
 	ASSERT_OK(small_layout(&other, 3));
 	char err[512] = "";
 	double corners[CALIB_FIDUCIALS][2];
 	_cleanup_raster_ raster_t photo = { 0 };
-	ASSERT_OK(photograph(&l, truth_smooth, &cam, &photo, corners));
+	ASSERT_OK(photograph(&l, synth_truth_smooth, &cam, &photo, corners));
 	calib_measure_options_t o;
 	options_from_camera(&cam, &o);
 	_cleanup_calib_result_ calib_result_t res = { 0 };
@@ -471,15 +380,15 @@ TEST(measure_refuses_a_photo_of_another_layout)
 
 TEST(measure_refuses_a_saturated_reference)
 {
-	camera_t cam;
-	camera_init(&cam);
+	synth_camera_t cam;
+	synth_camera_init(&cam);
 	cam.gain = 1.35; /* 0.8 x 1.35 clips */
 	_cleanup_calib_layout_ calib_layout_t l = { 0 };
 	ASSERT_OK(small_layout(&l, 2));
 	char err[512] = "";
 	double corners[CALIB_FIDUCIALS][2];
 	_cleanup_raster_ raster_t photo = { 0 };
-	ASSERT_OK(photograph(&l, truth_smooth, &cam, &photo, corners));
+	ASSERT_OK(photograph(&l, synth_truth_smooth, &cam, &photo, corners));
 	calib_measure_options_t o;
 	options_from_camera(&cam, &o);
 	memcpy(o.corners, corners, sizeof corners);
@@ -574,11 +483,11 @@ TEST(cli_pattern_then_measure)
 	_cleanup_calib_layout_ calib_layout_t l = { 0 };
 	snprintf(path, sizeof path, "%s/layout.json", dir);
 	ASSERT_OK(calib_layout_load(&l, path, err, sizeof err));
-	camera_t cam;
-	camera_init(&cam);
+	synth_camera_t cam;
+	synth_camera_init(&cam);
 	double corners[CALIB_FIDUCIALS][2];
 	snprintf(path, sizeof path, "%s/photo.png", dir);
-	ASSERT_OK(synthesise_photo(&l, truth_smooth, &cam, path, corners));
+	ASSERT_OK(synth_photo(&l, synth_truth_smooth, &cam, path, corners));
 	char reference[64];
 	snprintf(reference, sizeof reference, "%g,%g,%g,%g", cam.reference[0], cam.reference[1], cam.reference[2],
 		 cam.reference[3]);
@@ -590,7 +499,7 @@ TEST(cli_pattern_then_measure)
 	snprintf(path, sizeof path, "%s/oak.material", dir);
 	ASSERT_OK(material_load(&m, path, err, sizeof err));
 	EXPECT_STR_EQ(m.name, "oak");
-	EXPECT_NEAR(m.albedo[0], truth_smooth(0), 0.015);
+	EXPECT_NEAR(m.albedo[0], synth_truth_smooth(0), 0.015);
 
 	/* bad options: exit 2, naming the option and what is allowed */
 	char *bad_depths[] = { pitmill, "calibrate", "pattern", "--material", "oak", "--depths", "0.5:2:0.25", "-o", "x.nc",
