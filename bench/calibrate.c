@@ -40,29 +40,15 @@ static void report(const char *what, stopwatch_t t)
 	       clock_s(CLOCK_PROCESS_CPUTIME_ID) - t.cpu);
 }
 
-static double rms(const calib_result_t *r)
-{
-	double ss = 0;
-	for (size_t d = 0; d < r->n_depths; d++)
-		ss += (r->fit[d] - synth_truth_smooth(r->depth[d])) * (r->fit[d] - synth_truth_smooth(r->depth[d]));
-	return sqrt(ss / (double)r->n_depths);
-}
-
 int main(int argc, char **argv)
 {
 	size_t w = 4000, h = 3000;
 	if (argc > 1 && sscanf(argv[1], "%zux%zu", &w, &h) != 2)
 		return fprintf(stderr, "usage: %s [WIDTHxHEIGHT]\n", argv[0]), 2;
-	calib_pattern_options_t po;
-	calib_pattern_options_init(&po);
-	snprintf(po.material, sizeof po.material, "bench");
-	po.n_depths = 11;
-	for (size_t i = 0; i < po.n_depths; i++)
-		po.depths[i] = 0.25 * (double)i;
 	char err[1024], dir[] = "/tmp/pitmill-bench-calibrate-XXXXXX", photo_path[128], material[128];
 	_cleanup_calib_layout_ calib_layout_t l = { 0 };
-	if (calib_layout_make(&po, &l, err, sizeof err) < 0 || !mkdtemp(dir))
-		return fprintf(stderr, "setup: %s\n", err), 1;
+	if (synth_layout(&l, 11, 3, 12) < 0 || !mkdtemp(dir))
+		return fprintf(stderr, "cannot set up in %s\n", dir), 1;
 	snprintf(photo_path, sizeof photo_path, "%s/photo.png", dir);
 	snprintf(material, sizeof material, "%s/bench.material", dir);
 
@@ -104,7 +90,7 @@ int main(int argc, char **argv)
 		if (calib_measure(&l, &photo, &o, &res, err, sizeof err) < 0)
 			return fprintf(stderr, "measure: %s\n", err), 1;
 		report(auto_locate ? "measure, --corners auto" : "measure, corners given", t);
-		printf("    curve RMS error %.4f albedo, pits placed within %.4f mm RMS\n", rms(&res), res.residual_mm);
+		printf("    curve RMS error %.4f albedo, pits placed within %.4f mm RMS\n", synth_curve_rms(&res, synth_truth_smooth), res.residual_mm);
 		if (auto_locate) {
 			t = start();
 			if (calib_write_material(&l, &res, "bench", material, NULL, err, sizeof err) < 0)

@@ -19,6 +19,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -26,6 +27,30 @@
 static inline double synth_truth_smooth(double d)
 {
 	return 0.24 + 0.26 * exp(-d / 0.6);
+}
+
+/* A pattern of depths 0, 0.25, ... (n_depths of them), K rows of N pits. */
+static inline int synth_layout(calib_layout_t *l, size_t n_depths, size_t rows_per_depth, size_t pits_per_row)
+{
+	calib_pattern_options_t o;
+	calib_pattern_options_init(&o);
+	snprintf(o.material, sizeof o.material, "synthetic");
+	o.n_depths = n_depths;
+	for (size_t i = 0; i < o.n_depths; i++)
+		o.depths[i] = 0.25 * (double)i;
+	o.rows_per_depth = rows_per_depth;
+	o.pits_per_row = pits_per_row;
+	char err[256];
+	return calib_layout_make(&o, l, err, sizeof err);
+}
+
+/* RMS distance of a measured curve's fit from the truth, over its depths. */
+static inline double synth_curve_rms(const calib_result_t *r, double (*truth)(double))
+{
+	double ss = 0;
+	for (size_t d = 0; d < r->n_depths; d++)
+		ss += (r->fit[d] - truth(r->depth[d])) * (r->fit[d] - truth(r->depth[d]));
+	return sqrt(ss / (double)r->n_depths);
 }
 
 typedef struct synth_camera {

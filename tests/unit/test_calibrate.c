@@ -39,16 +39,7 @@ static double truth_bump(double d)
 
 static int small_layout(calib_layout_t *l, size_t rows_per_depth)
 {
-	calib_pattern_options_t o;
-	calib_pattern_options_init(&o);
-	snprintf(o.material, sizeof o.material, "testwood");
-	o.n_depths = 9;
-	for (size_t i = 0; i < o.n_depths; i++)
-		o.depths[i] = 0.25 * (double)i;
-	o.rows_per_depth = rows_per_depth;
-	o.pits_per_row = 10;
-	char err[256];
-	return calib_layout_make(&o, l, err, sizeof err);
+	return synth_layout(l, 9, rows_per_depth, 10);
 }
 
 static int load_photo(const char *path, raster_t *out)
@@ -72,14 +63,6 @@ static void options_from_camera(const synth_camera_t *c, calib_measure_options_t
 {
 	*o = (calib_measure_options_t){ .reference_albedo = c->reference_albedo, .vignette = CALIB_VIGNETTE_RADIAL };
 	memcpy(o->reference, c->reference, sizeof o->reference);
-}
-
-static double rms_against(const calib_result_t *r, double (*truth)(double))
-{
-	double ss = 0;
-	for (size_t d = 0; d < r->n_depths; d++)
-		ss += (r->fit[d] - truth(r->depth[d])) * (r->fit[d] - truth(r->depth[d]));
-	return sqrt(ss / (double)r->n_depths);
 }
 
 /* ---------------------------------------------------------------- pieces */
@@ -262,7 +245,7 @@ TEST(measure_recovers_the_curve_from_given_corners)
 	int r;
 	measure_synthetic(synth_truth_smooth, &cam, false, &res, &l, &r);
 	ASSERT(r == 0);
-	double rms = rms_against(&res, synth_truth_smooth);
+	double rms = synth_curve_rms(&res, synth_truth_smooth);
 	EXPECT_LE(rms, 0.01);
 	EXPECT_LE(res.residual_mm, 0.05);
 	/* the lens falloff was seen: it darkens towards the corners */
@@ -306,7 +289,7 @@ TEST(measure_finds_the_fiducials_itself)
 	int r;
 	measure_synthetic(synth_truth_smooth, &cam, true, &res, &l, &r);
 	ASSERT(r == 0);
-	EXPECT_LE(rms_against(&res, synth_truth_smooth), 0.01);
+	EXPECT_LE(synth_curve_rms(&res, synth_truth_smooth), 0.01);
 	EXPECT_LE(res.residual_mm, 0.05);
 }
 
