@@ -280,7 +280,8 @@ int cmd_send(int argc, char **argv)
 	s.begin = now_usec();
 	r = mill_open(&cfg, on_event, &s, &s.mill);
 	if (r < 0) {
-		fprintf(stderr, "pitmill send: cannot open %s: %s\n", cfg.device_buf, strerror(-r));
+		if (r == -EINVAL || r == -ENOMEM)  /* the driver itself says why for everything else */
+			fprintf(stderr, "pitmill send: cannot open %s: %s\n", cfg.device_buf, strerror(-r));
 		return EXIT_FAILED;
 	}
 	r = run(&s, sfd);

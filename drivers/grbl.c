@@ -132,6 +132,7 @@ typedef struct grbl {
 	enum phase phase;
 	enum job job;
 	enum cancel cancel;
+	int cancel_idle_reports;
 	bool reset_sent;
 	bool connected_reported;
 	uint64_t now;
@@ -529,7 +530,12 @@ static void status_received(mill_t *m, char *body)
 	}
 	switch (g->cancel) {
 	case CANCEL_HOLDING:
-		if ((state == MILL_HOLD && hold_complete) || state == MILL_IDLE || state == MILL_ALARM || state == MILL_CHECK) {
+		/* Idle must be seen twice: the first report may have left GRBL
+		 * before our '!' arrived, while the machine was about to move. */
+		if (state == MILL_IDLE)
+			g->cancel_idle_reports++;
+		if ((state == MILL_HOLD && hold_complete) || g->cancel_idle_reports >= 2 || state == MILL_ALARM ||
+		    state == MILL_CHECK) {
 			g->cancel = CANCEL_RESETTING;
 			send_realtime(m, RT_RESET);
 		}
@@ -1047,8 +1053,11 @@ static int grbl_cancel(mill_t *m)
 	stop_job(m);
 	drop_commands(g);
 	g->out_len = 0;  /* unsent line bytes never reach the controller */
+	/* Only states in which nothing can start moving skip the hold: the last
+	 * report may be old, and a reset while moving loses the position. */
 	mill_state_t s = m->status.state;
-	if ((s == MILL_HOLD && m->status.hold_complete) || s == MILL_IDLE || s == MILL_ALARM || s == MILL_CHECK) {
+	g->cancel_idle_reports = 0;
+	if ((s == MILL_HOLD && m->status.hold_complete) || s == MILL_ALARM || s == MILL_CHECK) {
 		g->cancel = CANCEL_RESETTING;
 		send_realtime(m, RT_RESET);
 	} else {
