@@ -383,68 +383,33 @@ static void print_estimate_row(const char *name, const estimate_t *e, double ref
 	putchar('\n');
 }
 
-static int estimate_plan_with(const plan_t *plan, const machine_t *m, gcode_options_t o, bool to_safe, estimate_t *e)
-{
-	_cleanup_gcode_program_ gcode_program_t prog_ = { 0 };
-	char err[1024];
-	o.retract_to_safe = to_safe;
-	o.dialect = GCODE_GRBL;
-	if (gcode_generate(plan, m, &o, &prog_, err, sizeof err) < 0)
-		return failed("%s", err), -EINVAL;
-	*e = prog_.estimate;
-	return 0;
-}
-
 /* The four rows of --compare on one machine: how the time of the same pits
  * falls as the order and the retract height improve, down to the floor. */
 static int estimate_compare(const plan_t *plan, const machine_t *m, const struct parsed *p)
 {
-	_cleanup_plan_ plan_t serp, tsp;
-	plan_init(&serp);
-	plan_init(&tsp);
-	if (plan_copy(&serp, plan) < 0 || plan_copy(&tsp, plan) < 0)
-		return failed("out of memory");
-	order_options_t o = p->order;
-	plan_start(plan, m, &o);
-	o.method = ORDER_SERPENTINE;
-	char err[256];
-	if (order_plan(&serp, &o, NULL, err, sizeof err) < 0)
+	gcode_comparison_t c;
+	char err[1024];
+	if (gcode_compare(plan, m, &p->gcode, &p->order, &c, err, sizeof err) < 0)
 		return failed("%s", err);
-	bool reordered = strcmp(plan->order, "tsp") != 0;
-	order_report_t rep = { 0 };
-	o.method = ORDER_TSP;
-	if (reordered && order_plan(&tsp, &o, &rep, err, sizeof err) < 0)
-		return failed("%s", err);
-
-	estimate_t naive, paper, ours, floor_ = { 0 };
-	double feed = p->gcode.plunge_feed > 0 ? p->gcode.plunge_feed : plan->plunge_feed;
-	if (estimate_plan_with(plan, m, p->gcode, true, &naive) < 0 ||
-	    estimate_plan_with(&serp, m, p->gcode, true, &paper) < 0 ||
-	    estimate_plan_with(&tsp, m, p->gcode, false, &ours) < 0)
-		return EXIT_FAILED;
-	for (size_t i = 0; i < plan->n_pits; i++)
-		if (plan->pits[i].depth >= GCODE_MIN_DEPTH)
-			floor_.cutting_s += plan->pits[i].depth / (feed / 60.0);
-	floor_.total_s = floor_.cutting_s;
-
 	printf("%zu pits on %s (times in s; ratio to paper-style)\n", plan->n_pits, m->name);
 	printf("%-12s %9s %10s %10s %10s %8s   %5s\n", "row", "total", "cutting", "retract", "travel", "dwell", "ratio");
-	print_estimate_row("naive", &naive, paper.total_s);
-	print_estimate_row("paper-style", &paper, paper.total_s);
-	print_estimate_row("pitmill", &ours, paper.total_s);
-	print_estimate_row("floor", &floor_, paper.total_s);
+	print_estimate_row("naive", &c.naive, c.paper.total_s);
+	print_estimate_row("paper-style", &c.paper, c.paper.total_s);
+	print_estimate_row("pitmill", &c.pitmill, c.paper.total_s);
+	print_estimate_row("floor", &c.floor, c.paper.total_s);
 	printf("naive: the plan's stored order (%s), safe height (%.1f mm) between pits; paper-style: serpentine rows, "
 	       "same retract;\npitmill: %s, retract to the R plane (%.2f mm above the surface) between pits; floor: "
 	       "every pit's depth at the plunge feed.\n",
-	       plan->order, p->gcode.safe_height, reordered ? "reordered by tsp now" : "the plan's tsp order",
+	       plan->order, p->gcode.safe_height, c.reordered ? "reordered by tsp now" : "the plan's tsp order",
 	       p->gcode.retract);
-	double rest = ours.total_s - floor_.total_s;
+	const estimate_t *e = &c.pitmill;
+	double rest = e->total_s - c.floor.total_s;
 	if (rest > 0)
 		printf("pitmill above the floor: %.0f s — feeding through the R gap and ramps %.0f s (%.0f%%), "
 		       "retracts %.0f s (%.0f%%), travel %.0f s (%.0f%%), dwell and spin-up %.0f s (%.0f%%)\n",
-		       rest, ours.cutting_s - floor_.cutting_s, 100 * (ours.cutting_s - floor_.cutting_s) / rest,
-		       ours.retract_s, 100 * ours.retract_s / rest, ours.travel_s, 100 * ours.travel_s / rest,
-		       ours.dwell_s, 100 * ours.dwell_s / rest);
+		       rest, e->cutting_s - c.floor.cutting_s, 100 * (e->cutting_s - c.floor.cutting_s) / rest,
+		       e->retract_s, 100 * e->retract_s / rest, e->travel_s, 100 * e->travel_s / rest, e->dwell_s,
+		       100 * e->dwell_s / rest);
 	return EXIT_OK;
 }
 
@@ -492,8 +457,11 @@ int cmd_estimate(int argc, char **argv)
 			return EXIT_FAILED;
 		if (p.compare)
 			return estimate_compare(&plan, &m, &p);
-		if (estimate_plan_with(&plan, &m, p.gcode, false, &e) < 0)
-			return EXIT_FAILED;
+		_cleanup_gcode_program_ gcode_program_t prog_ = { 0 };
+		char err[1024];
+		if (gcode_generate(&plan, &m, &p.gcode, &prog_, err, sizeof err) < 0)
+			return failed("%s", err);
+		e = prog_.estimate;
 	} else {
 		if (p.compare)
 			return usage_error("--compare needs a PLAN.json, not a G-code file");

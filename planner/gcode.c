@@ -16,6 +16,7 @@
  */
 #include "planner/gcode.h"
 #include "planner/errmsg.h"
+#include "planner/order.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 
@@ -456,4 +457,52 @@ const char *gcode_program_line(const gcode_program_t *p, size_t i, size_t *ret_l
 int gcode_program_write(const gcode_program_t *p, const char *path)
 {
 	return write_file_atomic(path, p->text, p->len, 0644);
+}
+
+static int estimate_with(const plan_t *plan, const machine_t *m, gcode_options_t o, bool to_safe, estimate_t *ret,
+			 char *err, size_t errsz)
+{
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	o.retract_to_safe = to_safe;
+	o.dialect = GCODE_GRBL;
+	int r = gcode_generate(plan, m, &o, &p, err, errsz);
+	if (r >= 0)
+		*ret = p.estimate;
+	return r;
+}
+
+int gcode_compare(const plan_t *plan, const machine_t *m, const gcode_options_t *o,
+		  const struct order_options *order, gcode_comparison_t *ret, char *err, size_t errsz)
+{
+	_cleanup_plan_ plan_t serp, tsp;
+	plan_init(&serp);
+	plan_init(&tsp);
+	if (plan_copy(&serp, plan) < 0 || plan_copy(&tsp, plan) < 0)
+		return -ENOMEM;
+	order_options_t oo = *order;
+	double start[3];
+	gcode_start_position(plan, m, false, start);
+	oo.start[0] = start[0], oo.start[1] = start[1];
+	oo.machine = m;
+	oo.method = ORDER_SERPENTINE;
+	int r = order_plan(&serp, &oo, NULL, err, errsz);
+	gcode_comparison_t c = { .reordered = strcmp(plan->order, "tsp") != 0 };
+	oo.method = ORDER_TSP;
+	if (r >= 0 && c.reordered)
+		r = order_plan(&tsp, &oo, NULL, err, errsz);
+	if (r >= 0)
+		r = estimate_with(plan, m, *o, true, &c.naive, err, errsz);
+	if (r >= 0)
+		r = estimate_with(&serp, m, *o, true, &c.paper, err, errsz);
+	if (r >= 0)
+		r = estimate_with(&tsp, m, *o, false, &c.pitmill, err, errsz);
+	if (r < 0)
+		return r;
+	double feed = (o->plunge_feed > 0 ? o->plunge_feed : plan->plunge_feed) / 60.0;
+	for (size_t i = 0; i < plan->n_pits; i++)
+		if (plan->pits[i].depth >= GCODE_MIN_DEPTH)
+			c.floor.cutting_s += plan->pits[i].depth / feed;
+	c.floor.total_s = c.floor.cutting_s;
+	*ret = c;
+	return 0;
 }

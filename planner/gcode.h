@@ -82,6 +82,21 @@ const char *gcode_program_line(const gcode_program_t *p, size_t i, size_t *ret_l
 /* Writes the program atomically. */
 int gcode_program_write(const gcode_program_t *p, const char *path);
 
+/* `pitmill estimate --compare`: the same pits on the same machine, drilled
+ * as naive tools do (the plan's stored order, safe height between pits), as
+ * the paper did (serpentine rows, safe height between pits), as pitmill does
+ * (TSP order — the plan's if it has one, else made now with `order` — and
+ * the R plane between pits), and the floor: each pit's depth at the plunge
+ * feed, the time no program can beat. */
+typedef struct gcode_comparison {
+	estimate_t naive, paper, pitmill, floor;
+	bool reordered;        /* the pitmill row was ordered now, not taken from the plan */
+} gcode_comparison_t;
+
+struct order_options;
+int gcode_compare(const plan_t *plan, const machine_t *m, const gcode_options_t *o,
+		  const struct order_options *order, gcode_comparison_t *ret, char *err, size_t errsz);
+
 /* The machine's start position in the program's coordinates (plate corner or
  * centre origin, z = 0 on the surface). */
 void gcode_start_position(const plan_t *plan, const machine_t *m, bool centre_origin, double ret[3]);

@@ -323,30 +323,67 @@ static void undo_log(struct tsp *t)
 	t->logging = was;
 }
 
-static double try_two_opt(struct tsp *t, uint32_t a)
+/* Is b on the forward path from a to c? */
+static bool between(const struct tsp *t, uint32_t a, uint32_t b, uint32_t c)
 {
-	if (a == t->dummy)
+	uint32_t pa = t->pos[a], pb = t->pos[b], pc = t->pos[c];
+	return pa <= pc ? pa <= pb && pb <= pc : pb >= pa || pb <= pc;
+}
+
+/* 2-opt, and the sequential 3-opt moves that extend it (a Lin–Kernighan
+ * search of depth 2, evaluated without moving anything). Break (t1,t2),
+ * join t2 to a candidate t3, break (t3,t4) so that closing (t4,t1) would
+ * give a tour; if that is shorter, do it. Otherwise break the would-be
+ * closing edge again: join t4 to a candidate t5, break (t5,t6) and close
+ * (t6,t1). After the first move the path t2..t4 would be reversed, so t6 is
+ * t5's neighbour on the other side when t5 lies on it. */
+static double try_two_three_opt(struct tsp *t, uint32_t t1)
+{
+	if (t1 == t->dummy)
 		return 0;
 	for (int dir = 0; dir < 2; dir++) {
-		uint32_t b = dir ? pred(t, a) : succ(t, a);
-		if (fixed_edge(t, a, b))
+		bool fwd = dir == 0;
+		uint32_t t2 = fwd ? succ(t, t1) : pred(t, t1);
+		if (fixed_edge(t, t1, t2))
 			continue;
-		double d_ab = cost(t, a, b);
+		double d12 = cost(t, t1, t2);
 		for (size_t k = 0; k < K_NEIGHBOURS; k++) {
-			uint32_t c = t->cand[(size_t)a * K_NEIGHBOURS + k];
-			if (c == NONE)
+			uint32_t t3 = t->cand[(size_t)t2 * K_NEIGHBOURS + k];
+			if (t3 == NONE)
 				break;
-			double g1 = d_ab - cost(t, a, c);
+			double g1 = d12 - cost(t, t2, t3);
 			if (g1 <= EPS)
 				break;
-			uint32_t d = dir ? pred(t, c) : succ(t, c);
-			if (c == b || d == a || fixed_edge(t, c, d))
+			uint32_t t4 = fwd ? pred(t, t3) : succ(t, t3);
+			if (t3 == t1 || t4 == t2 || fixed_edge(t, t3, t4))
 				continue;
-			double gain = g1 + cost(t, c, d) - cost(t, b, d);
+			double g_open = g1 + cost(t, t3, t4);
+			double gain = g_open - cost(t, t4, t1);
 			if (gain > EPS) {
-				two_opt_move(t, a, b, c, d);
-				push(t, a), push(t, b), push(t, c), push(t, d);
+				two_opt_move(t, t1, t2, t4, t3);
+				push(t, t1), push(t, t2), push(t, t3), push(t, t4);
 				return gain;
+			}
+			for (size_t j = 0; j < K_NEIGHBOURS; j++) {
+				uint32_t t5 = t->cand[(size_t)t4 * K_NEIGHBOURS + j];
+				if (t5 == NONE)
+					break;
+				double g2 = g_open - cost(t, t4, t5);
+				if (g2 <= EPS)
+					break;
+				if (t5 == t1 || t5 == t3)
+					continue;
+				bool reversed = fwd ? between(t, t2, t5, t4) : between(t, t4, t5, t2);
+				uint32_t t6 = fwd != reversed ? pred(t, t5) : succ(t, t5);
+				if (t6 == t1 || fixed_edge(t, t5, t6))
+					continue;
+				gain = g2 + cost(t, t5, t6) - cost(t, t6, t1);
+				if (gain > EPS) {
+					two_opt_move(t, t1, t2, t4, t3); /* t1 t4 .. t2 t3 */
+					two_opt_move(t, t1, t4, t6, t5);
+					push(t, t1), push(t, t2), push(t, t3), push(t, t4), push(t, t5), push(t, t6);
+					return gain;
+				}
 			}
 		}
 	}
@@ -421,7 +458,7 @@ static double local_search(struct tsp *t)
 	double gained = 0;
 	while (t->q_len && t->r >= 0) {
 		uint32_t a = pop(t);
-		double g = try_two_opt(t, a);
+		double g = try_two_three_opt(t, a);
 		if (g <= 0)
 			g = try_or_opt(t, a);
 		gained += g;

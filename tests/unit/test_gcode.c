@@ -7,6 +7,7 @@
 #include "common/macro.h"
 #include "planner/gcode.h"
 #include "planner/machine.h"
+#include "planner/order.h"
 #include "tests/harness.h"
 #include "tests/synth.h"
 
@@ -274,4 +275,29 @@ TEST(gcode_estimate_matches_reparsed_file)
 	/* the three dialects drill the same moves */
 	EXPECT_NEAR(totals[GCODE_LINUXCNC], totals[GCODE_GRBL], 1e-6);
 	EXPECT_NEAR(totals[GCODE_MACH3], totals[GCODE_GRBL], 1e-6);
+}
+
+TEST(gcode_compare_pitmill_beats_the_paper_by_40_percent)
+{
+	/* the plate: 10,000 pits of 0.8 mm on 130 x 130 mm, wood, desktop-mill */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 130, 130, 12) == 0);
+	EXPECT(plan.n_pits >= 9500 && plan.n_pits <= 10500);
+	machine_t m = desktop();
+	gcode_options_t o;
+	gcode_options_init(&o);
+	order_options_t order;
+	order_options_init(&order);
+	order.budget_s = 0;
+	order.max_kicks = 5000;
+	gcode_comparison_t c;
+	char err[512] = "";
+	ASSERT_OK(gcode_compare(&plan, &m, &o, &order, &c, err, sizeof err));
+	EXPECT(c.reordered);
+	EXPECT_LE(c.pitmill.total_s, 0.6 * c.paper.total_s);
+	EXPECT_LE(c.pitmill.travel_s, c.paper.travel_s);
+	EXPECT_LE(c.floor.total_s, c.pitmill.cutting_s);
+	EXPECT(c.floor.total_s > 0);
+	/* the naive and paper rows drill the same pits with the same retracts */
+	EXPECT_NEAR(c.naive.retract_s, c.paper.retract_s, 1e-6 * c.paper.retract_s);
 }
