@@ -17,6 +17,8 @@
 #include "client/commands.h"
 #include "common/fileio.h"
 #include "common/macro.h"
+#include "planner/machine.h"
+#include "planner/order.h"
 #include "planner/planner.h"
 
 #include <jansson.h>
@@ -32,6 +34,7 @@ typedef struct plan_cli {
 	const char *image;
 	const char *output;
 	const char *metrics_path;
+	order_options_t order;  /* the drilling order made after placement */
 	bool quiet;
 	bool tty;
 } plan_cli_t;
@@ -170,6 +173,22 @@ static int opt_depth(plan_cli_t *c, const char *opt, const char *v)
 	return 0;
 }
 
+static int opt_order(plan_cli_t *c, const char *opt, const char *v)
+{
+	static const char *const words[] = { "none", "serpentine", "tsp" };
+	int k = parse_word(c, opt, v, words, ARRAY_SIZE(words));
+	if (k < 0)
+		return -EINVAL;
+	return order_method_from_string(words[k], &c->order.method);
+}
+
+static int opt_order_budget(plan_cli_t *c, const char *opt, const char *v)
+{
+	if (!parse_real(v, 0, 86400, &c->order.budget_s))
+		return usage_error(c, "%s '%s': expected seconds from 0 to 86400", opt, v);
+	return 0;
+}
+
 typedef struct option_spec {
 	const char *name, *alias;
 	const char *value;  /* NULL: a flag */
@@ -199,6 +218,8 @@ static const option_spec_t options[] = {
 	{ "--preview", NULL, "P.png", opt_preview, true, "simulated plate" },
 	{ "--pitmap", NULL, "M.png", opt_pitmap, true, "pits shaded by depth" },
 	{ "--metrics", NULL, "M.json", opt_metrics, false, "metrics as JSON" },
+	{ "--order", NULL, "none|serpentine|tsp", opt_order, true, "drilling order (default tsp, on desktop-mill)" },
+	{ "--order-budget", NULL, "S", opt_order_budget, true, "seconds for the tsp search (default 1)" },
 	{ "--quiet", "-q", NULL, opt_quiet, false, "no progress on stderr" },
 };
 
@@ -314,6 +335,7 @@ static int cli_setup(plan_cli_t *c, const char *command, int argc, char **argv, 
 {
 	*c = (plan_cli_t){ .command = command, .tty = isatty(STDERR_FILENO) };
 	planner_options_init(&c->opt);
+	order_options_init(&c->order);
 	int r = parse_args(c, argc, argv);
 	if (r != 0)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
@@ -336,6 +358,15 @@ int cmd_plan(int argc, char **argv)
 	r = planner_run(&c.opt, &src, &progress, &plan, err, sizeof err);
 	if (r < 0) {
 		fprintf(stderr, "%spitmill plan: %s\n", c.tty && !c.quiet ? "\n" : "", err[0] ? err : strerror(-r));
+		return EXIT_FAILED;
+	}
+	/* the order starts where the default machine starts and times its hops */
+	machine_t machine;
+	if (machine_load(&machine, "desktop-mill", err, sizeof err) < 0)
+		machine_init_grbl_default(&machine);
+	order_options_for_machine(&c.order, &machine);
+	if (order_plan(&plan, &c.order, NULL, err, sizeof err) < 0) {
+		fprintf(stderr, "pitmill plan: %s\n", err);
 		return EXIT_FAILED;
 	}
 	if ((r = plan_save(&plan, c.output)) < 0) {

@@ -263,15 +263,6 @@ static void parsed_init(struct parsed *p)
 	p->segments = STL_DEFAULT_SEGMENTS;
 }
 
-static void plan_start(const plan_t *plan, const machine_t *m, order_options_t *o)
-{
-	double start[3];
-	gcode_start_position(plan, m, false, start);
-	o->start[0] = start[0];
-	o->start[1] = start[1];
-	o->machine = m;
-}
-
 static void print_order_report(FILE *f, const order_report_t *r, order_method_t method)
 {
 	fprintf(f, "order %s: path %.1f mm (+ %.1f mm lead-in), travel %.1f s, 2-NN bound %.1f mm, ratio %.4f",
@@ -303,7 +294,7 @@ int cmd_order(int argc, char **argv)
 	machine_t m;
 	if (load_plan(&plan, p.input) < 0 || load_machine(&m, p.machine, NULL) < 0)
 		return EXIT_FAILED;
-	plan_start(&plan, &m, &p.order);
+	order_options_for_machine(&p.order, &m);
 	order_report_t rep;
 	char err[256];
 	if (order_plan(&plan, &p.order, &rep, err, sizeof err) < 0)

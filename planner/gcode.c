@@ -376,9 +376,11 @@ static int check_program_envelope(const struct ctx *c)
 
 void gcode_start_position(const plan_t *plan, const machine_t *m, bool centre_origin, double ret[3])
 {
-	double shift[2] = { centre_origin ? plan->width / 2 : 0, centre_origin ? plan->height / 2 : 0 };
-	for (int a = 0; a < 3; a++)
-		ret[a] = m->start[a] - m->plate_at[a] - (a < 2 ? shift[a] : 0);
+	machine_start_on_plate(m, ret);
+	if (centre_origin) {
+		ret[0] -= plan->width / 2;
+		ret[1] -= plan->height / 2;
+	}
 }
 
 static void format_duration(char *buf, size_t sz, double s)
@@ -399,6 +401,10 @@ int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t
 		.feed = o->plunge_feed > 0 ? o->plunge_feed : plan->plunge_feed,
 		.rpm = o->spindle_rpm > 0 ? o->spindle_rpm : plan->spindle_rpm,
 	};
+	/* The material's speed is a recommendation: a machine that cannot reach
+	 * it runs at its nearest. A speed asked for explicitly is checked below. */
+	if (!(o->spindle_rpm > 0) && c.rpm > 0 && m->spindle_max > 0)
+		c.rpm = CLAMP(c.rpm, m->spindle_min, m->spindle_max);
 	int r = check_options(&c);
 	if (r >= 0)
 		r = check_program_envelope(&c);
@@ -480,10 +486,7 @@ int gcode_compare(const plan_t *plan, const machine_t *m, const gcode_options_t 
 	if (plan_copy(&serp, plan) < 0 || plan_copy(&tsp, plan) < 0)
 		return -ENOMEM;
 	order_options_t oo = *order;
-	double start[3];
-	gcode_start_position(plan, m, false, start);
-	oo.start[0] = start[0], oo.start[1] = start[1];
-	oo.machine = m;
+	order_options_for_machine(&oo, m);
 	oo.method = ORDER_SERPENTINE;
 	int r = order_plan(&serp, &oo, NULL, err, errsz);
 	gcode_comparison_t c = { .reordered = strcmp(plan->order, "tsp") != 0 };

@@ -42,6 +42,12 @@ void machine_init_grbl_default(machine_t *m)
 	m->spindle_spinup = 0;
 }
 
+void machine_start_on_plate(const machine_t *m, double ret[3])
+{
+	for (int a = 0; a < 3; a++)
+		ret[a] = m->start[a] - m->plate_at[a];
+}
+
 struct key {
 	const char *name;
 	size_t offset;   /* of the first double in machine_t */

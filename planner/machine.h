@@ -35,6 +35,10 @@ typedef struct machine {
 	double spindle_spinup;       /* s to reach speed after M3 */
 } machine_t;
 
+/* Where a job starts, in plate coordinates (the plate's lower-left surface
+ * corner is the origin): `start` seen from `plate_at`. */
+void machine_start_on_plate(const machine_t *m, double ret[3]);
+
 /* GRBL 1.1's compiled-in defaults: the profile when nothing else is known. */
 void machine_init_grbl_default(machine_t *m);
 

@@ -68,6 +68,15 @@ void order_options_init(order_options_t *o)
 	*o = (order_options_t){ .method = ORDER_TSP, .cost = ORDER_COST_TIME, .budget_s = 1.0, .seed = 1 };
 }
 
+void order_options_for_machine(order_options_t *o, const machine_t *m)
+{
+	double start[3];
+	machine_start_on_plate(m, start);
+	o->start[0] = start[0];
+	o->start[1] = start[1];
+	o->machine = m;
+}
+
 static double now_s(void)
 {
 	struct timespec ts;

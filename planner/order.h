@@ -44,6 +44,8 @@ typedef struct order_options {
 } order_options_t;
 
 void order_options_init(order_options_t *o);
+/* Start where the machine starts, and time hops on it. */
+void order_options_for_machine(order_options_t *o, const machine_t *m);
 
 typedef struct order_report {
 	double length_mm;    /* pit-to-pit path length */
