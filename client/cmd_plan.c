@@ -28,6 +28,8 @@
 #include <string.h>
 #include <unistd.h>
 
+#define PLAN_ORDER_KICKS 50000
+
 typedef struct plan_cli {
 	planner_options_t opt;
 	const char *command;   /* "plan" or "compare" */
@@ -184,8 +186,9 @@ static int opt_order(plan_cli_t *c, const char *opt, const char *v)
 
 static int opt_order_budget(plan_cli_t *c, const char *opt, const char *v)
 {
-	if (!parse_real(v, 0, 86400, &c->order.budget_s))
-		return usage_error(c, "%s '%s': expected seconds from 0 to 86400", opt, v);
+	if (!parse_real(v, 0.001, 86400, &c->order.budget_s))
+		return usage_error(c, "%s '%s': expected seconds from 0.001 to 86400", opt, v);
+	c->order.max_kicks = 0;
 	return 0;
 }
 
@@ -219,7 +222,7 @@ static const option_spec_t options[] = {
 	{ "--pitmap", NULL, "M.png", opt_pitmap, true, "pits shaded by depth" },
 	{ "--metrics", NULL, "M.json", opt_metrics, false, "metrics as JSON" },
 	{ "--order", NULL, "none|serpentine|tsp", opt_order, true, "drilling order (default tsp, on desktop-mill)" },
-	{ "--order-budget", NULL, "S", opt_order_budget, true, "seconds for the tsp search (default 1)" },
+	{ "--order-budget", NULL, "S", opt_order_budget, true, "seconds for the tsp search (default: 50000 kicks, reproducible)" },
 	{ "--quiet", "-q", NULL, opt_quiet, false, "no progress on stderr" },
 };
 
@@ -335,7 +338,11 @@ static int cli_setup(plan_cli_t *c, const char *command, int argc, char **argv, 
 {
 	*c = (plan_cli_t){ .command = command, .tty = isatty(STDERR_FILENO) };
 	planner_options_init(&c->opt);
+	/* a plan is reproducible: the same image and options give the same plan,
+	 * so the search is bounded by kicks unless a time budget is asked for */
 	order_options_init(&c->order);
+	c->order.budget_s = 0;
+	c->order.max_kicks = PLAN_ORDER_KICKS;
 	int r = parse_args(c, argc, argv);
 	if (r != 0)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
