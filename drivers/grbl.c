@@ -167,6 +167,7 @@ typedef struct grbl {
 	uint64_t last_rx;
 	uint64_t idle_unanswered_since;
 	bool stall_reported;
+	bool idle_confirmed;      /* a report after the last line sent showed Idle, buffers empty */
 } grbl_t;
 
 static grbl_t *G(const mill_t *m) { return m->priv; }
@@ -245,6 +246,7 @@ static int send_line(mill_t *m, const char *text, size_t len, enum origin origin
 		memcpy(s->setting, text, len + 1);
 	if (g->sent_count == 0)
 		g->idle_unanswered_since = 0;
+	g->idle_confirmed = false;
 	g->sent_count++;
 	g->sent_bytes += len + 1;
 	return 0;
@@ -267,11 +269,15 @@ static void forget_in_flight(grbl_t *g)
 	g->stall_reported = false;
 }
 
-/* Whether a line of `len` bytes (newline included) may go out now. */
-static bool window_allows(const mill_t *m, size_t len, bool eeprom)
+/* Whether a line of `len` bytes (newline included) may go out now. A `$`
+ * setting also waits for a status report that shows the machine idle with
+ * nothing in flight: GRBL refuses `$x=` while it moves (error:8). */
+static bool window_allows(const mill_t *m, const char *text, size_t len, bool eeprom)
 {
 	const grbl_t *g = G(m);
 	if (g->sent_count && (eeprom || g->sent[(g->sent_head + g->sent_count - 1) % SENT_RING].eeprom))
+		return false;
+	if (eeprom && text[0] == '$' && !g->idle_confirmed && g->phase == PHASE_READY)
 		return false;
 	if (!g->use_counting)
 		return g->sent_count == 0;
@@ -345,7 +351,7 @@ static void fill_window(mill_t *m)
 		struct command *c = &g->commands[0];
 		size_t len = strlen(c->text);
 		bool eeprom = gcode_writes_eeprom(c->text);
-		if (!window_allows(m, len + 1, eeprom) || send_line(m, c->text, len, c->origin, SIZE_MAX, eeprom) < 0)
+		if (!window_allows(m, c->text, len + 1, eeprom) || send_line(m, c->text, len, c->origin, SIZE_MAX, eeprom) < 0)
 			break;
 		free(c->text);
 		memmove(g->commands, g->commands + 1, --g->n_commands * sizeof *g->commands);
@@ -359,7 +365,7 @@ static void fill_window(mill_t *m)
 			advance_acked(g);
 			continue;
 		}
-		if (!window_allows(m, l->len + 1u, l->eeprom))
+		if (!window_allows(m, l->text, l->len + 1u, l->eeprom))
 			break;
 		if (send_line(m, l->text, l->len, g->job == JOB_CHECKING ? ORIGIN_CHECK : ORIGIN_PROGRAM,
 			      g->next_line, l->eeprom) < 0)
@@ -508,6 +514,7 @@ static void status_received(mill_t *m, char *body)
 	/* a lost answer: idle, buffers empty, yet lines unanswered */
 	bool empty = !g->have_bf || (m->status.rx_bytes_free >= m->info.rx_buffer &&
 				     m->status.planner_blocks_free >= m->info.planner_blocks);
+	g->idle_confirmed = (state == MILL_IDLE || state == MILL_ALARM) && empty && !g->sent_count;
 	struct sent *head = oldest_sent(g);
 	if (head && !head->homing && (state == MILL_IDLE || state == MILL_CHECK) && empty) {
 		if (!g->idle_unanswered_since)

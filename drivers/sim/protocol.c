@@ -322,6 +322,11 @@ static int execute_line(sim_t *sim)
 		return GRBL_ERR_OVERFLOW;
 	if (!sim->line[0])
 		return 0;
+	/* GRBL writes EEPROM with interrupts off: bytes on the wire meanwhile
+	 * are lost. Input already waiting behind such a line means the host did
+	 * not wait for its `ok`; count it (a real board could have lost bytes). */
+	if (sim->rx_len && gcode_writes_eeprom(sim->line))
+		sim->eeprom_writes_with_input++;
 	if (sim->line[0] == '$')
 		return system_command(sim, sim->line);
 	if (sim->state == SIM_ALARM)

@@ -797,3 +797,38 @@ TEST(work_offsets_in_the_pit_log_and_soft_limits_raise_alarm_2)
 	EXPECT_NEAR(pits[0][1], -30, 1e-3);
 	EXPECT_NEAR(pits[0][2], -0.5, 1e-3);
 }
+
+TEST(eeprom_writes_go_alone)
+{
+	char state[512];
+	snprintf(state, sizeof state, "%s/grbl.state", harness_tmpdir());
+	const char *const extra[] = { "--state", state, NULL };
+	struct sim s = { 0 };
+	ASSERT_OK(sim_start(&s, "100", extra));
+	struct run r = { 0 };
+	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	static const char *const cmds[] = { "G0 X1", "$110=2500", "G0 X2", "$111=2400", "G10 L2 P2 X5", "G28.1", "G0 X0" };
+	for (size_t i = 0; i < ARRAY_SIZE(cmds); i++)
+		EXPECT_OK(mill_command(r.m, cmds[i]));
+	run_until(&r, -1, 0, 1.0);
+	EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+	EXPECT_NEAR(mill_info(r.m)->max_rate[1], 2400, 1e-9);
+	finish(&r, &s);
+	EXPECT_NEAR(sim_stat(&s, "eeprom_writes_with_input"), 0, 0);
+
+	/* the same commands written in one go: the simulator notices */
+	ASSERT_OK(sim_start(&s, "100", extra));
+	int fd = open(s.tty, O_RDWR | O_NOCTTY | O_CLOEXEC);
+	ASSERT(fd >= 0);
+	struct termios t;
+	tcgetattr(fd, &t);
+	cfmakeraw(&t);
+	tcsetattr(fd, TCSANOW, &t);
+	const char burst[] = "$110=2500\nG0 X2\n$111=2400\nG0 X0\n";
+	EXPECT(write(fd, burst, sizeof burst - 1) == (ssize_t)(sizeof burst - 1));
+	usleep(300000);
+	close(fd);
+	sim_stop(&s);
+	EXPECT(sim_stat(&s, "eeprom_writes_with_input") >= 2);
+}
