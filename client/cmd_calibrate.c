@@ -34,6 +34,10 @@
 #include <string.h>
 
 #define DEFAULT_MACHINE "desktop-mill"
+
+/* Photos up to a 100 Mpixel RGB camera are read; above 40 Mpixel they are
+ * box-filtered down while decoding, which keeps a pit many pixels wide. */
+static const image_limits_t photo_limits = { .max_pixels = 300000000ull, .max_out_pixels = 40000000ull };
 #define NAME_CHARS "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-."
 
 static const char pattern_usage[] =
@@ -360,8 +364,14 @@ static int calibrate_measure(int argc, char **argv)
 	_cleanup_raster_ raster_t photo = { 0 };
 	image_info_t info;
 	image_source_t src = { .path = photo_path, .fd = -1 };
-	if (image_load_luminance(&src, NULL, &photo, &info, err, sizeof err) < 0)
+	if (image_load_luminance(&src, &photo_limits, &photo, &info, err, sizeof err) < 0)
 		return failed("%s", err);
+	/* a photo reduced while decoding: the pixel coordinates given shrink with it */
+	for (size_t f = 0; info.reduction > 1 && f < CALIB_FIDUCIALS; f++)
+		for (int k = 0; k < 2; k++)
+			o.corners[f][k] /= (double)info.reduction;
+	for (int k = 0; info.reduction > 1 && k < 4; k++)
+		o.reference[k] /= (double)info.reduction;
 	_cleanup_calib_result_ calib_result_t res = { 0 };
 	int r = calib_measure(&layout, &photo, &o, &res, err, sizeof err);
 	if (r < 0)
