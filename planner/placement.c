@@ -24,7 +24,8 @@
 #include <pthread.h>
 #include <string.h>
 
-#define PLACE_MAX_PITS ((size_t)10000000)
+/* ~1.6 kB a pit at peak (166 MB at 100,000): 2 million stay near 3 GB */
+#define PLACE_MAX_PITS ((size_t)2000000)
 
 static const char *const method_names[] = { [PLACE_HEX] = "hex", [PLACE_PAPER] = "paper", [PLACE_CCPD] = "ccpd" };
 
