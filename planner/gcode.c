@@ -16,6 +16,7 @@
  */
 #include "planner/gcode.h"
 #include "planner/errmsg.h"
+#include "planner/order.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 
@@ -375,9 +376,11 @@ static int check_program_envelope(const struct ctx *c)
 
 void gcode_start_position(const plan_t *plan, const machine_t *m, bool centre_origin, double ret[3])
 {
-	double shift[2] = { centre_origin ? plan->width / 2 : 0, centre_origin ? plan->height / 2 : 0 };
-	for (int a = 0; a < 3; a++)
-		ret[a] = m->start[a] - m->plate_at[a] - (a < 2 ? shift[a] : 0);
+	machine_start_on_plate(m, ret);
+	if (centre_origin) {
+		ret[0] -= plan->width / 2;
+		ret[1] -= plan->height / 2;
+	}
 }
 
 static void format_duration(char *buf, size_t sz, double s)
@@ -398,6 +401,10 @@ int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t
 		.feed = o->plunge_feed > 0 ? o->plunge_feed : plan->plunge_feed,
 		.rpm = o->spindle_rpm > 0 ? o->spindle_rpm : plan->spindle_rpm,
 	};
+	/* The material's speed is a recommendation: a machine that cannot reach
+	 * it runs at its nearest. A speed asked for explicitly is checked below. */
+	if (!(o->spindle_rpm > 0) && c.rpm > 0 && m->spindle_max > 0)
+		c.rpm = CLAMP(c.rpm, m->spindle_min, m->spindle_max);
 	int r = check_options(&c);
 	if (r >= 0)
 		r = check_program_envelope(&c);
@@ -456,4 +463,49 @@ const char *gcode_program_line(const gcode_program_t *p, size_t i, size_t *ret_l
 int gcode_program_write(const gcode_program_t *p, const char *path)
 {
 	return write_file_atomic(path, p->text, p->len, 0644);
+}
+
+static int estimate_with(const plan_t *plan, const machine_t *m, gcode_options_t o, bool to_safe, estimate_t *ret,
+			 char *err, size_t errsz)
+{
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	o.retract_to_safe = to_safe;
+	o.dialect = GCODE_GRBL;
+	int r = gcode_generate(plan, m, &o, &p, err, errsz);
+	if (r >= 0)
+		*ret = p.estimate;
+	return r;
+}
+
+int gcode_compare(const plan_t *plan, const machine_t *m, const gcode_options_t *o,
+		  const struct order_options *order, gcode_comparison_t *ret, char *err, size_t errsz)
+{
+	_cleanup_plan_ plan_t serp, tsp;
+	plan_init(&serp);
+	plan_init(&tsp);
+	if (plan_copy(&serp, plan) < 0 || plan_copy(&tsp, plan) < 0)
+		return -ENOMEM;
+	order_options_t oo = *order;
+	order_options_for_machine(&oo, m);
+	oo.method = ORDER_SERPENTINE;
+	int r = order_plan(&serp, &oo, NULL, err, errsz);
+	gcode_comparison_t c = { .reordered = strcmp(plan->order, "tsp") != 0 };
+	oo.method = ORDER_TSP;
+	if (r >= 0 && c.reordered)
+		r = order_plan(&tsp, &oo, NULL, err, errsz);
+	if (r >= 0)
+		r = estimate_with(plan, m, *o, true, &c.naive, err, errsz);
+	if (r >= 0)
+		r = estimate_with(&serp, m, *o, true, &c.paper, err, errsz);
+	if (r >= 0)
+		r = estimate_with(&tsp, m, *o, false, &c.pitmill, err, errsz);
+	if (r < 0)
+		return r;
+	double feed = (o->plunge_feed > 0 ? o->plunge_feed : plan->plunge_feed) / 60.0;
+	for (size_t i = 0; i < plan->n_pits; i++)
+		if (plan->pits[i].depth >= GCODE_MIN_DEPTH)
+			c.floor.cutting_s += plan->pits[i].depth / feed;
+	c.floor.total_s = c.floor.cutting_s;
+	*ret = c;
+	return 0;
 }
