@@ -40,7 +40,7 @@ void calib_pattern_options_init(calib_pattern_options_t *o)
 	o->diameter = 0.8;
 	o->pitch = 1.0;
 	o->plunge_feed = 150;
-	o->spindle_rpm = 12000;
+	o->spindle_rpm = 10000;
 }
 
 void calib_layout_free(calib_layout_t *l)
