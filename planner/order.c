@@ -24,6 +24,7 @@
 #include "planner/estimate.h"
 #include "common/macro.h"
 
+#include <jansson.h>
 #include <math.h>
 #include <stdbool.h>
 #include <string.h>
@@ -568,14 +569,18 @@ static void sort_candidates(const struct tsp *t, uint32_t v)
 		}
 }
 
-static int build_candidates(struct tsp *t, size_t npits)
+/* Also adds up the 2-NN bound while the distances are at hand. */
+static int build_candidates(struct tsp *t, size_t npits, double *bound)
 {
 	struct grid g = { 0 };
 	int r = grid_build(&g, t->xy, npits);
 	double dist[K_NEIGHBOURS];
+	*bound = 0;
 	for (size_t v = 0; r >= 0 && v <= npits; v++) {
 		uint32_t *c = &t->cand[v * K_NEIGHBOURS];
 		size_t m = grid_nearest(&g, t->xy, t->xy[2 * v], t->xy[2 * v + 1], (uint32_t)v, K_NEIGHBOURS, c, dist);
+		if (v < npits && m >= 2)
+			*bound += 0.5 * (dist[0] + dist[1]);
 		for (; m < K_NEIGHBOURS; m++)
 			c[m] = NONE;
 		sort_candidates(t, (uint32_t)v);
@@ -620,7 +625,7 @@ static int order_tsp(const double *xy_pits, size_t npits, const order_options_t 
 	if (r >= 0)
 		r = build_initial(&t, npits);
 	if (r >= 0)
-		r = build_candidates(&t, npits);
+		r = build_candidates(&t, npits, &rep->bound_mm);
 	if (r >= 0) {
 		for (size_t i = 0; i < t.n; i++)
 			push(&t, t.tour[i]);
@@ -633,7 +638,7 @@ static int order_tsp(const double *xy_pits, size_t npits, const order_options_t 
 		while ((timed || limited) && npits >= 8 && t.r >= 0) {
 			if (limited && kicks >= o->max_kicks)
 				break;
-			if (timed && (kicks & 63) == 0 && now_s() >= deadline)
+			if (timed && (kicks & 15) == 0 && now_s() >= deadline)
 				break;
 			kicks++;
 			t.n_log = 0;
@@ -737,13 +742,33 @@ int order_points(const double *xy, size_t n, const order_options_t *o, size_t *p
 			}
 		}
 	}
-	r = order_two_nn_bound(xy, n, &report.bound_mm);
-	if (r < 0)
+	if (!(o->method == ORDER_TSP && n >= 3) && (r = order_two_nn_bound(xy, n, &report.bound_mm)) < 0)
 		return r;
 	report.ratio = report.bound_mm > 0 ? report.length_mm / report.bound_mm : 1;
 	report.seconds = now_s() - t0;
 	if (rep)
 		*rep = report;
+	return 0;
+}
+
+/* The plan's metrics get an "order" object with the report, next to the
+ * planner's own; metrics that are not a JSON object are left alone. */
+static int record_metrics(plan_t *plan, order_method_t method, const order_report_t *r)
+{
+	json_t *root = plan->metrics_json ? json_loads(plan->metrics_json, 0, NULL) : json_object();
+	if (!json_is_object(root)) {
+		json_decref(root);
+		return 0;
+	}
+	json_t *o = json_pack("{s:s, s:f, s:f, s:f, s:f, s:f}", "method", order_method_to_string(method), "length_mm",
+			      r->length_mm, "lead_in_mm", r->lead_in_mm, "travel_s", r->travel_s, "two_nn_bound_mm",
+			      r->bound_mm, "ratio", r->ratio);
+	char *text = o && json_object_set_new(root, "order", o) == 0 ? json_dumps(root, JSON_COMPACT) : NULL;
+	json_decref(root);
+	if (!text)
+		return -ENOMEM;
+	free(plan->metrics_json);
+	plan->metrics_json = text;
 	return 0;
 }
 
@@ -762,7 +787,10 @@ int order_plan(plan_t *plan, const order_options_t *o, order_report_t *report, c
 	order_options_t opt = *o;
 	if (opt.row_pitch <= 0)
 		opt.row_pitch = (plan->diameter + plan->wall) * sqrt(3) / 2;
-	int r = order_points(xy, n, &opt, perm, report);
+	order_report_t rep;
+	int r = order_points(xy, n, &opt, perm, &rep);
+	if (r >= 0)
+		r = record_metrics(plan, o->method, &rep);
 	if (r < 0) {
 		if (err && errsz)
 			snprintf(err, errsz, "ordering %zu pits failed: %s", n, strerror(-r));
@@ -772,5 +800,7 @@ int order_plan(plan_t *plan, const order_options_t *o, order_report_t *report, c
 		pits[i] = plan->pits[perm[i]];
 	memcpy(plan->pits, pits, n * sizeof *pits);
 	snprintf(plan->order, sizeof plan->order, "%s", order_method_to_string(o->method));
+	if (report)
+		*report = rep;
 	return 0;
 }

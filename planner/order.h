@@ -59,7 +59,8 @@ typedef struct order_report {
 
 /* Orders n points (xy[2i], xy[2i+1]): perm[k] is the k-th point to visit. */
 int order_points(const double *xy, size_t n, const order_options_t *o, size_t *perm, order_report_t *report);
-/* Reorders the plan's pits in place and records the method in plan->order. */
+/* Reorders the plan's pits in place, records the method in plan->order and
+ * the report as "order" in plan->metrics_json. */
 int order_plan(plan_t *plan, const order_options_t *o, order_report_t *report, char *err, size_t errsz);
 
 /* Length of the path through perm (without a lead-in). */

@@ -150,6 +150,7 @@ TEST(order_plan_reorders_pits_and_keeps_them_manufacturable)
 	order_report_t rep;
 	ASSERT_OK(order_plan(&plan, &o, &rep, err, sizeof err));
 	EXPECT_STR_EQ(plan.order, "tsp");
+	EXPECT(plan.metrics_json && strstr(plan.metrics_json, "\"order\"") && strstr(plan.metrics_json, "two_nn_bound_mm"));
 	EXPECT_INT_EQ(plan.n_pits, before.n_pits);
 	EXPECT_OK(plan_check_manufacturable(&plan, err, sizeof err));
 	/* same multiset of pits: every pit of the old plan is in the new one with its depth */
