@@ -1,36 +1,647 @@
 /*
- * session.c — the machine session (see session.h). This build has no mill
- * driver yet (drivers/mill.c), so the machine is always offline: planned
- * jobs wait, and commands that need the machine say why they cannot run.
+ * session.c — the machine session (see session.h).
+ *
+ * The mill driver is a non-blocking state machine (drivers/mill.h): the
+ * session puts its descriptor on the loop as an io source and its next
+ * deadline as a timer, calls mill_dispatch() when either fires, and
+ * re-arms both after every call into the driver. Driver events become job
+ * states:
+ *
+ *   PROGRESS      pits whose completing line has executed are journaled
+ *                 (pits.log, fsync'd) — executed, never merely accepted
+ *   STATE         Hold -> held, Run -> running; "machine" events
+ *   DONE          completed; the next job may start (autostart, not paused)
+ *   CANCELLED     cancelled (or failed, after a rejected line)
+ *   ALARM, RESET, STALLED, DISCONNECTED
+ *                 stopped, with the reason; the queue pauses; a lost port
+ *                 is reopened every few seconds
+ *
+ * Starting a job never happens inside a driver callback: the scheduler's
+ * request is deferred to the loop (the `kick` source), so the driver is
+ * never re-entered from its own dispatch.
  */
 #include "daemon/session.h"
+#include "daemon/program.h"
+#include "daemon/spool.h"
+#include "common/log.h"
 #include "common/macro.h"
+#include "drivers/mill.h"
 
-#include <stdio.h>
+#include <fcntl.h>
+#include <limits.h>
+#include <poll.h>
+#include <string.h>
 
-int session_new(daemon_t *d, session_t **ret)
+#define RECONNECT_USEC (3 * 1000000ull)
+#define SHUTDOWN_HOLD_USEC (15 * 1000000ull)
+#define STATE_SAVE_USEC 1000000ull
+
+struct session {
+	daemon_t *d;
+	mill_config_t cfg;
+	bool enabled;
+	mill_t *mill;
+	bool connected;
+	int io_fd;
+	sd_event_source *io, *timer, *kick, *reconnect, *shutdown_timer;
+
+	job_t *job;                 /* the job being streamed */
+	gcode_program_t prog;
+	char *lines_text;           /* prog.text with NULs for newlines */
+	const char **lines;
+	size_t next_pit;            /* the first pit not journaled yet */
+	int journal_fd;
+	uint64_t state_saved_usec;
+	bool cancelling;
+	char fail_reason[256];      /* a cancel that is really a failure */
+	bool shutting_down;
+};
+
+static session_t *session_of(daemon_t *d) { return d->session; }
+
+static uint64_t now_usec(session_t *s)
 {
-	*ret = NULL;
+	uint64_t now;
+	sd_event_now(s->d->event, CLOCK_MONOTONIC, &now);
+	return now;
+}
+
+/* ---------------------------------------------------------------- driver on the loop */
+
+static void rearm(session_t *s);
+
+static int on_io(sd_event_source *src, int fd, uint32_t revents, void *userdata)
+{
+	session_t *s = userdata;
+	if (s->mill)
+		mill_dispatch(s->mill, now_usec(s));
+	rearm(s);
 	return 0;
 }
 
-void session_free(session_t *m) {}
-void session_reconfigure(daemon_t *d) {}
-void session_start_next(daemon_t *d, job_t *job, bool operator) {}
-
-static int no_machine(char *err, size_t errsz)
+static int on_timer(sd_event_source *src, uint64_t usec, void *userdata)
 {
-	snprintf(err, errsz, "this build of pitmilld has no mill driver; the machine is offline");
-	return -ENODEV;
+	return on_io(src, -1, 0, userdata);
 }
 
-int session_hold(daemon_t *d, char *err, size_t errsz) { return no_machine(err, errsz); }
-int session_resume(daemon_t *d, char *err, size_t errsz) { return no_machine(err, errsz); }
-int session_restart(daemon_t *d, job_t *job, char *err, size_t errsz) { return no_machine(err, errsz); }
-int session_cancel(daemon_t *d, char *err, size_t errsz) { return no_machine(err, errsz); }
-bool session_shutdown(daemon_t *d) { return true; }
+static void rearm(session_t *s)
+{
+	int fd = s->mill ? mill_fd(s->mill) : -1;
+	if (fd != s->io_fd) {
+		s->io = sd_event_source_disable_unref(s->io);
+		s->io_fd = -1;
+		if (fd >= 0 && sd_event_add_io(s->d->event, &s->io, fd, EPOLLIN, on_io, s) >= 0)
+			s->io_fd = fd;
+	}
+	if (s->io) {
+		short ev = mill_poll_events(s->mill);
+		sd_event_source_set_io_events(s->io, (ev & POLLIN ? EPOLLIN : 0) | (ev & POLLOUT ? EPOLLOUT : 0));
+	}
+	uint64_t deadline = s->mill ? mill_next_deadline(s->mill) : UINT64_MAX;
+	if (deadline == UINT64_MAX) {
+		sd_event_source_set_enabled(s->timer, SD_EVENT_OFF);
+	} else {
+		sd_event_source_set_time(s->timer, deadline);
+		sd_event_source_set_enabled(s->timer, SD_EVENT_ONESHOT);
+	}
+}
+
+/* ---------------------------------------------------------------- the job on the machine */
+
+static void release_program(session_t *s)
+{
+	gcode_program_free(&s->prog);
+	s->prog = (gcode_program_t){ 0 };
+	free(s->lines_text);
+	free(s->lines);
+	s->lines_text = NULL;
+	s->lines = NULL;
+	if (s->journal_fd >= 0)
+		close(s->journal_fd);
+	s->journal_fd = -1;
+}
+
+/* The job leaves the machine in `state`. */
+static void finish_job(session_t *s, job_state_t state, const char *reason)
+{
+	job_t *job = s->job;
+	if (!job)
+		return;
+	s->job = NULL;
+	s->cancelling = false;
+	s->fail_reason[0] = 0;
+	release_program(s);
+	if (state != JOB_COMPLETED)
+		daemon_pause_queue(s->d, reason && reason[0] ? reason : job_state_name(state));
+	daemon_set_state(s->d, job, state, reason && reason[0] ? "%s" : NULL, reason);
+}
+
+/* Pits whose completing line the machine has executed go into the journal. */
+static void journal_progress(session_t *s, size_t lines_executed)
+{
+	job_t *job = s->job;
+	char buf[4096];
+	size_t len = 0;
+	while (s->next_pit < s->prog.n_pits) {
+		size_t line = s->prog.pit_line[s->next_pit];
+		if (line != GCODE_NO_LINE && line >= lines_executed)
+			break;
+		if (line != GCODE_NO_LINE || s->next_pit >= s->prog.first_pit) {
+			int n = snprintf(buf + len, sizeof buf - len, "%zu\n", s->next_pit);
+			len += (size_t)n;
+		}
+		s->next_pit++;
+		if (len > sizeof buf - 32) {
+			(void)!write(s->journal_fd, buf, len);
+			len = 0;
+		}
+	}
+	if (len)
+		(void)!write(s->journal_fd, buf, len);
+	if (s->journal_fd >= 0)
+		fdatasync(s->journal_fd);
+	if (job->pits_done != s->next_pit) {
+		job->pits_done = s->next_pit;
+		uint64_t now = now_usec(s);
+		if (now >= s->state_saved_usec + STATE_SAVE_USEC) {
+			spool_save_state(s->d->cfg.spool_dir, job);
+			s->state_saved_usec = now;
+		}
+		daemon_progress_changed(s->d);
+	}
+}
+
+static int start_job(session_t *s, job_t *job, size_t first_pit, char *err, size_t errsz)
+{
+	int r = job_program_build(s->d, job, first_pit, &s->prog, err, errsz);
+	if (r < 0)
+		return r;
+	s->lines_text = malloc(s->prog.len + 1);
+	s->lines = calloc(s->prog.n_lines + 1, sizeof *s->lines);
+	if (!s->lines_text || !s->lines) {
+		release_program(s);
+		snprintf(err, errsz, "out of memory");
+		return -ENOMEM;
+	}
+	memcpy(s->lines_text, s->prog.text, s->prog.len);
+	for (size_t i = 0; i < s->prog.n_lines; i++) {
+		size_t end = s->prog.line_start[i + 1];
+		if (end > s->prog.line_start[i] && s->lines_text[end - 1] == '\n')
+			s->lines_text[end - 1] = 0;
+		s->lines[i] = s->lines_text + s->prog.line_start[i];
+	}
+	char path[PATH_MAX];
+	if (spool_path(s->d->cfg.spool_dir, job->id, SPOOL_PITLOG, path, sizeof path) == 0)
+		s->journal_fd = open(path, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | (first_pit ? 0 : O_TRUNC), 0640);
+	r = mill_start(s->mill, s->lines, s->prog.n_lines);
+	if (r < 0) {
+		release_program(s);
+		snprintf(err, errsz, "the mill driver refused the program: %s", strerror(-r));
+		return r;
+	}
+	s->job = job;
+	s->next_pit = first_pit;
+	job->pits_done = first_pit;
+	job->run_started_usec = now_usec(s);
+	job->run_started_pits = first_pit;
+	log_notice("job %u: streaming %zu lines to %s from pit %zu of %zu", job->id, s->prog.n_lines,
+		   s->cfg.device ? s->cfg.device : s->cfg.device_buf, first_pit, s->prog.n_pits);
+	daemon_set_state(s->d, job, JOB_RUNNING, first_pit ? "resumed at pit %zu" : NULL, first_pit);
+	rearm(s);
+	return 0;
+}
+
+static bool machine_ready(const session_t *s)
+{
+	return s->enabled && s->mill && s->connected && !s->job && !s->shutting_down &&
+	       mill_status(s->mill)->state == MILL_IDLE;
+}
+
+static int on_kick(sd_event_source *src, void *userdata)
+{
+	session_t *s = userdata;
+	daemon_t *d = s->d;
+	if (!machine_ready(s) || d->stopping || queue_on_machine(&d->queue))
+		return 0;
+	if (!d->cfg.autostart || d->queue.paused)
+		return 0;
+	job_t *job = queue_first_in(&d->queue, JOB_PLANNED);
+	if (!job)
+		return 0;
+	char err[512];
+	if (start_job(s, job, 0, err, sizeof err) < 0) {
+		daemon_pause_queue(d, err);
+		daemon_set_state(d, job, JOB_FAILED, "cannot start: %s", err);
+	}
+	return 0;
+}
+
+void session_start_next(daemon_t *d, job_t *job, bool operator)
+{
+	session_t *s = session_of(d);
+	if (!s || !s->enabled)
+		return;
+	if (operator && job && job->state == JOB_PLANNED && machine_ready(s) && !queue_on_machine(&d->queue)) {
+		char err[512];
+		if (start_job(s, job, 0, err, sizeof err) < 0)
+			daemon_set_state(d, job, JOB_FAILED, "cannot start: %s", err);
+		return;
+	}
+	sd_event_source_set_enabled(s->kick, SD_EVENT_ONESHOT);
+}
+
+/* ---------------------------------------------------------------- driver events */
+
+static int on_reconnect(sd_event_source *src, uint64_t usec, void *userdata);
+
+static void schedule_reconnect(session_t *s)
+{
+	sd_event_source_set_time(s->reconnect, now_usec(s) + RECONNECT_USEC);
+	sd_event_source_set_enabled(s->reconnect, SD_EVENT_ONESHOT);
+}
+
+static void stop_job(session_t *s, const char *fmt, const char *text, int code)
+{
+	char reason[256];
+	snprintf(reason, sizeof reason, fmt, code, text ? text : "");
+	if (s->job) {
+		job_t *job = s->job;
+		spool_save_state(s->d->cfg.spool_dir, job);
+		finish_job(s, JOB_STOPPED, reason);
+	} else {
+		daemon_pause_queue(s->d, reason);
+	}
+}
+
+static void finish_shutdown(session_t *s)
+{
+	if (s->job) {
+		char reason[256];
+		snprintf(reason, sizeof reason, "pitmilld stopped; the job was held at pit %zu of %zu", s->job->pits_done,
+			 s->job->pits_total);
+		job_t *job = s->job;
+		s->job = NULL;
+		release_program(s);
+		job->state = JOB_STOPPED;
+		snprintf(job->reason, sizeof job->reason, "%s", reason);
+		spool_save_state(s->d->cfg.spool_dir, job);
+		s->d->queue.paused = true;
+		snprintf(s->d->queue.pause_reason, sizeof s->d->queue.pause_reason, "job %u was stopped by a shutdown",
+			 job->id);
+		daemon_save_queue(s->d);
+		log_notice("job %u: %s", job->id, reason);
+	}
+	sd_event_exit(s->d->event, 0);
+}
+
+static void on_mill_event(void *userdata, const mill_event_t *ev)
+{
+	session_t *s = userdata;
+	daemon_t *d = s->d;
+	switch (ev->kind) {
+	case MILL_EVENT_CONNECTED:
+		s->connected = true;
+		log_notice("machine: connected (%s)", mill_info(s->mill)->firmware);
+		daemon_emit(d, "machine", json_pack("{s:o}", "machine", session_status_json(d)));
+		sd_event_source_set_enabled(s->kick, SD_EVENT_ONESHOT);
+		break;
+	case MILL_EVENT_STATE:
+		daemon_emit(d, "machine", json_pack("{s:o}", "machine", session_status_json(d)));
+		if (s->shutting_down && ev->status.state == MILL_HOLD && ev->status.hold_complete) {
+			finish_shutdown(s);
+			break;
+		}
+		if (s->job && s->job->state == JOB_RUNNING && ev->status.state == MILL_HOLD)
+			daemon_set_state(d, s->job, JOB_HELD, "feed hold");
+		else if (s->job && s->job->state == JOB_HELD && ev->status.state == MILL_RUN) {
+			s->job->run_started_usec = now_usec(s);
+			s->job->run_started_pits = s->job->pits_done;
+			daemon_set_state(d, s->job, JOB_RUNNING, NULL);
+		}
+		if (ev->status.state == MILL_IDLE)
+			sd_event_source_set_enabled(s->kick, SD_EVENT_ONESHOT);
+		break;
+	case MILL_EVENT_PROGRESS:
+		if (s->job)
+			journal_progress(s, ev->lines_executed);
+		break;
+	case MILL_EVENT_DONE:
+		if (s->job) {
+			journal_progress(s, SIZE_MAX);
+			finish_job(s, JOB_COMPLETED, NULL);
+		}
+		break;
+	case MILL_EVENT_CANCELLED:
+		if (s->job) {
+			char reason[256];
+			snprintf(reason, sizeof reason, "%s", s->fail_reason);
+			finish_job(s, reason[0] ? JOB_FAILED : JOB_CANCELLED,
+				   reason[0] ? reason : "cancelled on the machine");
+		}
+		break;
+	case MILL_EVENT_LINE_ERROR:
+		log_warning(0, "machine: line %zu rejected: error:%d %s", ev->line + 1, ev->code, ev->text ? ev->text : "");
+		if (s->job && !s->cancelling) {
+			snprintf(s->fail_reason, sizeof s->fail_reason, "the controller rejected line %zu: error:%d %s",
+				 ev->line + 1, ev->code, ev->text ? ev->text : "");
+			s->cancelling = true;
+			mill_cancel(s->mill);
+		}
+		break;
+	case MILL_EVENT_ALARM:
+		log_warning(0, "machine: ALARM:%d %s", ev->code, ev->text ? ev->text : "");
+		daemon_emit(d, "alarm", json_pack("{s:o,s:i,s:s}", "job", s->job ? json_integer(s->job->id) : json_null(),
+						  "code", ev->code, "text", ev->text ? ev->text : ""));
+		stop_job(s, "alarm %d: %s", ev->text, ev->code);
+		break;
+	case MILL_EVENT_RESET:
+		stop_job(s, "the controller reset unexpectedly (%d) %s", ev->text, ev->code);
+		break;
+	case MILL_EVENT_STALLED:
+		stop_job(s, "the controller stopped answering (%d) %s", ev->text, ev->code);
+		break;
+	case MILL_EVENT_DISCONNECTED:
+		s->connected = false;
+		log_warning(0, "machine: disconnected: %s", ev->text ? ev->text : "");
+		stop_job(s, "the machine was disconnected (%d) %s", ev->text, ev->code);
+		daemon_emit(d, "machine", json_pack("{s:o}", "machine", session_status_json(d)));
+		schedule_reconnect(s);
+		break;
+	case MILL_EVENT_CHECK_DONE:
+		log_info("machine: check-mode run found %d errors", ev->code);
+		break;
+	case MILL_EVENT_MESSAGE:
+		log_info("machine: %s", ev->text ? ev->text : "");
+		break;
+	}
+	if (s->shutting_down && !s->job)
+		sd_event_exit(d->event, 0);
+}
+
+/* ---------------------------------------------------------------- open, close, configure */
+
+static int open_mill(session_t *s)
+{
+	int r = mill_open(&s->cfg, on_mill_event, s, &s->mill);
+	if (r < 0) {
+		log_warning(r, "machine: cannot open %s: %s; retrying", s->cfg.device ? s->cfg.device : s->cfg.device_buf,
+			    strerror(-r));
+		s->mill = NULL;
+		schedule_reconnect(s);
+		return r;
+	}
+	rearm(s);
+	return 0;
+}
+
+static int on_reconnect(sd_event_source *src, uint64_t usec, void *userdata)
+{
+	session_t *s = userdata;
+	if (s->mill) {
+		mill_close(s->mill);
+		s->mill = NULL;
+		rearm(s);
+	}
+	open_mill(s);
+	return 0;
+}
+
+/* [machine] into a mill config; profile and dialect are pitmilld's own. */
+static int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *enabled, char *err, size_t errsz)
+{
+	mill_config_defaults(mc);
+	*enabled = false;
+	for (size_t i = 0; i < cfg->machine.n; i++) {
+		const config_pair_t *p = &cfg->machine.pairs[i];
+		if (!strcmp(p->key, "profile") || !strcmp(p->key, "dialect"))
+			continue;
+		if (!strcmp(p->key, "driver") && !strcmp(p->value, "none")) {
+			*enabled = false;
+			continue;
+		}
+		char msg[384];
+		if (mill_config_set(mc, p->key, p->value, msg, sizeof msg) < 0) {
+			snprintf(err, errsz, "line %u: [machine] %s", p->line, msg);
+			return -EINVAL;
+		}
+		if (!strcmp(p->key, "driver"))
+			*enabled = true;
+	}
+	if (*enabled && !mc->device && !mc->device_buf[0]) {
+		snprintf(err, errsz, "[machine] driver = %s needs a device", mc->driver);
+		return -EINVAL;
+	}
+	return 0;
+}
+
+int session_new(daemon_t *d, session_t **ret)
+{
+	session_t *s = calloc(1, sizeof *s);
+	if (!s)
+		return -ENOMEM;
+	s->d = d;
+	s->io_fd = -1;
+	s->journal_fd = -1;
+	char err[512];
+	int r = machine_config(&d->cfg, &s->cfg, &s->enabled, err, sizeof err);
+	if (r < 0) {
+		free(s);
+		return log_error(r, "%s: %s", d->config_path, err);
+	}
+	r = sd_event_add_time(d->event, &s->timer, CLOCK_MONOTONIC, 0, 0, on_timer, s);
+	if (r >= 0)
+		r = sd_event_source_set_enabled(s->timer, SD_EVENT_OFF);
+	if (r >= 0)
+		r = sd_event_add_time(d->event, &s->reconnect, CLOCK_MONOTONIC, 0, 0, on_reconnect, s);
+	if (r >= 0)
+		r = sd_event_source_set_enabled(s->reconnect, SD_EVENT_OFF);
+	if (r >= 0)
+		r = sd_event_add_defer(d->event, &s->kick, on_kick, s);
+	if (r >= 0)
+		r = sd_event_source_set_enabled(s->kick, SD_EVENT_OFF);
+	*ret = s;
+	if (r < 0)
+		return log_error(r, "machine session: %s", strerror(-r));
+	if (s->enabled)
+		open_mill(s);
+	else
+		log_info("machine: none configured ([machine] driver); jobs are planned and wait");
+	return 0;
+}
+
+void session_free(session_t *s)
+{
+	if (!s)
+		return;
+	release_program(s);
+	if (s->mill)
+		mill_close(s->mill);
+	sd_event_source_disable_unref(s->io);
+	sd_event_source_disable_unref(s->timer);
+	sd_event_source_disable_unref(s->kick);
+	sd_event_source_disable_unref(s->reconnect);
+	sd_event_source_disable_unref(s->shutdown_timer);
+	free(s);
+}
+
+void session_reconfigure(daemon_t *d)
+{
+	session_t *s = session_of(d);
+	mill_config_t mc;
+	bool enabled;
+	char err[512];
+	if (machine_config(&d->cfg, &mc, &enabled, err, sizeof err) < 0) {
+		log_error(-EINVAL, "reload: %s; the machine keeps its settings", err);
+		return;
+	}
+	if (s->job) {
+		log_warning(0, "reload: [machine] applies after job %u leaves the machine", s->job->id);
+		return;
+	}
+	s->cfg = mc;
+	s->enabled = enabled;
+	if (s->mill) {
+		mill_close(s->mill);
+		s->mill = NULL;
+		s->connected = false;
+		rearm(s);
+	}
+	if (enabled)
+		open_mill(s);
+}
+
+/* ---------------------------------------------------------------- operator commands */
+
+static int need_machine(session_t *s, char *err, size_t errsz)
+{
+	if (!s || !s->enabled) {
+		snprintf(err, errsz, "no machine is configured ([machine] driver)");
+		return -ENODEV;
+	}
+	if (!s->mill || !s->connected) {
+		snprintf(err, errsz, "the machine is not connected");
+		return -ENOTCONN;
+	}
+	return 0;
+}
+
+int session_hold(daemon_t *d, char *err, size_t errsz)
+{
+	session_t *s = session_of(d);
+	int r = need_machine(s, err, errsz);
+	if (r < 0)
+		return r;
+	r = mill_hold(s->mill);
+	rearm(s);
+	if (r < 0)
+		snprintf(err, errsz, "feed hold failed: %s", strerror(-r));
+	return r;
+}
+
+int session_resume(daemon_t *d, char *err, size_t errsz)
+{
+	session_t *s = session_of(d);
+	int r = need_machine(s, err, errsz);
+	if (r < 0)
+		return r;
+	r = mill_resume(s->mill);
+	rearm(s);
+	if (r == -EAGAIN)
+		snprintf(err, errsz, "the machine is still decelerating into the hold; resume again in a moment");
+	else if (r < 0)
+		snprintf(err, errsz, "resume failed: %s", strerror(-r));
+	return r;
+}
+
+/* Pits confirmed in the journal: where a stopped job continues. */
+static size_t journaled_pits(daemon_t *d, const job_t *job)
+{
+	_cleanup_free_ char *text = NULL;
+	size_t len, n = 0;
+	if (spool_read(d->cfg.spool_dir, job->id, SPOOL_PITLOG, 256u << 20, &text, &len) < 0)
+		return 0;
+	for (size_t i = 0; i < len; i++)
+		n += text[i] == '\n';
+	return n;
+}
+
+int session_restart(daemon_t *d, job_t *job, char *err, size_t errsz)
+{
+	session_t *s = session_of(d);
+	int r = need_machine(s, err, errsz);
+	if (r < 0)
+		return r;
+	const mill_status_t *st = mill_status(s->mill);
+	if (st->state == MILL_ALARM) {
+		mill_unlock(s->mill);
+		rearm(s);
+		snprintf(err, errsz, "the machine was in alarm %d; it is unlocked now: check it (home it if position "
+				     "was lost), then resume again", st->alarm);
+		return -EAGAIN;
+	}
+	if (!machine_ready(s)) {
+		snprintf(err, errsz, "the machine is %s, not idle", mill_state_name(st->state));
+		return -EBUSY;
+	}
+	return start_job(s, job, journaled_pits(d, job), err, errsz);
+}
+
+int session_cancel(daemon_t *d, char *err, size_t errsz)
+{
+	session_t *s = session_of(d);
+	int r = need_machine(s, err, errsz);
+	if (r < 0)
+		return r;
+	if (!s->job) {
+		snprintf(err, errsz, "no job is streaming");
+		return -EINVAL;
+	}
+	s->cancelling = true;
+	r = mill_cancel(s->mill);
+	rearm(s);
+	if (r < 0)
+		snprintf(err, errsz, "cancel failed: %s", strerror(-r));
+	return r;
+}
+
+static int on_shutdown_timeout(sd_event_source *src, uint64_t usec, void *userdata)
+{
+	session_t *s = userdata;
+	log_warning(0, "machine: the feed hold did not complete within %llu s; stopping anyway",
+		    (unsigned long long)(SHUTDOWN_HOLD_USEC / 1000000));
+	finish_shutdown(s);
+	return 0;
+}
+
+bool session_shutdown(daemon_t *d)
+{
+	session_t *s = session_of(d);
+	if (!s || !s->job)
+		return true;
+	s->shutting_down = true;
+	if (s->job->state == JOB_HELD && mill_status(s->mill)->hold_complete) {
+		finish_shutdown(s);
+		return false;
+	}
+	mill_hold(s->mill);
+	rearm(s);
+	sd_event_add_time_relative(d->event, &s->shutdown_timer, CLOCK_MONOTONIC, SHUTDOWN_HOLD_USEC, 0,
+				   on_shutdown_timeout, s);
+	return false;
+}
 
 json_t *session_status_json(daemon_t *d)
 {
-	return json_pack("{s:s,s:s}", "state", "offline", "driver", "none");
+	session_t *s = session_of(d);
+	if (!s || !s->enabled)
+		return json_pack("{s:s,s:s,s:b}", "state", "offline", "driver", "none", "connected", 0);
+	const char *device = s->cfg.device ? s->cfg.device : s->cfg.device_buf;
+	if (!s->mill)
+		return json_pack("{s:s,s:s,s:s,s:b}", "state", "offline", "driver", s->cfg.driver ? s->cfg.driver : "",
+				 "device", device, "connected", 0);
+	const mill_status_t *st = mill_status(s->mill);
+	return json_pack("{s:s,s:s,s:s,s:b,s:b,s:[f,f,f],s:f,s:f,s:i,s:s}", "state", mill_state_name(st->state),
+			 "driver", s->cfg.driver ? s->cfg.driver : "", "device", device, "connected", s->connected,
+			 "hold_complete", st->hold_complete, "wpos", st->wpos[0], st->wpos[1], st->wpos[2], "feed",
+			 st->feed, "spindle", st->spindle, "alarm", st->alarm, "firmware", mill_info(s->mill)->firmware);
 }
