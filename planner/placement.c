@@ -26,6 +26,7 @@
 
 /* ~1.6 kB a pit at peak (166 MB at 100,000): 2 million stay near 3 GB */
 #define PLACE_MAX_PITS ((size_t)2000000)
+#define PLACE_MAX_ITERATIONS 100000u
 
 static const char *const method_names[] = { [PLACE_HEX] = "hex", [PLACE_PAPER] = "paper", [PLACE_CCPD] = "ccpd" };
 
@@ -229,6 +230,9 @@ static int check_params(const place_params_t *p, char *err, size_t errsz)
 	if (p->n_pits == 0 && p->pitch < p->diameter + p->wall)
 		return errmsg(err, errsz, -EINVAL, "pitch %g mm is less than diameter + wall = %g mm", p->pitch,
 			    p->diameter + p->wall);
+	if (p->iterations > PLACE_MAX_ITERATIONS)
+		return errmsg(err, errsz, -EINVAL, "%u iterations is more than %u; Lloyd steps past a few hundred "
+			      "change nothing a mill can resolve", p->iterations, PLACE_MAX_ITERATIONS);
 	if (!(p->lambda >= 0 && isfinite(p->lambda)))
 		return errmsg(err, errsz, -EINVAL, "lambda %g must be a finite number >= 0", p->lambda);
 	if (p->lambda > 0 && p->error_map && (!p->error_map->v || !p->error_map->width || !p->error_map->height ||
@@ -262,8 +266,8 @@ static int finish(const place_params_t *p, const place_domain_t *d, place_result
 		return r;
 	memcpy(out->area, out->cells.area, out->n * sizeof *out->area);
 	out->capacity_error = capacity_error(&out->cells, place_domain_area(d));
-	out->min_spacing_norm = place_min_distance(out->x, out->y, out->n) /
-				place_hex_spacing(out->n, place_domain_area(d));
+	out->min_spacing_norm = out->n < 2 ? 0 : /* no pair to measure */
+				place_min_distance(out->x, out->y, out->n) / place_hex_spacing(out->n, place_domain_area(d));
 	return 0;
 }
 

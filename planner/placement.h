@@ -59,7 +59,8 @@ typedef struct place_result {
 	double *x, *y, *w, *area;      /* per pit; w = power weight of |x-p|^2 - w (mm^2), area in mm^2 */
 	power_diagram_t cells;         /* the final diagram of exactly these sites, over the domain */
 	double capacity_error;         /* max |A_i N / A - 1| */
-	double min_spacing_norm;       /* δ_X: min centre distance / the hex spacing for this N and domain */
+	double min_spacing_norm;       /* δ_X: min centre distance / the hex spacing for this N and domain;
+	                                  0 for fewer than two pits */
 	size_t repaired, dropped;      /* pits the final spacing repair moved / had to remove */
 	unsigned iterations_run;
 } place_result_t;

@@ -156,6 +156,7 @@ TEST(placement_ccpd_centroid_integrates_the_density)
 	const double expect = (left * 2.5 + right * 7.5) / (left + right);
 	EXPECT_NEAR(r.x[0], expect, 0.01);
 	EXPECT_NEAR(r.y[0], 5, 0.01);
+	EXPECT(r.min_spacing_norm == 0); /* finite, for the metrics JSON: no pair to measure */
 }
 
 /* A Laplacian with the wrong factor (l/d instead of l/2d) fails here. */
@@ -371,6 +372,13 @@ TEST(placement_rejects_bad_parameters_by_name)
 		EXPECT_MSG(strstr(err, cases[i].needle), "case %zu: \"%s\" does not name \"%s\"", i, err,
 			   cases[i].needle);
 	}
+	place_params_t q;
+	base_params(&q, 100);
+	q.iterations = 1000000;
+	place_result_t rq;
+	char eq[256] = "";
+	EXPECT_INT_EQ(place_pits(&q, &rq, eq, sizeof eq), -EINVAL);
+	EXPECT(strstr(eq, "iterations"));
 	/* an error map with a hole in it */
 	_cleanup_raster_ raster_t e;
 	step_edge_error_map(&e);
