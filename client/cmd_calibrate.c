@@ -21,7 +21,9 @@
  * layout, or a saturated reference, exits 1 with what to do.
  */
 #include "client/commands.h"
+#include "client/options.h"
 #include "common/macro.h"
+#include "common/parse.h"
 #include "planner/calibrate.h"
 #include "planner/gcode.h"
 #include "planner/image.h"
@@ -30,7 +32,6 @@
 
 #include <getopt.h>
 #include <math.h>
-#include <stdarg.h>
 #include <string.h>
 
 #define DEFAULT_MACHINE "desktop-mill"
@@ -49,48 +50,8 @@ static const char measure_usage[] =
 	"       --reference x,y,w,h --reference-albedo A [--vignette radial|none] [--name NAME]\n"
 	"       -o NAME.material [--plot FIT.png]";
 
-/* "pitmill calibrate: MESSAGE" on stderr, and a pointer to --help for
- * usage errors; returns the exit status. */
-static int complain(int status, const char *fmt, va_list ap)
-{
-	fprintf(stderr, "pitmill calibrate: ");
-	vfprintf(stderr, fmt, ap);
-	fputc('\n', stderr);
-	if (status == EXIT_USAGE)
-		fprintf(stderr, "(pitmill calibrate pattern|measure --help lists the options)\n");
-	return status;
-}
-
-static int usage_error(const char *fmt, ...) _printf_(1, 2);
-static int usage_error(const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	int r = complain(EXIT_USAGE, fmt, ap);
-	va_end(ap);
-	return r;
-}
-
-static int failed(const char *fmt, ...) _printf_(1, 2);
-static int failed(const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	int r = complain(EXIT_FAILED, fmt, ap);
-	va_end(ap);
-	return r;
-}
-
-static bool parse_real(const char *s, double lo, double hi, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (end == s || *end || errno || !isfinite(v) || v < lo || v > hi)
-		return false;
-	*out = v;
-	return true;
-}
+#define usage_error(...) cli_error("calibrate", EXIT_USAGE, __VA_ARGS__)
+#define failed(...) cli_error("calibrate", EXIT_FAILED, __VA_ARGS__)
 
 /* `n` comma-separated numbers. */
 static bool parse_list(const char *s, double *out, size_t n)
@@ -101,7 +62,7 @@ static bool parse_list(const char *s, double *out, size_t n)
 	strcpy(buf, s);
 	char *save = NULL, *tok = strtok_r(buf, ",", &save);
 	for (size_t i = 0; i < n; i++, tok = strtok_r(NULL, ",", &save))
-		if (!tok || !parse_real(tok, -1e9, 1e9, &out[i]))
+		if (!tok || parse_real(tok, -1e9, 1e9, &out[i]) < 0)
 			return false;
 	return tok == NULL;
 }
@@ -122,7 +83,7 @@ static int parse_depths(const char *s, calib_pattern_options_t *o)
 	strcpy(buf, s);
 	char *save = NULL, *tok = strtok_r(buf, ":", &save);
 	for (int i = 0; i < 3; i++, tok = strtok_r(NULL, ":", &save))
-		if (!tok || !parse_real(tok, 0, 100, &v[i]))
+		if (!tok || parse_real(tok, 0, 100, &v[i]) < 0)
 			return -EINVAL;
 	if (tok || v[0] != 0 || !(v[2] > 0) || !(v[1] > v[0]))
 		return -EINVAL;
@@ -140,29 +101,33 @@ enum {
 	OPT_MACHINE, OPT_LAYOUT, OPT_SHEET, OPT_CORNERS, OPT_REFERENCE, OPT_ALBEDO, OPT_VIGNETTE, OPT_NAME, OPT_PLOT,
 };
 
-/* The numeric options of `pattern`, one row each. */
+/* The real-valued options of `pattern`, one row each: the bounds refused
+ * are the bounds printed. */
 typedef struct number_option {
 	int id;
 	const char *name;
 	double lo, hi;
-	bool whole;
 	const char *what;
 	double *out;
 } number_option_t;
 
 static int number_option(const number_option_t *table, size_t n, int id, const char *arg)
 {
-	for (size_t i = 0; i < n; i++) {
-		const number_option_t *t = &table[i];
-		if (t->id != id)
-			continue;
-		double v;
-		if (!parse_real(arg, t->lo, t->hi, &v) || (t->whole && v != floor(v)))
-			return usage_error("--%s '%s': expected %s from %g to %g", t->name, arg, t->what, t->lo, t->hi), -EINVAL;
-		*t->out = v;
-		return 0;
-	}
+	for (size_t i = 0; i < n; i++)
+		if (table[i].id == id)
+			return cli_real("calibrate", table[i].name, arg, table[i].lo, table[i].hi, table[i].what,
+					table[i].out);
 	return -ENOENT;
+}
+
+/* A whole-number option of `pattern` into a size. */
+static int count_option(const char *name, const char *arg, uint64_t lo, uint64_t hi, const char *what, size_t *out)
+{
+	uint64_t v;
+	int r = cli_count("calibrate", name, arg, lo, hi, what, &v);
+	if (r >= 0)
+		*out = (size_t)v;
+	return r;
 }
 
 /* A known material's pit, cell and cutting data as the pattern's defaults. */
@@ -198,14 +163,12 @@ static int calibrate_pattern(int argc, char **argv)
 	const char *output = NULL, *layout_path = NULL, *sheet = NULL, *machine_name = DEFAULT_MACHINE;
 	const char *depths = NULL;
 	/* explicit values win over a known material's, whatever the order on the line */
-	double diameter = 0, pitch = 0, feed = 0, rpm = -1, rows = (double)o.rows_per_depth, per_row = (double)o.pits_per_row;
+	double diameter = 0, pitch = 0, feed = 0, rpm = -1;
 	const number_option_t numbers[] = {
-		{ OPT_ROWS, "rows-per-depth", 1, 20, true, "a whole number", &rows },
-		{ OPT_PER_ROW, "pits-per-row", 3, 200, true, "a whole number", &per_row },
-		{ OPT_DIAMETER, "diameter", 0.05, 20, false, "millimetres", &diameter },
-		{ OPT_PITCH, "pitch", 0.05, 200, false, "millimetres", &pitch },
-		{ OPT_FEED, "plunge-feed", 1, 1e5, false, "mm/min", &feed },
-		{ OPT_RPM, "spindle-rpm", 0, 1e6, false, "rev/min", &rpm },
+		{ OPT_DIAMETER, "--diameter", 0.05, 20, "a pit diameter in mm", &diameter },
+		{ OPT_PITCH, "--pitch", 0.05, 200, "a pitch in mm", &pitch },
+		{ OPT_FEED, "--plunge-feed", 1, 1e5, "a feed in mm/min", &feed },
+		{ OPT_RPM, "--spindle-rpm", 0, 1e6, "a speed in rev/min", &rpm },
 	};
 	optind = 0;
 	opterr = 0;
@@ -221,7 +184,13 @@ static int calibrate_pattern(int argc, char **argv)
 			break;
 		case OPT_DEPTHS: depths = arg; break;
 		case OPT_ROWS:
+			if (count_option("--rows-per-depth", arg, 1, 20, "a number of rows", &o.rows_per_depth) < 0)
+				return EXIT_USAGE;
+			break;
 		case OPT_PER_ROW:
+			if (count_option("--pits-per-row", arg, 3, 200, "a number of pits", &o.pits_per_row) < 0)
+				return EXIT_USAGE;
+			break;
 		case OPT_DIAMETER:
 		case OPT_PITCH:
 		case OPT_FEED:
@@ -253,8 +222,6 @@ static int calibrate_pattern(int argc, char **argv)
 	if (!output || !layout_path)
 		return usage_error("-o PATTERN.nc and --layout LAYOUT.json are required");
 	material_defaults(o.material, &o);
-	o.rows_per_depth = (size_t)rows;
-	o.pits_per_row = (size_t)per_row;
 	o.diameter = diameter > 0 ? diameter : o.diameter;
 	o.pitch = pitch > 0 ? pitch : diameter > 0 ? diameter + 0.2 : o.pitch;
 	o.plunge_feed = feed > 0 ? feed : o.plunge_feed;
@@ -325,7 +292,7 @@ static int calibrate_measure(int argc, char **argv)
 			have_reference = true;
 			break;
 		case OPT_ALBEDO:
-			if (!parse_real(arg, 1e-3, 1, &o.reference_albedo))
+			if (parse_real(arg, 1e-3, 1, &o.reference_albedo) < 0)
 				return usage_error("--reference-albedo '%s': expected the reference's albedo, in (0, 1]", arg);
 			have_albedo = true;
 			break;

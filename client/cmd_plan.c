@@ -15,15 +15,15 @@
  * unless --quiet.
  */
 #include "client/commands.h"
+#include "client/options.h"
 #include "common/fileio.h"
 #include "common/macro.h"
+#include "common/parse.h"
 #include "planner/machine.h"
 #include "planner/order.h"
 #include "planner/planner.h"
 
 #include <jansson.h>
-#include <math.h>
-#include <stdarg.h>
 #include <stdbool.h>
 #include <string.h>
 #include <unistd.h>
@@ -41,69 +41,38 @@ typedef struct plan_cli {
 	bool tty;
 } plan_cli_t;
 
-static int usage_error(const plan_cli_t *c, const char *fmt, ...) _printf_(2, 3);
-static int usage_error(const plan_cli_t *c, const char *fmt, ...)
-{
-	va_list ap;
-	fprintf(stderr, "pitmill %s: ", c->command);
-	va_start(ap, fmt);
-	vfprintf(stderr, fmt, ap);
-	va_end(ap);
-	fprintf(stderr, "\n(pitmill %s --help lists the options)\n", c->command);
-	return -EINVAL;
-}
+/* A refusal of the command line: the message, then -EINVAL. */
+#define usage_error(c, ...) (cli_error((c)->command, EXIT_USAGE, __VA_ARGS__), -EINVAL)
 
-static bool parse_real(const char *s, double lo, double hi, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (end == s || *end || errno || !isfinite(v) || v < lo || v > hi)
-		return false;
-	*out = v;
-	return true;
-}
-
-static bool parse_count(const char *s, unsigned long long lo, unsigned long long hi, unsigned long long *out)
-{
-	char *end;
-	errno = 0;
-	if (!*s || *s == '-' || *s == '+')
-		return false;
-	unsigned long long v = strtoull(s, &end, 10);
-	if (*end || errno || v < lo || v > hi)
-		return false;
-	*out = v;
-	return true;
-}
-
-/* One word out of a list: index into `words`, or -1 after the message. */
-static int parse_word(const plan_cli_t *c, const char *option, const char *value, const char *const *words, size_t n)
-{
-	for (size_t i = 0; i < n; i++)
-		if (!strcmp(value, words[i]))
-			return (int)i;
-	char allowed[128] = "";
-	for (size_t i = 0; i < n; i++)
-		snprintf(allowed + strlen(allowed), sizeof allowed - strlen(allowed), "%s%s", i ? ", " : "", words[i]);
-	usage_error(c, "%s: '%s' is not one of %s", option, value, allowed);
-	return -1;
-}
-
-#define REAL_OPTION(fn, field, lo, hi, what)                                                        \
-	static int fn(plan_cli_t *c, const char *opt, const char *v)                                \
-	{                                                                                           \
-		if (!parse_real(v, lo, hi, &c->opt.field))                                          \
-			return usage_error(c, "%s: '%s' is not %s", opt, v, what);                  \
-		return 0;                                                                           \
+/* The numeric options: each row is the field, its bounds and what it is, so
+ * the range refused is the range printed. */
+#define REAL_OPTION(fn, field, lo, hi, what)                                \
+	static int fn(plan_cli_t *c, const char *opt, const char *v)        \
+	{                                                                   \
+		return cli_real(c->command, opt, v, lo, hi, what, &c->opt.field); \
 	}
-REAL_OPTION(opt_diameter, diameter, 0.01, 50, "a pit diameter in mm between 0.01 and 50")
-REAL_OPTION(opt_wall, wall, 0, 50, "a wall thickness in mm between 0 and 50")
-REAL_OPTION(opt_margin, margin, 0, 1e4, "a margin in mm between 0 and 10000")
-REAL_OPTION(opt_pitch, pitch, 0.01, 1e3, "a pitch in mm between 0.01 and 1000")
-REAL_OPTION(opt_lambda, lambda, 0, 1e4, "a lambda between 0 and 10000")
-REAL_OPTION(opt_view_sigma, view_sigma, 0.01, 100, "an eye sigma in pitches between 0.01 and 100")
+REAL_OPTION(opt_diameter, diameter, 0.01, 50, "a pit diameter in mm")
+REAL_OPTION(opt_wall, wall, 0, 50, "a wall thickness in mm")
+REAL_OPTION(opt_margin, margin, 0, 1e4, "a margin in mm")
+REAL_OPTION(opt_pitch, pitch, 0.01, 1e3, "a pitch in mm")
+REAL_OPTION(opt_lambda, lambda, 0, 1e4, "a lambda")
+REAL_OPTION(opt_view_sigma, view_sigma, 0.01, 100, "an eye sigma in pitches")
 #undef REAL_OPTION
+
+#define COUNT_OPTION(fn, store, lo, hi, what)                             \
+	static int fn(plan_cli_t *c, const char *opt, const char *v)        \
+	{                                                                   \
+		uint64_t n;                                                 \
+		int r = cli_count(c->command, opt, v, lo, hi, what, &n);    \
+		if (r >= 0)                                                 \
+			store;                                              \
+		return r;                                                   \
+	}
+COUNT_OPTION(opt_pits, c->opt.n_pits = (size_t)n, 1, 10000000, "a pit count")
+COUNT_OPTION(opt_iterations, c->opt.iterations = (unsigned)n, 1, 100000, "a number of Lloyd steps")
+COUNT_OPTION(opt_seed, c->opt.seed = n, 0, 1ull << 53, "a seed")
+COUNT_OPTION(opt_max_pixels, c->opt.max_pixels = n, 1, 1ull << 40, "a pixel limit")
+#undef COUNT_OPTION
 
 static int opt_output(plan_cli_t *c, const char *opt, const char *v) { c->output = v; return 0; }
 static int opt_preview(plan_cli_t *c, const char *opt, const char *v) { c->opt.preview_path = v; return 0; }
@@ -116,31 +85,16 @@ static int opt_size(plan_cli_t *c, const char *opt, const char *v)
 {
 	char w[64], h[64], extra;
 	if (strlen(v) >= sizeof w || sscanf(v, "%63[^x]x%63[^x]%c", w, h, &extra) != 2 ||
-	    !parse_real(w, 1, 1e4, &c->opt.width) || !parse_real(h, 1, 1e4, &c->opt.height))
+	    parse_real(w, 1, 1e4, &c->opt.width) < 0 || parse_real(h, 1, 1e4, &c->opt.height) < 0)
 		return usage_error(c, "%s: '%s' is not WIDTHxHEIGHT in mm (each between 1 and 10000), e.g. 130x130", opt, v);
 	return 0;
 }
-
-#define COUNT_OPTION(fn, store, lo, hi, what)                                                     \
-	static int fn(plan_cli_t *c, const char *opt, const char *v)                                \
-	{                                                                                           \
-		unsigned long long n;                                                               \
-		if (!parse_count(v, lo, hi, &n))                                                    \
-			return usage_error(c, "%s: '%s' is not %s", opt, v, what);                  \
-		store;                                                                              \
-		return 0;                                                                           \
-	}
-COUNT_OPTION(opt_pits, c->opt.n_pits = (size_t)n, 1, 10000000, "a pit count between 1 and 10000000")
-COUNT_OPTION(opt_iterations, c->opt.iterations = (unsigned)n, 1, 100000, "a number of Lloyd steps between 1 and 100000")
-COUNT_OPTION(opt_seed, c->opt.seed = n, 0, 1ull << 53, "a seed between 0 and 2^53")
-COUNT_OPTION(opt_max_pixels, c->opt.max_pixels = n, 1, 1ull << 40, "a pixel limit between 1 and 2^40")
-#undef COUNT_OPTION
 
 static int opt_fit(plan_cli_t *c, const char *opt, const char *v)
 {
 	static const char *const words[] = { "contain", "cover", "stretch" };
 	static const fit_mode_t modes[] = { FIT_CONTAIN, FIT_COVER, FIT_STRETCH };
-	int k = parse_word(c, opt, v, words, ARRAY_SIZE(words));
+	int k = cli_word(c->command, opt, v, words, ARRAY_SIZE(words));
 	if (k < 0)
 		return -EINVAL;
 	c->opt.fit = modes[k];
@@ -150,7 +104,7 @@ static int opt_fit(plan_cli_t *c, const char *opt, const char *v)
 static int opt_method(plan_cli_t *c, const char *opt, const char *v)
 {
 	static const char *const words[] = { "ccpd", "paper", "hex" };
-	if (parse_word(c, opt, v, words, ARRAY_SIZE(words)) < 0)
+	if (cli_word(c->command, opt, v, words, ARRAY_SIZE(words)) < 0)
 		return -EINVAL;
 	return place_method_from_name(v, &c->opt.method);
 }
@@ -158,7 +112,7 @@ static int opt_method(plan_cli_t *c, const char *opt, const char *v)
 static int opt_tone(plan_cli_t *c, const char *opt, const char *v)
 {
 	static const char *const words[] = { "linear", "local" };
-	int k = parse_word(c, opt, v, words, ARRAY_SIZE(words));
+	int k = cli_word(c->command, opt, v, words, ARRAY_SIZE(words));
 	if (k < 0)
 		return -EINVAL;
 	c->opt.tone = k == 0 ? TONE_LINEAR : TONE_LOCAL;
@@ -168,7 +122,7 @@ static int opt_tone(plan_cli_t *c, const char *opt, const char *v)
 static int opt_depth(plan_cli_t *c, const char *opt, const char *v)
 {
 	static const char *const words[] = { "fit", "cell-mean" };
-	int k = parse_word(c, opt, v, words, ARRAY_SIZE(words));
+	int k = cli_word(c->command, opt, v, words, ARRAY_SIZE(words));
 	if (k < 0)
 		return -EINVAL;
 	c->opt.depth = k == 0 ? DEPTH_FIT : DEPTH_CELL_MEAN;
@@ -178,7 +132,7 @@ static int opt_depth(plan_cli_t *c, const char *opt, const char *v)
 static int opt_order(plan_cli_t *c, const char *opt, const char *v)
 {
 	static const char *const words[] = { "none", "serpentine", "tsp" };
-	int k = parse_word(c, opt, v, words, ARRAY_SIZE(words));
+	int k = cli_word(c->command, opt, v, words, ARRAY_SIZE(words));
 	if (k < 0)
 		return -EINVAL;
 	return order_method_from_string(words[k], &c->order.method);
@@ -186,10 +140,10 @@ static int opt_order(plan_cli_t *c, const char *opt, const char *v)
 
 static int opt_order_budget(plan_cli_t *c, const char *opt, const char *v)
 {
-	if (!parse_real(v, 0.001, 86400, &c->order.budget_s))
-		return usage_error(c, "%s '%s': expected seconds from 0.001 to 86400", opt, v);
-	c->order.max_kicks = 0;
-	return 0;
+	int r = cli_real(c->command, opt, v, 0.001, 86400, "a number of seconds", &c->order.budget_s);
+	if (r >= 0)
+		c->order.max_kicks = 0;
+	return r;
 }
 
 typedef struct option_spec {

@@ -12,6 +12,7 @@
 #include "drivers/serial.h"
 
 #include "common/macro.h"
+#include "common/parse.h"
 
 #include <errno.h>
 #include <limits.h>
@@ -72,17 +73,6 @@ static int parse_bool(const char *v, bool *ret)
 	return -EINVAL;
 }
 
-static int parse_uint(const char *v, unsigned long lo, unsigned long hi, unsigned *ret)
-{
-	char *end;
-	errno = 0;
-	unsigned long n = strtoul(v, &end, 10);
-	if (errno || end == v || *end || v[0] == '-' || n < lo || n > hi)
-		return -EINVAL;
-	*ret = (unsigned)n;
-	return 0;
-}
-
 /* "2", "2.5", "2s", "1500ms" -> milliseconds. */
 static int parse_duration_ms(const char *v, unsigned *ret)
 {
@@ -123,11 +113,11 @@ int mill_config_set(mill_config_t *cfg, const char *key, const char *value, char
 		return 0;
 	}
 	if (!strcmp(key, "baud")) {
-		unsigned b;
-		if (parse_uint(value, 1, UINT_MAX, &b) < 0 || serial_baud_supported(b) < 0)
+		uint64_t b;
+		if (parse_unsigned(value, 10, 1, UINT_MAX, &b) < 0 || serial_baud_supported((unsigned)b) < 0)
 			return config_error(err, errsz, "baud = '%s': not a supported baud rate (allowed: %s)",
 					    value, serial_baud_list());
-		cfg->baud = b;
+		cfg->baud = (unsigned)b;
 		return 0;
 	}
 	if (!strcmp(key, "dtr")) {
@@ -154,8 +144,10 @@ int mill_config_set(mill_config_t *cfg, const char *key, const char *value, char
 		return 0;
 	}
 	if (!strcmp(key, "status_hz")) {
-		if (parse_uint(value, 1, 5, &cfg->status_hz) < 0)
+		uint64_t hz;
+		if (parse_unsigned(value, 10, 1, 5, &hz) < 0)
 			return config_error(err, errsz, "status_hz = '%s': expected a whole number from 1 to 5 (GRBL should not be polled faster than 5 Hz)", value);
+		cfg->status_hz = (unsigned)hz;
 		return 0;
 	}
 	if (!strcmp(key, "stall_timeout")) {

@@ -9,6 +9,7 @@
  */
 #include "drivers/spindle.h"
 #include "drivers/usb.h"
+#include "common/parse.h"
 
 #include <math.h>
 #include <stddef.h>
@@ -132,10 +133,8 @@ static int bad(char *err, size_t errsz, const key_def_t *k, const char *value, c
 static int set_number(const key_def_t *k, void *field, const char *value, char *err, size_t errsz)
 {
 	char allowed[96];
-	char *end;
-	errno = 0;
-	double v = strtod(value, &end);
-	bool ok = end != value && *end == 0 && errno == 0 && isfinite(v) && v >= k->min && v <= k->max;
+	double v;
+	bool ok = parse_real(value, k->min, k->max, &v) == 0;
 	if (k->kind == KEY_UINT) {
 		snprintf(allowed, sizeof allowed, "expected a whole number from %.0f to %.0f", k->min, k->max);
 		if (!ok || v != floor(v))
@@ -180,10 +179,8 @@ int spindle_config_set(spindle_config_t *cfg, const char *key, const char *value
 		strcpy(field, value);
 		break;
 	case KEY_MASK: {
-		char *end;
-		errno = 0;
-		unsigned long m = strtoul(value, &end, 0);
-		if (!*value || *end || errno || *value == '-' || m < 1 || m > 0xFFFF)
+		uint64_t m;
+		if (parse_unsigned(value, 0, 1, 0xFFFF, &m) < 0)
 			return bad(err, errsz, k, value, "expected a bit mask from 0x0001 to 0xFFFF");
 		*(uint16_t *)field = (uint16_t)m;
 		break;

@@ -8,6 +8,7 @@
  * towards a stale frequency, and "stop" is a ramp-down stop, not a coast.
  */
 #include "drivers/vfd_map.h"
+#include "common/parse.h"
 
 #include <ctype.h>
 #include <errno.h>
@@ -112,10 +113,8 @@ static int parse_u16(const char *s, const char *end, uint16_t *ret)
 		return -EINVAL;
 	memcpy(buf, s, n);
 	buf[n] = 0;
-	char *e;
-	errno = 0;
-	unsigned long v = strtoul(buf, &e, 0);
-	if (errno || *e || buf[0] == '-' || v > 0xFFFF)
+	uint64_t v;
+	if (parse_unsigned(buf, 0, 0, 0xFFFF, &v) < 0)
 		return -EINVAL;
 	*ret = (uint16_t)v;
 	return 0;

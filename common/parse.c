@@ -1,0 +1,43 @@
+/*
+ * parse.c — numbers from text, refused unless the whole string is one
+ * number inside the caller's bounds (see parse.h).
+ *
+ * strtod and strtoull alone accept too much: an empty string is 0, "12abc"
+ * is 12, "-1" is a huge unsigned value, and overflow is only told through
+ * errno. These wrappers close those holes once.
+ */
+#include "common/parse.h"
+
+#include <ctype.h>
+#include <errno.h>
+#include <math.h>
+#include <stdlib.h>
+
+int parse_real(const char *s, double lo, double hi, double *ret)
+{
+	char *end;
+	errno = 0;
+	double v = strtod(s, &end);
+	if (end == s || *end)
+		return -EINVAL;
+	if (errno || !isfinite(v) || v < lo || v > hi)
+		return -ERANGE;
+	*ret = v;
+	return 0;
+}
+
+int parse_unsigned(const char *s, int base, uint64_t lo, uint64_t hi, uint64_t *ret)
+{
+	/* strtoull skips spaces and takes a sign, negating "-1" into 2^64 - 1 */
+	if (!isdigit((unsigned char)*s))
+		return -EINVAL;
+	char *end;
+	errno = 0;
+	unsigned long long v = strtoull(s, &end, base);
+	if (*end)
+		return -EINVAL;
+	if (errno || v < lo || v > hi)
+		return -ERANGE;
+	*ret = v;
+	return 0;
+}
