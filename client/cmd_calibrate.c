@@ -130,6 +130,14 @@ static int count_option(const char *name, const char *arg, uint64_t lo, uint64_t
 	return r;
 }
 
+/* getopt_long's ':' (a value is missing) or '?' (an unknown option). */
+static int bad_option(int c, char **argv)
+{
+	if (c == ':')
+		return usage_error("option '%s' needs a value", argv[optind - 1]);
+	return usage_error("unknown option '%s'", argv[optind - 1]);
+}
+
 /* A known material's pit, cell and cutting data as the pattern's defaults. */
 static void material_defaults(const char *name, calib_pattern_options_t *o)
 {
@@ -170,8 +178,6 @@ static int calibrate_pattern(int argc, char **argv)
 		{ OPT_FEED, "--plunge-feed", 1, 1e5, "a feed in mm/min", &feed },
 		{ OPT_RPM, "--spindle-rpm", 0, 1e6, "a speed in rev/min", &rpm },
 	};
-	optind = 0;
-	opterr = 0;
 	for (int c; (c = getopt_long(argc, argv, ":o:h", longopts, NULL)) != -1;) {
 		const char *arg = optarg;
 		switch (c) {
@@ -205,8 +211,7 @@ static int calibrate_pattern(int argc, char **argv)
 		case OPT_MACHINE: machine_name = arg; break;
 		case OPT_LAYOUT: layout_path = arg; break;
 		case OPT_SHEET: sheet = arg; break;
-		case ':': return usage_error("option '%s' needs a value", argv[optind - 1]);
-		default: return usage_error("unknown option '%s'", argv[optind - 1]);
+		default: return bad_option(c, argv);
 		}
 	}
 	if (optind != argc)
@@ -268,8 +273,6 @@ static int calibrate_measure(int argc, char **argv)
 	calib_measure_options_t o = { .vignette = CALIB_VIGNETTE_RADIAL };
 	const char *output = NULL, *layout_path = NULL, *plot = NULL, *name = NULL;
 	bool have_corners = false, have_reference = false, have_albedo = false;
-	optind = 0;
-	opterr = 0;
 	for (int c; (c = getopt_long(argc, argv, ":o:h", longopts, NULL)) != -1;) {
 		const char *arg = optarg;
 		switch (c) {
@@ -310,8 +313,7 @@ static int calibrate_measure(int argc, char **argv)
 				return usage_error("--name '%s': expected 1-63 letters, digits, '_', '-' or '.'", arg);
 			name = arg;
 			break;
-		case ':': return usage_error("option '%s' needs a value", argv[optind - 1]);
-		default: return usage_error("unknown option '%s'", argv[optind - 1]);
+		default: return bad_option(c, argv);
 		}
 	}
 	if (optind + 1 != argc)
@@ -355,6 +357,9 @@ static int calibrate_measure(int argc, char **argv)
 
 int cmd_calibrate(int argc, char **argv)
 {
+	/* getopt starts afresh on the subcommand's words and reports nothing itself */
+	optind = 0;
+	opterr = 0;
 	if (argc >= 2 && !strcmp(argv[1], "pattern"))
 		return calibrate_pattern(argc - 1, argv + 1);
 	if (argc >= 2 && !strcmp(argv[1], "measure"))

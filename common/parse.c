@@ -4,7 +4,8 @@
  *
  * strtod and strtoull alone accept too much: an empty string is 0, "12abc"
  * is 12, "-1" is a huge unsigned value, and overflow is only told through
- * errno. These wrappers close those holes once.
+ * errno. These wrappers close those holes once. A yes/no switch is here
+ * too, so every configuration file spells a boolean the same way.
  */
 #include "common/parse.h"
 
@@ -12,6 +13,7 @@
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
+#include <strings.h>
 
 int parse_real(const char *s, double lo, double hi, double *ret)
 {
@@ -40,4 +42,16 @@ int parse_unsigned(const char *s, int base, uint64_t lo, uint64_t hi, uint64_t *
 		return -ERANGE;
 	*ret = v;
 	return 0;
+}
+
+int parse_boolean(const char *s, bool *ret)
+{
+	static const char *const yes[] = { "yes", "true", "on", "1" }, *const no[] = { "no", "false", "off", "0" };
+	for (size_t i = 0; i < sizeof yes / sizeof yes[0]; i++) {
+		if (!strcasecmp(s, yes[i]))
+			return *ret = true, 0;
+		if (!strcasecmp(s, no[i]))
+			return *ret = false, 0;
+	}
+	return -EINVAL;
 }

@@ -12,6 +12,7 @@
 #ifndef PITMILL_COMMON_PARSE_H
 #define PITMILL_COMMON_PARSE_H
 
+#include <stdbool.h>
 #include <stdint.h>
 
 /* A decimal real number (strtod syntax) in [lo, hi]. -EINVAL if `s` is not
@@ -22,5 +23,8 @@ int parse_real(const char *s, double lo, double hi, double *ret);
  * base 0 to also take 0x hex (and 0 octal, as strtoul does). -EINVAL if `s`
  * is not such a number, -ERANGE if it is outside the bounds. */
 int parse_unsigned(const char *s, int base, uint64_t lo, uint64_t hi, uint64_t *ret);
+
+/* yes/true/on/1 or no/false/off/0, in any case. -EINVAL for anything else. */
+int parse_boolean(const char *s, bool *ret);
 
 #endif

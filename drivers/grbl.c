@@ -1024,11 +1024,20 @@ static int grbl_start(mill_t *m, const char *const *lines, size_t n_lines)
 	return 0;
 }
 
-static int grbl_hold(mill_t *m)
+/* The driver's state for a request from the user (hold, resume, cancel, a
+ * command) with its clock set to now, or NULL while no controller is
+ * connected. */
+static grbl_t *connected(mill_t *m)
 {
 	grbl_t *g = G(m);
 	g->now = mill_now_usec();
-	if (g->fd < 0)
+	return g->fd >= 0 ? g : NULL;
+}
+
+static int grbl_hold(mill_t *m)
+{
+	grbl_t *g = connected(m);
+	if (!g)
 		return -ENOTCONN;
 	send_realtime(m, RT_HOLD_AND_STATUS);
 	return 0;
@@ -1036,9 +1045,8 @@ static int grbl_hold(mill_t *m)
 
 static int grbl_resume(mill_t *m)
 {
-	grbl_t *g = G(m);
-	g->now = mill_now_usec();
-	if (g->fd < 0)
+	grbl_t *g = connected(m);
+	if (!g)
 		return -ENOTCONN;
 	if (m->status.state != MILL_HOLD || !m->status.hold_complete)
 		return -EAGAIN;
@@ -1051,9 +1059,8 @@ static int grbl_resume(mill_t *m)
 
 static int grbl_cancel(mill_t *m)
 {
-	grbl_t *g = G(m);
-	g->now = mill_now_usec();
-	if (g->fd < 0)
+	grbl_t *g = connected(m);
+	if (!g)
 		return -ENOTCONN;
 	if (g->cancel != CANCEL_NONE)
 		return 0;
@@ -1076,9 +1083,8 @@ static int grbl_cancel(mill_t *m)
 
 static int grbl_command(mill_t *m, const char *line)
 {
-	grbl_t *g = G(m);
-	g->now = mill_now_usec();
-	if (g->fd < 0)
+	grbl_t *g = connected(m);
+	if (!g)
 		return -ENOTCONN;
 	char buf[LINE_MAX_BYTES];
 	size_t n = gcode_compact(line, buf, sizeof buf);

@@ -20,7 +20,6 @@
 #include <poll.h>
 #include <stdarg.h>
 #include <string.h>
-#include <strings.h>
 #include <time.h>
 
 static const struct mill_ops *const drivers[] = { &mill_grbl_ops, &mill_file_ops };
@@ -63,14 +62,16 @@ _printf_(3, 4) static int config_error(char *err, size_t errsz, const char *fmt,
 	return -EINVAL;
 }
 
-static int parse_bool(const char *v, bool *ret)
+/* A key that takes one of two words: 0 for `a`, 1 for `b`, else -EINVAL
+ * with a message saying what each word does. */
+static int either(const char *key, const char *value, const char *a, const char *a_does, const char *b,
+		  const char *b_does, char *err, size_t errsz)
 {
-	static const char *const yes[] = { "yes", "true", "on", "1" }, *const no[] = { "no", "false", "off", "0" };
-	for (size_t i = 0; i < ARRAY_SIZE(yes); i++) {
-		if (!strcasecmp(v, yes[i])) { *ret = true; return 0; }
-		if (!strcasecmp(v, no[i])) { *ret = false; return 0; }
-	}
-	return -EINVAL;
+	if (!strcmp(value, a))
+		return 0;
+	if (!strcmp(value, b))
+		return 1;
+	return config_error(err, errsz, "%s = '%s': allowed are '%s' (%s) or '%s' (%s)", key, value, a, a_does, b, b_does);
 }
 
 /* "2", "2.5", "2s", "1500ms" -> milliseconds. */
@@ -121,25 +122,23 @@ int mill_config_set(mill_config_t *cfg, const char *key, const char *value, char
 		return 0;
 	}
 	if (!strcmp(key, "dtr")) {
-		if (!strcmp(value, "keep"))
-			cfg->dtr = MILL_DTR_KEEP;
-		else if (!strcmp(value, "low"))
-			cfg->dtr = MILL_DTR_LOW;
-		else
-			return config_error(err, errsz, "dtr = '%s': allowed are 'keep' (opening may reset the board) or 'low' (drop DTR/RTS after opening)", value);
+		int low = either("dtr", value, "keep", "opening may reset the board", "low", "drop DTR/RTS after opening",
+				 err, errsz);
+		if (low < 0)
+			return low;
+		cfg->dtr = low ? MILL_DTR_LOW : MILL_DTR_KEEP;
 		return 0;
 	}
 	if (!strcmp(key, "protocol")) {
-		if (!strcmp(value, "counting"))
-			cfg->protocol = MILL_STREAM_COUNTING;
-		else if (!strcmp(value, "response"))
-			cfg->protocol = MILL_STREAM_RESPONSE;
-		else
-			return config_error(err, errsz, "protocol = '%s': allowed are 'counting' (character counting) or 'response' (send-response)", value);
+		int response = either("protocol", value, "counting", "character counting", "response", "send-response",
+				      err, errsz);
+		if (response < 0)
+			return response;
+		cfg->protocol = response ? MILL_STREAM_RESPONSE : MILL_STREAM_COUNTING;
 		return 0;
 	}
 	if (!strcmp(key, "check")) {
-		if (parse_bool(value, &cfg->check_first) < 0)
+		if (parse_boolean(value, &cfg->check_first) < 0)
 			return config_error(err, errsz, "check = '%s': expected yes or no (dry-run each program in check mode first)", value);
 		return 0;
 	}

@@ -186,10 +186,8 @@ int spindle_config_set(spindle_config_t *cfg, const char *key, const char *value
 		break;
 	}
 	case KEY_BOOL:
-		c = choice(value, (const char *const[]){ "off", "on", "no", "yes", "false", "true", "0", "1" }, 8);
-		if (c < 0)
+		if (parse_boolean(value, field) < 0)
 			return bad(err, errsz, k, value, "expected on or off");
-		*(bool *)field = c % 2;
 		break;
 	case KEY_DRIVER:
 		c = choice(value, driver_names, ARRAY_SIZE(driver_names));

@@ -60,3 +60,23 @@ TEST(unsigned_refused)
 	EXPECT_INT_EQ(parse_unsigned("99999999999999999999", 10, 0, UINT64_MAX, &v), -ERANGE);
 	EXPECT(v == 7);
 }
+
+TEST(boolean_words)
+{
+	static const char *const yes[] = { "yes", "true", "on", "1", "YES", "On" }, *const no[] = { "no", "false", "off", "0", "Off" };
+	for (size_t i = 0; i < sizeof yes / sizeof *yes; i++) {
+		bool v = false;
+		EXPECT_OK(parse_boolean(yes[i], &v));
+		EXPECT_MSG(v, "'%s' should be true", yes[i]);
+	}
+	for (size_t i = 0; i < sizeof no / sizeof *no; i++) {
+		bool v = true;
+		EXPECT_OK(parse_boolean(no[i], &v));
+		EXPECT_MSG(!v, "'%s' should be false", no[i]);
+	}
+	bool v = true;
+	EXPECT_INT_EQ(parse_boolean("", &v), -EINVAL);
+	EXPECT_INT_EQ(parse_boolean("2", &v), -EINVAL);
+	EXPECT_INT_EQ(parse_boolean("yess", &v), -EINVAL);
+	EXPECT(v);
+}
