@@ -14,7 +14,9 @@
  *   CANCELLED     cancelled (or failed, after a rejected line)
  *   ALARM, RESET, STALLED, DISCONNECTED
  *                 stopped, with the reason; the queue pauses; a lost port
- *                 is reopened every few seconds
+ *                 is reopened every few seconds; after an alarm or a stall
+ *                 the machine is cancelled (hold, soft reset), so nothing
+ *                 more is streamed
  *
  * Starting a job never happens inside a driver callback: the scheduler's
  * request is deferred to the loop (the `kick` source), so the driver is
@@ -352,17 +354,27 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 		log_warning(0, "machine: ALARM:%d %s", ev->code, ev->text ? ev->text : "");
 		daemon_emit(d, "alarm", json_pack("{s:o,s:i,s:s}", "job", s->job ? json_integer(s->job->id) : json_null(),
 						  "code", ev->code, "text", ev->text ? ev->text : ""));
+		hooks_run(d->event, &d->cfg.hooks, HOOK_ALARM, s->job ? s->job->id : 0,
+			  s->job ? "stopped" : "alarm", ev->text);
 		stop_job(s, "alarm %d: %s", ev->text, ev->code);
+		/* GRBL takes nothing after a limit alarm until a soft reset; the
+		 * reset moves nothing, and leaves the machine locked for `resume`. */
+		mill_cancel(s->mill);
 		break;
 	case MILL_EVENT_RESET:
 		stop_job(s, "the controller reset unexpectedly (%d) %s", ev->text, ev->code);
 		break;
 	case MILL_EVENT_STALLED:
+		/* The driver would go on streaming once the controller answers
+		 * again: hold, then reset, so a stopped job cuts nothing more. */
+		mill_cancel(s->mill);
 		stop_job(s, "the controller stopped answering (%d) %s", ev->text, ev->code);
 		break;
 	case MILL_EVENT_DISCONNECTED:
 		s->connected = false;
 		log_warning(0, "machine: disconnected: %s", ev->text ? ev->text : "");
+		hooks_run(d->event, &d->cfg.hooks, HOOK_DISCONNECTED, s->job ? s->job->id : 0,
+			  s->job ? "stopped" : "offline", ev->text);
 		stop_job(s, "the machine was disconnected (%d) %s", ev->text, ev->code);
 		daemon_emit(d, "machine", json_pack("{s:o}", "machine", session_status_json(d)));
 		schedule_reconnect(s);
