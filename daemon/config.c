@@ -32,6 +32,7 @@ void config_init(daemon_config_t *cfg)
 	};
 	params_defaults(&cfg->job);
 	spindle_config_defaults(&cfg->spindle_cfg);
+	hooks_config_init(&cfg->hooks);
 }
 
 static void section_free(config_section_t *s)
@@ -52,6 +53,7 @@ void config_free(daemon_config_t *cfg)
 	free(cfg->operator_group);
 	section_free(&cfg->machine);
 	section_free(&cfg->spindle);
+	hooks_config_free(&cfg->hooks);
 	*cfg = (daemon_config_t){ 0 };
 }
 
@@ -194,7 +196,15 @@ static int handler(void *user, const char *section, const char *key, const char 
 		}
 		return section_add(&st->cfg->spindle, key, value, st->line) == 0;
 	}
-	snprintf(st->err, sizeof st->err, "%s:%d: unknown section [%s]; known: daemon, machine, spindle, job",
+	if (!strcmp(section, "hooks")) {
+		char msg[384];
+		if (hooks_config_set(&st->cfg->hooks, key, value, msg, sizeof msg) < 0) {
+			snprintf(st->err, sizeof st->err, "%s:%u: [hooks] %s", st->path, st->line, msg);
+			return 0;
+		}
+		return 1;
+	}
+	snprintf(st->err, sizeof st->err, "%s:%d: unknown section [%s]; known: daemon, machine, spindle, job, hooks",
 		 st->path, line, section);
 	return 0;
 }

@@ -5,6 +5,7 @@
  *   [machine]  handed to the mill driver key by key (mill_config_set)
  *   [spindle]  handed to the spindle driver key by key
  *   [job]      defaults for submitted jobs, approval and autostart
+ *   [hooks]    programs run on job and machine events (daemon/hooks.h)
  *
  * Loading validates everything and fails on the first bad value with a
  * message naming the file, line, key, value and what is allowed; a reload
@@ -15,6 +16,7 @@
 #ifndef PITMILL_DAEMON_CONFIG_H
 #define PITMILL_DAEMON_CONFIG_H
 
+#include "daemon/hooks.h"
 #include "daemon/params.h"
 #include "drivers/spindle.h"
 
@@ -59,6 +61,7 @@ typedef struct daemon_config {
 
 	config_section_t machine, spindle;
 	spindle_config_t spindle_cfg;          /* [spindle], checked at load */
+	hooks_config_t hooks;                  /* [hooks] */
 } daemon_config_t;
 
 void config_init(daemon_config_t *cfg);

@@ -75,6 +75,7 @@ void daemon_set_state(daemon_t *d, job_t *job, job_state_t state, const char *re
 	log_notice("job %u: %s -> %s%s%s", job->id, job_state_name(was), job_state_name(state),
 		   job->reason[0] ? ": " : "", job->reason);
 	daemon_emit(d, "job", json_pack("{s:o,s:s}", "job", job_to_json(job), "from", job_state_name(was)));
+	hooks_job_changed(d->event, &d->cfg.hooks, job);
 	daemon_notify_status(d);
 	daemon_schedule(d);
 }
