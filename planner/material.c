@@ -11,10 +11,12 @@
  * fits in its calibration cell.
  */
 #include "planner/material.h"
+#include "common/parse.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 
 #include <ctype.h>
+#include <float.h>
 #include <limits.h>
 #include <math.h>
 #include <stdarg.h>
@@ -53,20 +55,6 @@ static const struct scalar_key {
 	{ "spindle_rpm", offsetof(material_t, spindle_rpm), 0, 1e6, true, "rev/min" },
 };
 
-/* A number that is the whole of `s` (after trimming). */
-static bool parse_number(const char *s, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	while (isspace((unsigned char)*end))
-		end++;
-	if (end == s || *end || errno || !isfinite(v))
-		return false;
-	*out = v;
-	return true;
-}
-
 static char *trim(char *s)
 {
 	while (isspace((unsigned char)*s))
@@ -75,6 +63,13 @@ static char *trim(char *s)
 	while (e > s && isspace((unsigned char)e[-1]))
 		*--e = '\0';
 	return s;
+}
+
+/* A finite number that is the whole of `s` once trimmed (which cuts the
+ * trailing space off `s` in place). */
+static bool parse_number(char *s, double *out)
+{
+	return parse_real(trim(s), -DBL_MAX, DBL_MAX, out) == 0;
 }
 
 /* "DEPTH ALBEDO" */
