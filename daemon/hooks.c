@@ -13,6 +13,7 @@
  */
 #include "daemon/hooks.h"
 #include "daemon/params.h"
+#include "daemon/worker.h"
 #include "common/log.h"
 #include "common/macro.h"
 
@@ -208,17 +209,9 @@ int hooks_run(sd_event *e, const hooks_config_t *hc, hook_event_t ev, unsigned j
 	char *const argv[] = { (char *)program, job_arg, (char *)state, (char *)event_names[ev],
 			       (char *)(reason ? reason : ""), NULL };
 	int fds[2];
-	if (pipe2(fds, O_CLOEXEC) < 0)
-		return log_error(negative_errno(), "hook %s: cannot create a pipe: %m", event_names[ev]);
-	fflush(stdout);
-	fflush(stderr);
-	pid_t pid = fork();
-	if (pid < 0) {
-		int r = negative_errno();
-		close(fds[0]);
-		close(fds[1]);
-		return log_error(r, "hook %s: cannot fork: %s", event_names[ev], strerror(-r));
-	}
+	pid_t pid = fork_with_pipe(fds);
+	if (pid < 0)
+		return log_error(pid, "hook %s: cannot start %s: %s", event_names[ev], program, strerror(-pid));
 	if (pid == 0)
 		exec_hook(fds[1], program, argv);
 	close(fds[1]);

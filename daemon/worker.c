@@ -182,6 +182,23 @@ static int on_timeout(sd_event_source *s, uint64_t usec, void *userdata)
 	return 0;
 }
 
+pid_t fork_with_pipe(int fds[2])
+{
+	if (pipe2(fds, O_CLOEXEC) < 0)
+		return negative_errno();
+	/* Flush stdio so the child does not write our buffered output twice. */
+	fflush(stdout);
+	fflush(stderr);
+	pid_t pid = fork();
+	if (pid < 0) {
+		int r = negative_errno();
+		close(fds[0]);
+		close(fds[1]);
+		return r;
+	}
+	return pid;
+}
+
 int worker_start(sd_event *e, const worker_limits_t *limits, worker_fn fn, void *ctx,
 		 worker_progress_fn on_progress, worker_done_fn on_done, void *userdata, worker_t **ret)
 {
@@ -191,20 +208,10 @@ int worker_start(sd_event *e, const worker_limits_t *limits, worker_fn fn, void 
 	*w = (worker_t){ .pipe_fd = -1, .on_progress = on_progress, .on_done = on_done, .userdata = userdata,
 			 .timeout_usec = limits->timeout_usec };
 	int fds[2];
-	if (pipe2(fds, O_CLOEXEC) < 0) {
-		free(w);
-		return negative_errno();
-	}
-	/* Flush stdio so the child does not write our buffered output twice. */
-	fflush(stdout);
-	fflush(stderr);
-	pid_t pid = fork();
+	pid_t pid = fork_with_pipe(fds);
 	if (pid < 0) {
-		int r = negative_errno();
-		close(fds[0]);
-		close(fds[1]);
 		free(w);
-		return r;
+		return pid;
 	}
 	if (pid == 0) {
 		close(fds[0]);

@@ -19,6 +19,7 @@
 
 #include <stddef.h>
 #include <stdint.h>
+#include <sys/types.h>
 #include <systemd/sd-event.h>
 
 typedef struct worker worker_t;
@@ -41,6 +42,11 @@ int worker_start(sd_event *e, const worker_limits_t *limits, worker_fn fn, void 
 void worker_cancel(worker_t *w);
 /* Frees a worker (killing and reaping a child that still runs, without a callback). */
 void worker_free(worker_t *w);
+
+/* pipe2 (close-on-exec) and fork, stdio flushed first: the pid (0 in the
+ * child), fds[0] the read and fds[1] the write end; or a negative errno
+ * with nothing left open. Shared with hooks.c. */
+pid_t fork_with_pipe(int fds[2]);
 
 /* In the child: report a stage and a fraction 0..1 (rate-limiting is the
  * parent's business). */
