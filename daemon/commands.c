@@ -200,7 +200,8 @@ static int cmd_submit(command_ctx_t *ctx)
 	job->created_usec = job->updated_usec = now_realtime();
 	r = spool_create_job(d->cfg.spool_dir, job, image, image_len);
 	if (r < 0)
-		return fail(ctx, PROTO_E_INTERNAL, "cannot write the job to the spool: %s", strerror(-r));
+		return fail(ctx, PROTO_E_INTERNAL, "cannot write the job to the spool %s: %s; make room there and submit "
+			    "again", d->cfg.spool_dir, strerror(-r));
 	if (queue_append(&d->queue, job) < 0) {
 		spool_remove_job(d->cfg.spool_dir, job->id);
 		return fail(ctx, PROTO_E_INTERNAL, "out of memory");

@@ -398,6 +398,7 @@ int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 	sigaddset(&mask, SIGHUP);
 	sigprocmask(SIG_BLOCK, &mask, NULL);
 	signal(SIGPIPE, SIG_IGN);
+	signal(SIGXFSZ, SIG_IGN); /* a file size limit is EFBIG from write(), reported, not a kill */
 
 	r = sd_event_default(&d->event);
 	if (r < 0)
