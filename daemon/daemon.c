@@ -248,6 +248,7 @@ json_t *daemon_status(daemon_t *d)
 			      "autostart", d->cfg.autostart, "approval_required", d->cfg.approval_required);
 	if (!o)
 		return NULL;
+	json_object_set_new(o, "spindle", session_spindle_json(d));
 	if (current) {
 		json_t *cur = json_pack("{s:i,s:s,s:s,s:s,s:o}", "id", (json_int_t)current->id, "name", current->name,
 					"state", job_state_name(current->state), "reason", current->reason,

@@ -2,6 +2,7 @@
  * program.c — see program.h.
  */
 #include "daemon/program.h"
+#include "daemon/session.h"
 #include "daemon/spool.h"
 #include "common/macro.h"
 
@@ -54,6 +55,9 @@ int job_program_build(daemon_t *d, job_t *job, size_t first_pit, gcode_program_t
 	if (r < 0)
 		return r;
 	o.first_pit = MIN(first_pit, plan.n_pits);
+	/* A Modbus VFD is the daemon's to start and stop (session.c), so the
+	 * program carries no M3/M5. */
+	o.spindle = !session_drives_spindle(d);
 	snprintf(o.job, sizeof o.job, "pitmill job %u", job->id);
 	r = gcode_generate(&plan, &machine, &o, ret, err, errsz);
 	if (r < 0)

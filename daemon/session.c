@@ -19,6 +19,25 @@
  * Starting a job never happens inside a driver callback: the scheduler's
  * request is deferred to the loop (the `kick` source), so the driver is
  * never re-entered from its own dispatch.
+ *
+ * With [spindle] driver = modbus the session also owns the VFD
+ * (drivers/spindle.h; its eventfd is one more io source). The program then
+ * carries no M3/M5 and the session sequences the spindle around the stream:
+ * a job (new, or a stopped one restarted) starts the spindle at the
+ * program's speed and streams nothing until AT_SPEED; a resume from a hold
+ * in which the spindle stopped waits for AT_SPEED again before it lets the
+ * feed go. Every path by which a job leaves the machine stops the spindle.
+ * A spindle that cannot be trusted (FAULT, COMM_LOST, BROKEN_BIT, JAM, or
+ * AT_SPEED_TIMEOUT) holds the feed first — a bit that stops turning in the
+ * plate while the feed goes on breaks — then stops the spindle; the job is
+ * held with the reason and the queue pauses.
+ *
+ * The load monitor is told when a plunge is in progress from the driver's
+ * executed-line count: in the GRBL dialect every `G1 Z` line is a plunge
+ * (or a peck) and nothing else is, so "the line executing now is a G1 Z" is
+ * exact up to the driver's progress resolution. The canned-cycle dialects
+ * put the hop and the plunge on one line, which executed-line counts cannot
+ * split; there the monitor is never told of a plunge and so never judges.
  */
 #include "daemon/session.h"
 #include "daemon/program.h"
@@ -26,6 +45,7 @@
 #include "common/log.h"
 #include "common/macro.h"
 #include "drivers/mill.h"
+#include "drivers/spindle.h"
 
 #include <fcntl.h>
 #include <limits.h>
@@ -55,6 +75,16 @@ struct session {
 	bool cancelling;
 	char fail_reason[256];      /* a cancel that is really a failure */
 	bool shutting_down;
+
+	spindle_t *spindle;         /* [spindle] driver = modbus, else NULL */
+	sd_event_source *spindle_io;
+	bool streaming;             /* the job's program is on the mill (mill_start done) */
+	enum spin_wait {
+		SPIN_WAIT_NONE,
+		SPIN_WAIT_START,    /* AT_SPEED starts the stream */
+		SPIN_WAIT_RESUME,   /* AT_SPEED releases the feed hold */
+	} spin_wait;
+	bool cutting;               /* last told to spindle_set_cutting */
 };
 
 static session_t *session_of(daemon_t *d) { return d->session; }
@@ -121,6 +151,16 @@ static void release_program(session_t *s)
 	s->journal_fd = -1;
 }
 
+/* Every way a job leaves the machine goes through here: the spindle stops. */
+static void spindle_off(session_t *s)
+{
+	s->streaming = false;
+	s->spin_wait = SPIN_WAIT_NONE;
+	s->cutting = false;
+	if (s->spindle)
+		spindle_stop(s->spindle);
+}
+
 /* The job leaves the machine in `state`. */
 static void finish_job(session_t *s, job_state_t state, const char *reason)
 {
@@ -131,9 +171,22 @@ static void finish_job(session_t *s, job_state_t state, const char *reason)
 	s->cancelling = false;
 	s->fail_reason[0] = 0;
 	release_program(s);
+	spindle_off(s);
 	if (state != JOB_COMPLETED)
 		daemon_pause_queue(s->d, reason && reason[0] ? reason : job_state_name(state));
 	daemon_set_state(s->d, job, state, reason && reason[0] ? "%s" : NULL, reason);
+}
+
+/* The line executing now is the first one not executed yet; in the GRBL
+ * dialect a G1 Z line is a plunge or a peck (see the top of the file). */
+static void tell_cutting(session_t *s, size_t lines_executed)
+{
+	bool cutting = s->spindle && lines_executed < s->prog.n_lines &&
+		       !strncmp(s->lines[lines_executed], "G1 Z", 4);
+	if (cutting != s->cutting) {
+		s->cutting = cutting;
+		spindle_set_cutting(s->spindle, cutting);
+	}
 }
 
 /* Pits whose completing line the machine has executed go into the journal. */
@@ -160,6 +213,7 @@ static void journal_progress(session_t *s, size_t lines_executed)
 		(void)!write(s->journal_fd, buf, len);
 	if (s->journal_fd >= 0)
 		fdatasync(s->journal_fd);
+	tell_cutting(s, lines_executed);
 	if (job->pits_done != s->next_pit) {
 		job->pits_done = s->next_pit;
 		uint64_t now = now_usec(s);
@@ -169,6 +223,27 @@ static void journal_progress(session_t *s, size_t lines_executed)
 		}
 		daemon_progress_changed(s->d);
 	}
+}
+
+/* Starts the spindle at the program's speed; `then` is what AT_SPEED does. */
+static int spin_up(session_t *s, enum spin_wait then, char *err, size_t errsz)
+{
+	double rpm = s->prog.spindle_rpm;
+	if (!(rpm > 0)) {
+		snprintf(err, errsz, "the plan gives no spindle speed, and [spindle] driver = modbus needs one: "
+				     "set the material's speed in the plan");
+		return -EINVAL;
+	}
+	if (spindle_status(s->spindle).fault_code)
+		spindle_reset_fault(s->spindle);
+	int r = spindle_start(s->spindle, rpm);
+	if (r == -ENOTCONN)
+		snprintf(err, errsz, "the spindle drive is not answering (see `status`); check its link and resume");
+	else if (r < 0)
+		snprintf(err, errsz, "the spindle refused %.0f rpm: %s (see [spindle] max_rpm)", rpm, strerror(-r));
+	else
+		s->spin_wait = then;
+	return r;
 }
 
 static int start_job(session_t *s, job_t *job, size_t first_pit, char *err, size_t errsz)
@@ -193,22 +268,54 @@ static int start_job(session_t *s, job_t *job, size_t first_pit, char *err, size
 	char path[PATH_MAX];
 	if (spool_path(s->d->cfg.spool_dir, job->id, SPOOL_PITLOG, path, sizeof path) == 0)
 		s->journal_fd = open(path, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | (first_pit ? 0 : O_TRUNC), 0640);
-	r = mill_start(s->mill, s->lines, s->prog.n_lines);
-	if (r < 0) {
-		release_program(s);
-		snprintf(err, errsz, "the mill driver refused the program: %s", strerror(-r));
-		return r;
+	if (s->spindle) {
+		r = spin_up(s, SPIN_WAIT_START, err, errsz);
+		if (r < 0) {
+			release_program(s);
+			return r;
+		}
+	} else {
+		r = mill_start(s->mill, s->lines, s->prog.n_lines);
+		if (r < 0) {
+			release_program(s);
+			snprintf(err, errsz, "the mill driver refused the program: %s", strerror(-r));
+			return r;
+		}
+		s->streaming = true;
 	}
 	s->job = job;
 	s->next_pit = first_pit;
 	job->pits_done = first_pit;
 	job->run_started_usec = now_usec(s);
 	job->run_started_pits = first_pit;
-	log_notice("job %u: streaming %zu lines to %s from pit %zu of %zu", job->id, s->prog.n_lines,
+	log_notice("job %u: %s %zu lines to %s from pit %zu of %zu", job->id,
+		   s->streaming ? "streaming" : "spindle starting, then", s->prog.n_lines,
 		   s->cfg.device ? s->cfg.device : s->cfg.device_buf, first_pit, s->prog.n_pits);
-	daemon_set_state(s->d, job, JOB_RUNNING, first_pit ? "resumed at pit %zu" : NULL, first_pit);
+	if (s->streaming)
+		daemon_set_state(s->d, job, JOB_RUNNING, first_pit ? "resumed at pit %zu" : NULL, first_pit);
+	else
+		daemon_set_state(s->d, job, JOB_RUNNING, "waiting for the spindle to reach %.0f rpm%s", s->prog.spindle_rpm,
+				 first_pit ? " to resume" : "");
 	rearm(s);
 	return 0;
+}
+
+/* AT_SPEED for a job that waited: its program goes to the mill. */
+static void begin_stream(session_t *s)
+{
+	job_t *job = s->job;
+	int r = mill_start(s->mill, s->lines, s->prog.n_lines);
+	if (r < 0) {
+		char reason[256];
+		snprintf(reason, sizeof reason, "the mill driver refused the program: %s", strerror(-r));
+		finish_job(s, JOB_FAILED, reason);
+		return;
+	}
+	s->streaming = true;
+	log_notice("job %u: the spindle is at speed; streaming", job->id);
+	daemon_set_state(s->d, job, JOB_RUNNING, job->run_started_pits ? "resumed at pit %zu" : NULL,
+			 job->run_started_pits);
+	rearm(s);
 }
 
 static bool machine_ready(const session_t *s)
@@ -260,17 +367,24 @@ static void schedule_reconnect(session_t *s)
 	sd_event_source_set_enabled(s->reconnect, SD_EVENT_ONESHOT);
 }
 
-static void stop_job(session_t *s, const char *fmt, const char *text, int code)
+/* The job (if any) is stopped with `reason`; the queue pauses. */
+static void stop_with_reason(session_t *s, const char *reason)
 {
-	char reason[256];
-	snprintf(reason, sizeof reason, fmt, code, text ? text : "");
 	if (s->job) {
 		job_t *job = s->job;
 		spool_save_state(s->d->cfg.spool_dir, job);
 		finish_job(s, JOB_STOPPED, reason);
 	} else {
+		spindle_off(s);
 		daemon_pause_queue(s->d, reason);
 	}
+}
+
+static void stop_job(session_t *s, const char *fmt, const char *text, int code)
+{
+	char reason[256];
+	snprintf(reason, sizeof reason, fmt, code, text ? text : "");
+	stop_with_reason(s, reason);
 }
 
 static void finish_shutdown(session_t *s)
@@ -282,6 +396,7 @@ static void finish_shutdown(session_t *s)
 		job_t *job = s->job;
 		s->job = NULL;
 		release_program(s);
+		spindle_off(s);
 		job->state = JOB_STOPPED;
 		snprintf(job->reason, sizeof job->reason, "%s", reason);
 		spool_save_state(s->d->cfg.spool_dir, job);
@@ -378,6 +493,119 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 		sd_event_exit(d->event, 0);
 }
 
+/* ---------------------------------------------------------------- the spindle */
+
+static json_t *spindle_json(const spindle_status_t *st)
+{
+	return json_pack("{s:b,s:f,s:f,s:f,s:b,s:i,s:b,s:i}", "running", st->running, "commanded_rpm",
+			 st->commanded_rpm, "rpm", st->output_rpm, "current", st->current_a, "at_speed", st->at_speed,
+			 "fault", st->fault_code, "comm", st->comm_ok, "plunges_learned", (int)st->load.plunges_learned);
+}
+
+/* The spindle cannot be trusted while a job needs it. Before the first
+ * plunge nothing is in the plate: the job stops. Once streaming, the feed
+ * holds first (a bit that stops turning in the plate while the feed goes on
+ * breaks), then the spindle stops; the job is held with the reason. */
+static void spindle_trouble(session_t *s, const char *reason)
+{
+	job_t *job = s->job;
+	log_warning(0, "spindle: %s", reason);
+	if (!job || !s->streaming) {
+		stop_with_reason(s, reason);
+		return;
+	}
+	mill_hold(s->mill);
+	rearm(s);
+	s->spin_wait = SPIN_WAIT_NONE;
+	spindle_stop(s->spindle);
+	daemon_pause_queue(s->d, reason);
+	daemon_set_state(s->d, job, JOB_HELD, "%s", reason);
+}
+
+static void on_spindle_event(void *userdata, const spindle_event_t *ev)
+{
+	session_t *s = userdata;
+	char reason[256];
+	snprintf(reason, sizeof reason, "spindle %s: %s", spindle_event_name(ev->kind), ev->text);
+	daemon_emit(s->d, "spindle", json_pack("{s:s,s:s,s:o}", "event", spindle_event_name(ev->kind), "text",
+					      ev->text, "spindle", spindle_json(&ev->status)));
+	enum spin_wait waited = s->spin_wait;
+	switch (ev->kind) {
+	case SPINDLE_EVENT_AT_SPEED:
+		log_info("spindle: %s", ev->text);
+		s->spin_wait = SPIN_WAIT_NONE;
+		if (s->job && waited == SPIN_WAIT_START) {
+			begin_stream(s);
+		} else if (s->job && waited == SPIN_WAIT_RESUME) {
+			int r = mill_resume(s->mill);
+			rearm(s);
+			if (r < 0)
+				log_warning(r, "job %u: the spindle is at speed but the resume failed: %s; resume again",
+					    s->job->id, strerror(-r));
+		}
+		break;
+	case SPINDLE_EVENT_AT_SPEED_TIMEOUT:
+		if (s->job && waited != SPIN_WAIT_NONE)
+			spindle_trouble(s, reason);
+		break;
+	case SPINDLE_EVENT_FAULT:
+	case SPINDLE_EVENT_COMM_LOST:
+	case SPINDLE_EVENT_BROKEN_BIT:
+	case SPINDLE_EVENT_JAM:
+		if (s->job)
+			spindle_trouble(s, reason);
+		else
+			log_warning(0, "spindle: %s", ev->text);
+		break;
+	case SPINDLE_EVENT_COMM_RESTORED:
+	case SPINDLE_EVENT_STOPPED:
+		log_info("spindle: %s", ev->text);
+		break;
+	}
+	if (s->shutting_down && !s->job)
+		sd_event_exit(s->d->event, 0);
+}
+
+static int on_spindle_io(sd_event_source *src, int fd, uint32_t revents, void *userdata)
+{
+	session_t *s = userdata;
+	spindle_dispatch(s->spindle);
+	return 0;
+}
+
+static int open_spindle(session_t *s)
+{
+	const spindle_config_t *cfg = &s->d->cfg.spindle_cfg;
+	if (cfg->driver != SPINDLE_DRIVER_MODBUS)
+		return 0;
+	int r = spindle_open(cfg, on_spindle_event, s, &s->spindle);
+	if (r < 0)
+		return log_error(r, "%s: [spindle]: cannot start the driver: %s", s->d->config_path, strerror(-r));
+	r = sd_event_add_io(s->d->event, &s->spindle_io, spindle_fd(s->spindle), EPOLLIN, on_spindle_io, s);
+	if (r < 0)
+		return log_error(r, "spindle: cannot watch the driver: %s", strerror(-r));
+	log_info("spindle: Modbus VFD (%s map); the daemon starts and stops it around every job", cfg->map_name);
+	return 0;
+}
+
+bool session_drives_spindle(daemon_t *d)
+{
+	session_t *s = session_of(d);
+	return s && s->spindle;
+}
+
+json_t *session_spindle_json(daemon_t *d)
+{
+	session_t *s = session_of(d);
+	if (!s || !s->spindle)
+		return json_pack("{s:s}", "driver", "none");
+	spindle_status_t st = spindle_status(s->spindle);
+	json_t *o = spindle_json(&st);
+	json_object_set_new(o, "driver", json_string("modbus"));
+	json_object_set_new(o, "map", json_string(s->d->cfg.spindle_cfg.map_name));
+	return o;
+}
+
 /* ---------------------------------------------------------------- open, close, configure */
 
 static int open_mill(session_t *s)
@@ -462,6 +690,9 @@ int session_new(daemon_t *d, session_t **ret)
 	*ret = s;
 	if (r < 0)
 		return log_error(r, "machine session: %s", strerror(-r));
+	r = open_spindle(s);
+	if (r < 0)
+		return r;
 	if (s->enabled)
 		open_mill(s);
 	else
@@ -476,6 +707,8 @@ void session_free(session_t *s)
 	release_program(s);
 	if (s->mill)
 		mill_close(s->mill);
+	sd_event_source_disable_unref(s->spindle_io);
+	spindle_close(s->spindle);
 	sd_event_source_disable_unref(s->io);
 	sd_event_source_disable_unref(s->timer);
 	sd_event_source_disable_unref(s->kick);
@@ -531,6 +764,11 @@ int session_hold(daemon_t *d, char *err, size_t errsz)
 	int r = need_machine(s, err, errsz);
 	if (r < 0)
 		return r;
+	if (s->job && !s->streaming) {
+		spindle_off(s);
+		daemon_set_state(d, s->job, JOB_HELD, "held before the first plunge");
+		return 0;
+	}
 	r = mill_hold(s->mill);
 	rearm(s);
 	if (r < 0)
@@ -544,6 +782,17 @@ int session_resume(daemon_t *d, char *err, size_t errsz)
 	int r = need_machine(s, err, errsz);
 	if (r < 0)
 		return r;
+	if (s->spindle && s->job && (!s->streaming || !spindle_status(s->spindle).at_speed)) {
+		if (s->streaming && !mill_status(s->mill)->hold_complete) {
+			snprintf(err, errsz, "the machine is still decelerating into the hold; resume again in a moment");
+			return -EAGAIN;
+		}
+		r = spin_up(s, s->streaming ? SPIN_WAIT_RESUME : SPIN_WAIT_START, err, errsz);
+		if (r >= 0)
+			daemon_set_state(d, s->job, JOB_HELD, "waiting for the spindle to reach %.0f rpm",
+					 s->prog.spindle_rpm);
+		return r;
+	}
 	r = mill_resume(s->mill);
 	rearm(s);
 	if (r == -EAGAIN)
@@ -596,6 +845,10 @@ int session_cancel(daemon_t *d, char *err, size_t errsz)
 		snprintf(err, errsz, "no job is streaming");
 		return -EINVAL;
 	}
+	if (!s->streaming) {
+		finish_job(s, JOB_CANCELLED, "cancelled before the first plunge");
+		return 0;
+	}
 	s->cancelling = true;
 	r = mill_cancel(s->mill);
 	rearm(s);
@@ -619,7 +872,7 @@ bool session_shutdown(daemon_t *d)
 	if (!s || !s->job)
 		return true;
 	s->shutting_down = true;
-	if (s->job->state == JOB_HELD && mill_status(s->mill)->hold_complete) {
+	if (!s->streaming || (s->job->state == JOB_HELD && mill_status(s->mill)->hold_complete)) {
 		finish_shutdown(s);
 		return false;
 	}

@@ -38,5 +38,11 @@ int session_cancel(daemon_t *d, char *err, size_t errsz);
 bool session_shutdown(daemon_t *d);
 
 json_t *session_status_json(daemon_t *d);
+/* [spindle] driver = modbus: the session starts and stops the VFD, so
+ * programs carry no M3/M5. */
+bool session_drives_spindle(daemon_t *d);
+/* The VFD: commanded and actual rpm, at speed, fault, link ({driver:none}
+ * without one). */
+json_t *session_spindle_json(daemon_t *d);
 
 #endif

@@ -487,6 +487,10 @@ static int send_pending(spindle_t *sp, uint64_t now)
 		if (write_sequence(sp, &sp->map.reset_fault) < 0)
 			return -EIO;
 		sp->write_reset = false;
+		/* A start asked for together with the reset may go out now: if
+		 * the trip holds, the drive refuses it and the next feedback
+		 * read reports the fault again. */
+		sp->fault_active = false;
 	}
 	if (sp->write_run && sp->fault_active) {
 		sp->write_run = sp->want_run = false;

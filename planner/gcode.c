@@ -434,6 +434,7 @@ int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t
 	if (r < 0)
 		return errmsg(err, errsz, r, "cannot build the program: %s", strerror(-r));
 	ret->estimate = e;
+	ret->spindle_rpm = c.rpm;
 	memcpy(ret->start, start, sizeof start);
 	if (o->dialect == GCODE_GRBL && (r = check_grbl_lines(ret, err, errsz)) < 0) {
 		gcode_program_free(ret);

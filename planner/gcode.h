@@ -61,6 +61,7 @@ typedef struct gcode_program {
 	size_t *pit_line;      /* 0-based line that completes pit i; SIZE_MAX for pits before first_pit */
 	size_t first_pit;
 	double start[3];       /* where the machine starts, program coordinates */
+	double spindle_rpm;    /* the speed it cuts at (its M3 S, or what the daemon commands the VFD); 0: none */
 	estimate_t estimate;   /* of this program on the machine */
 } gcode_program_t;
 
