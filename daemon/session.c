@@ -495,11 +495,23 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 
 /* ---------------------------------------------------------------- the spindle */
 
+/* The drive's status, with `state` the line `pitmill status` shows. */
 static json_t *spindle_json(const spindle_status_t *st)
 {
-	return json_pack("{s:b,s:f,s:f,s:f,s:b,s:i,s:b,s:i}", "running", st->running, "commanded_rpm",
-			 st->commanded_rpm, "rpm", st->output_rpm, "current", st->current_a, "at_speed", st->at_speed,
-			 "fault", st->fault_code, "comm", st->comm_ok, "plunges_learned", (int)st->load.plunges_learned);
+	char state[96];
+	if (!st->comm_ok)
+		snprintf(state, sizeof state, "no link to the drive");
+	else if (st->fault_code)
+		snprintf(state, sizeof state, "tripped, fault code %d", st->fault_code);
+	else if (st->running)
+		snprintf(state, sizeof state, "%s, %.0f rpm (commanded %.0f)", st->at_speed ? "at speed" : "starting",
+			 st->output_rpm, st->commanded_rpm);
+	else
+		snprintf(state, sizeof state, "stopped, %.0f rpm", st->output_rpm);
+	return json_pack("{s:s,s:b,s:f,s:f,s:f,s:b,s:i,s:b,s:i}", "state", state, "running", st->running,
+			 "commanded_rpm", st->commanded_rpm, "rpm", st->output_rpm, "current", st->current_a, "at_speed",
+			 st->at_speed, "fault", st->fault_code, "comm", st->comm_ok, "plunges_learned",
+			 (int)st->load.plunges_learned);
 }
 
 /* The spindle cannot be trusted while a job needs it. Before the first
@@ -598,7 +610,7 @@ json_t *session_spindle_json(daemon_t *d)
 {
 	session_t *s = session_of(d);
 	if (!s || !s->spindle)
-		return json_pack("{s:s}", "driver", "none");
+		return json_pack("{s:s,s:s}", "driver", "none", "state", "driven by the G-code (M3/M5)");
 	spindle_status_t st = spindle_status(s->spindle);
 	json_t *o = spindle_json(&st);
 	json_object_set_new(o, "driver", json_string("modbus"));
