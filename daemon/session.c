@@ -85,6 +85,7 @@ struct session {
 		SPIN_WAIT_RESUME,   /* AT_SPEED releases the feed hold */
 	} spin_wait;
 	bool cutting;               /* last told to spindle_set_cutting */
+	bool spindle_link_lost;     /* COMM_LOST without COMM_RESTORED yet: no job starts */
 };
 
 static session_t *session_of(daemon_t *d) { return d->session; }
@@ -328,7 +329,7 @@ static int on_kick(sd_event_source *src, void *userdata)
 {
 	session_t *s = userdata;
 	daemon_t *d = s->d;
-	if (!machine_ready(s) || d->stopping || queue_on_machine(&d->queue))
+	if (!machine_ready(s) || d->stopping || queue_on_machine(&d->queue) || s->spindle_link_lost)
 		return 0;
 	if (!d->cfg.autostart || d->queue.paused)
 		return 0;
@@ -514,10 +515,12 @@ static json_t *spindle_json(const spindle_status_t *st)
 			 (int)st->load.plunges_learned);
 }
 
-/* The spindle cannot be trusted while a job needs it. Before the first
- * plunge nothing is in the plate: the job stops. Once streaming, the feed
- * holds first (a bit that stops turning in the plate while the feed goes on
- * breaks), then the spindle stops; the job is held with the reason. */
+/* The spindle cannot be trusted. Without a job on the machine the queue
+ * pauses (an operator looks before the next job resets the drive). Before
+ * the first plunge nothing is in the plate: the job stops. Once streaming,
+ * the feed holds first (a bit that stops turning in the plate while the
+ * feed goes on breaks), then the spindle stops; the job is held with the
+ * reason. */
 static void spindle_trouble(session_t *s, const char *reason)
 {
 	job_t *job = s->job;
@@ -560,16 +563,20 @@ static void on_spindle_event(void *userdata, const spindle_event_t *ev)
 		if (s->job && waited != SPIN_WAIT_NONE)
 			spindle_trouble(s, reason);
 		break;
-	case SPINDLE_EVENT_FAULT:
 	case SPINDLE_EVENT_COMM_LOST:
+		s->spindle_link_lost = true;
+		spindle_trouble(s, reason);
+		break;
+	case SPINDLE_EVENT_FAULT:
 	case SPINDLE_EVENT_BROKEN_BIT:
 	case SPINDLE_EVENT_JAM:
-		if (s->job)
-			spindle_trouble(s, reason);
-		else
-			log_warning(0, "spindle: %s", ev->text);
+		spindle_trouble(s, reason);
 		break;
 	case SPINDLE_EVENT_COMM_RESTORED:
+		s->spindle_link_lost = false;
+		log_info("spindle: %s", ev->text);
+		sd_event_source_set_enabled(s->kick, SD_EVENT_ONESHOT);
+		break;
 	case SPINDLE_EVENT_STOPPED:
 		log_info("spindle: %s", ev->text);
 		break;
