@@ -13,6 +13,7 @@
 #include "client/progress.h"
 #include "common/fileio.h"
 #include "common/macro.h"
+#include "common/parse.h"
 #include "daemon/params.h"
 #include "protocol/base64.h"
 
@@ -76,7 +77,7 @@ static int parse_common(int argc, char **argv, const char *usage, common_opts_t 
 static int parse_id(const char *s, json_int_t *ret)
 {
 	uint64_t v;
-	if (parse_uint64(s, 1, UINT32_MAX, &v) < 0) {
+	if (parse_unsigned(s, 10, 1, UINT32_MAX, &v) < 0) {
 		fprintf(stderr, "pitmill: '%s' is not a job id (a positive integer)\n", s);
 		return EXIT_USAGE;
 	}
@@ -122,17 +123,20 @@ static int call(const common_opts_t *o, const char *cmd, json_t *args, int fd, j
 	return -1;
 }
 
-/* A command that is one request whose success says nothing more than "done". */
-static int simple(int argc, char **argv, const char *cmd, const char *usage, int n_ids, bool id_optional)
+/* A command that is one request whose success says nothing more than
+ * "done"; `args` (taken) holds members other than the ids, or is NULL. */
+static int simple_with(int argc, char **argv, const char *cmd, const char *usage, int n_ids, bool id_optional,
+		       json_t *args)
 {
 	common_opts_t o;
+	if (!args)
+		args = json_object();
 	int r = parse_common(argc, argv, usage, &o);
 	if (r >= 0)
-		return r;
+		return json_decref(args), r;
 	int left = argc - optind;
 	if (left > n_ids || (!id_optional && left < n_ids))
-		return usage_error(argv[0], usage);
-	json_t *args = json_object();
+		return json_decref(args), usage_error(argv[0], usage);
 	json_int_t id;
 	if (left >= 1) {
 		if ((r = parse_id(argv[optind], &id)) >= 0)
@@ -141,7 +145,7 @@ static int simple(int argc, char **argv, const char *cmd, const char *usage, int
 	}
 	if (left >= 2) {
 		uint64_t pos;
-		if (parse_uint64(argv[optind + 1], 1, UINT32_MAX, &pos) < 0) {
+		if (parse_unsigned(argv[optind + 1], 10, 1, UINT32_MAX, &pos) < 0) {
 			json_decref(args);
 			fprintf(stderr, "pitmill: '%s' is not a queue position (1 is first)\n", argv[optind + 1]);
 			return EXIT_USAGE;
@@ -166,8 +170,29 @@ static int simple(int argc, char **argv, const char *cmd, const char *usage, int
 	return EXIT_OK;
 }
 
+static int simple(int argc, char **argv, const char *cmd, const char *usage, int n_ids, bool id_optional)
+{
+	return simple_with(argc, argv, cmd, usage, n_ids, id_optional, NULL);
+}
+
 int cmd_hold(int argc, char **argv) { return simple(argc, argv, "hold", "[ID]", 1, true); }
-int cmd_resume(int argc, char **argv) { return simple(argc, argv, "resume", "[ID]", 1, true); }
+
+/* `--machine-unmoved` is the operator's word that a controller which lost
+ * its position, on a machine without homing, stands where the job stopped
+ * (docs/recovery.md); pitmilld refuses such a resume without it. */
+int cmd_resume(int argc, char **argv)
+{
+	bool unmoved = false;
+	int n = 0;
+	for (int i = 0; i < argc; i++) {
+		if (i > 0 && !strcmp(argv[i], "--machine-unmoved"))
+			unmoved = true;
+		else
+			argv[n++] = argv[i];
+	}
+	return simple_with(n, argv, "resume", "[--machine-unmoved] [ID]", 1, true,
+			   json_pack("{s:b}", "machine_unmoved", unmoved));
+}
 int cmd_cancel(int argc, char **argv) { return simple(argc, argv, "cancel", "ID", 1, false); }
 int cmd_approve(int argc, char **argv) { return simple(argc, argv, "approve", "ID", 1, false); }
 int cmd_move(int argc, char **argv) { return simple(argc, argv, "move", "ID POSITION", 2, false); }

@@ -156,6 +156,8 @@ static void on_event(void *userdata, const mill_event_t *ev)
 	case MILL_EVENT_STATE:
 		draw_bar(s, &ev->status, false);
 		break;
+	case MILL_EVENT_COMMAND_DONE:  /* send streams a program; it issues no commands */
+		break;
 	}
 }
 

@@ -302,32 +302,31 @@ static int cmd_hold(command_ctx_t *ctx)
 
 static int cmd_resume(command_ctx_t *ctx)
 {
-	static const char *const known[] = { "job", NULL };
+	static const char *const known[] = { "job", "machine_unmoved", NULL };
 	daemon_t *d = ctx->d;
 	job_t *job;
 	int r = job_args(ctx, known, false, &job);
 	if (r < 0)
 		return r;
+	bool unmoved = false;
+	if (proto_get_bool(ctx->args, "machine_unmoved", false, &unmoved, ctx->err, sizeof ctx->err) < 0)
+		return fail(ctx, PROTO_E_BAD_REQUEST, "%s", ctx->err);
 	if (!job)
 		job = queue_on_machine(&d->queue);
 	if (job && job->state == JOB_HELD) {
 		if (session_resume(d, ctx->err, sizeof ctx->err) < 0)
 			return fail(ctx, PROTO_E_BAD_STATE, "%s", ctx->err);
 	} else if (job && job->state == JOB_STOPPED) {
-		if (session_restart(d, job, ctx->err, sizeof ctx->err) < 0)
+		if (session_restart(d, job, unmoved, ctx->err, sizeof ctx->err) < 0)
 			return fail(ctx, PROTO_E_BAD_STATE, "%s", ctx->err);
 	} else if (job && job->state != JOB_PLANNED) {
 		return fail(ctx, PROTO_E_BAD_STATE, "job %u is %s; resume applies to a held, stopped or planned job",
 			    job->id, job_state_name(job->state));
 	}
 	/* Resuming also releases a paused queue: the operator has looked. */
-	if (d->queue.paused) {
-		log_notice("queue: resumed by uid %u", (unsigned)ctx->c->uid);
-		d->queue.paused = false;
-		d->queue.pause_reason[0] = 0;
-		daemon_save_queue(d);
-		daemon_emit(d, "queue", json_pack("{s:b}", "paused", 0));
-	}
+	char who[32];
+	snprintf(who, sizeof who, "by uid %u", (unsigned)ctx->c->uid);
+	daemon_unpause_queue(d, who);
 	if (!job || job->state == JOB_PLANNED)
 		session_start_next(d, job, true);
 	if (job)

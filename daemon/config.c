@@ -5,6 +5,7 @@
  */
 #include "daemon/config.h"
 #include "common/macro.h"
+#include "common/parse.h"
 
 #include <grp.h>
 #include <ini.h>
@@ -140,7 +141,7 @@ static int daemon_key(struct parse_state *st, const char *key, const char *value
 		if (strcmp(key, k->key))
 			continue;
 		uint64_t v = 0;
-		int r = k->kind == K_UINT ? parse_uint64(value, k->min, k->max, &v)
+		int r = k->kind == K_UINT ? parse_unsigned(value, 10, k->min, k->max, &v)
 			: k->kind == K_SIZE ? parse_size(value, &v)
 					    : parse_duration(value, &v);
 		if (r < 0 || v < k->min || v > k->max)
@@ -163,7 +164,7 @@ static int job_key(struct parse_state *st, const char *key, const char *value)
 {
 	if (!strcmp(key, "approval_required") || !strcmp(key, "autostart")) {
 		bool *dst = !strcmp(key, "autostart") ? &st->cfg->autostart : &st->cfg->approval_required;
-		if (parse_bool(value, dst) < 0)
+		if (parse_boolean(value, dst) < 0)
 			return fail(st, "job", key, value, "yes or no");
 		return 1;
 	}

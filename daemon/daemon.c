@@ -75,7 +75,8 @@ void daemon_set_state(daemon_t *d, job_t *job, job_state_t state, const char *re
 	log_notice("job %u: %s -> %s%s%s", job->id, job_state_name(was), job_state_name(state),
 		   job->reason[0] ? ": " : "", job->reason);
 	daemon_emit(d, "job", json_pack("{s:o,s:s}", "job", job_to_json(job), "from", job_state_name(was)));
-	hooks_job_changed(d->event, &d->cfg.hooks, job);
+	if (state != was)  /* a new reason alone (stopped -> stopped) is no new event */
+		hooks_job_changed(d->event, &d->cfg.hooks, job);
 	daemon_notify_status(d);
 	daemon_schedule(d);
 }
@@ -366,8 +367,50 @@ static int on_sigterm(sd_event_source *s, const struct signalfd_siginfo *si, voi
 	}
 	daemon_save_queue(d);
 	if (session_shutdown(d))
-		sd_event_exit(d->event, 0);
+		daemon_exit(d);
 	return 0;
+}
+
+/* A job that was running when pitmilld died: nobody has heard of it yet. */
+static void came_back_stopped(void *userdata, job_t *job)
+{
+	daemon_t *d = userdata;
+	hooks_job_changed(d->event, &d->cfg.hooks, job);
+}
+
+static int on_exit_poll(sd_event_source *src, uint64_t usec, void *userdata)
+{
+	daemon_t *d = userdata;
+	if (hooks_running())
+		return sd_event_source_set_time_relative(src, 50000);
+	return sd_event_exit(d->event, 0);
+}
+
+void daemon_exit(daemon_t *d)
+{
+	if (!hooks_running()) {
+		sd_event_exit(d->event, 0);
+		return;
+	}
+	/* A hook that reports the stop (each is killed at its timeout) runs
+	 * to its end: under systemd, exiting would kill it with the unit. */
+	log_info("waiting for %u hook%s before exiting", hooks_running(), hooks_running() == 1 ? "" : "s");
+	if (!d->exit_poll && sd_event_add_time_relative(d->event, &d->exit_poll, CLOCK_MONOTONIC, 50000, 0,
+							on_exit_poll, d) >= 0)
+		sd_event_source_set_enabled(d->exit_poll, SD_EVENT_ON);
+	else if (!d->exit_poll)
+		sd_event_exit(d->event, 0);
+}
+
+void daemon_unpause_queue(daemon_t *d, const char *why)
+{
+	if (!d->queue.paused)
+		return;
+	log_notice("queue: resumed (%s)", why);
+	d->queue.paused = false;
+	d->queue.pause_reason[0] = 0;
+	daemon_save_queue(d);
+	daemon_emit(d, "queue", json_pack("{s:b}", "paused", 0));
 }
 
 int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
@@ -384,11 +427,6 @@ int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 	r = spool_prepare(d->cfg.spool_dir, err, sizeof err);
 	if (r < 0)
 		return log_error(r, "%s", err);
-	r = queue_restore(&d->queue, d->cfg.spool_dir);
-	if (r < 0)
-		return log_error(r, "cannot load the spool %s: %s", d->cfg.spool_dir, strerror(-r));
-	log_info("spool %s: %zu jobs, %zu unfinished%s", d->cfg.spool_dir, d->queue.n,
-		 queue_count_unfinished(&d->queue), d->queue.paused ? ", queue paused" : "");
 
 	/* SIGCHLD for the worker's child source; the others for signal sources. */
 	sigset_t mask;
@@ -423,6 +461,12 @@ int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 		r = sd_event_set_watchdog(d->event, true);
 	if (r < 0)
 		return log_error(r, "cannot set up the event loop: %s", strerror(-r));
+	/* After the loop exists: a job found stopped runs the stopped hook. */
+	r = queue_restore(&d->queue, d->cfg.spool_dir, came_back_stopped, d);
+	if (r < 0)
+		return log_error(r, "cannot load the spool %s: %s", d->cfg.spool_dir, strerror(-r));
+	log_info("spool %s: %zu jobs, %zu unfinished%s", d->cfg.spool_dir, d->queue.n,
+		 queue_count_unfinished(&d->queue), d->queue.paused ? ", queue paused" : "");
 	r = server_new(d, &d->server);
 	if (r < 0)
 		return r;
@@ -451,6 +495,7 @@ void daemon_done(daemon_t *d)
 	server_free(d->server);
 	sd_event_source_disable_unref(d->progress_timer);
 	sd_event_source_disable_unref(d->cleanup_timer);
+	sd_event_source_disable_unref(d->exit_poll);
 	sd_event_unref(d->event);
 	queue_free(&d->queue);
 	config_free(&d->cfg);

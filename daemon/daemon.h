@@ -40,6 +40,7 @@ typedef struct daemon {
 	uint64_t progress_last_usec;
 	bool progress_dirty;
 	sd_event_source *cleanup_timer;  /* removes finished jobs after keep_finished */
+	sd_event_source *exit_poll;      /* exiting waits for running hooks */
 
 	bool stopping;
 } daemon_t;
@@ -56,6 +57,11 @@ void daemon_set_state(daemon_t *d, job_t *job, job_state_t state, const char *re
 /* Saves the queue order and pause flag. */
 void daemon_save_queue(daemon_t *d);
 void daemon_pause_queue(daemon_t *d, const char *reason);
+/* An operator's resume (or an automatic one) releases a paused queue;
+ * `why` goes to the log. */
+void daemon_unpause_queue(daemon_t *d, const char *why);
+/* Leaves the loop, once the hooks still running have finished. */
+void daemon_exit(daemon_t *d);
 /* Starts planning and cutting when there is something to do. */
 void daemon_schedule(daemon_t *d);
 /* Job progress changed (planning or cutting): an event follows at <= 2 Hz. */

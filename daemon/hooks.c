@@ -140,9 +140,14 @@ static int on_timeout(sd_event_source *s, uint64_t usec, void *userdata)
 	return 0;
 }
 
+static unsigned n_running;  /* hooks started and not yet reaped */
+
+unsigned hooks_running(void) { return n_running; }
+
 static void free_run(void *userdata)
 {
 	struct hook_run *h = userdata;
+	n_running--;
 	sd_event_source_disable_unref(h->io);
 	sd_event_source_disable_unref(h->timer);
 	if (h->fd >= 0)
@@ -225,6 +230,7 @@ int hooks_run(sd_event *e, const hooks_config_t *hc, hook_event_t ev, unsigned j
 	}
 	*h = (struct hook_run){ .pid = pid, .fd = fds[0], .event = event_names[ev], .timeout_usec = hc->timeout_usec };
 	fcntl(h->fd, F_SETFL, O_NONBLOCK);
+	n_running++;  /* free_run() counts it out */
 	sd_event_source *child = NULL;
 	int r = sd_event_add_child(e, &child, pid, WEXITED, on_exit_of_hook, h);
 	if (r < 0) {

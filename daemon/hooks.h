@@ -50,6 +50,9 @@ int hooks_config_set(hooks_config_t *hc, const char *key, const char *value, cha
 int hooks_run(sd_event *e, const hooks_config_t *hc, hook_event_t ev, unsigned job, const char *state,
 	      const char *reason);
 
+/* Hooks started and not finished yet (pitmilld waits for them to exit). */
+unsigned hooks_running(void);
+
 /* A job entered its state: runs the completed, failed or stopped hook. */
 void hooks_job_changed(sd_event *e, const hooks_config_t *hc, const job_t *job);
 

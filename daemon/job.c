@@ -42,6 +42,60 @@ json_t *job_state_to_json(const job_t *job)
 			 (json_int_t)job->pits_done, "estimate_seconds", job->estimate_seconds);
 }
 
+static const char *const stop_cause_names[_JOB_STOP_CAUSE_MAX] = {
+	[JOB_STOP_FAULT] = "fault", [JOB_STOP_RESTART] = "restart",
+	[JOB_STOP_SHUTDOWN] = "shutdown", [JOB_STOP_DISCONNECT] = "disconnect",
+};
+
+/* What only state.json keeps: how to bring the machine back for this job. */
+static json_t *recovery_to_json(const job_t *job)
+{
+	json_t *o = json_pack("{s:s,s:b}", "stop_cause", stop_cause_names[job->stop_cause], "position_lost",
+			      job->position_lost);
+	if (o && job->has_work_offset)
+		json_object_set_new(o, "work_offset", json_pack("[f,f,f]", job->work_offset[0], job->work_offset[1],
+								 job->work_offset[2]));
+	return o;
+}
+
+json_t *job_state_save_json(const job_t *job)
+{
+	json_t *o = job_state_to_json(job);
+	if (o)
+		json_object_set_new(o, "recovery", recovery_to_json(job));
+	return o;
+}
+
+static int recovery_from_json(job_t *job, const json_t *obj, char *err, size_t errsz)
+{
+	const json_t *rec = json_object_get(obj, "recovery");
+	if (!rec)
+		return 0;  /* written before pitmilld kept it */
+	json_t *offset = NULL;
+	const char *cause = stop_cause_names[JOB_STOP_FAULT];
+	int lost = 0;
+	json_error_t jerr;
+	if (json_unpack_ex((json_t *)rec, &jerr, 0, "{s?s,s?b,s?o}", "stop_cause", &cause, "position_lost", &lost,
+			   "work_offset", &offset) < 0 ||
+	    (offset && json_unpack_ex(offset, &jerr, JSON_STRICT, "[FFF]", &job->work_offset[0], &job->work_offset[1],
+				      &job->work_offset[2]) < 0)) {
+		snprintf(err, errsz, "state.json: recovery: %s", jerr.text);
+		return -EINVAL;
+	}
+	job->stop_cause = JOB_STOP_FAULT;
+	for (int c = 0; c < _JOB_STOP_CAUSE_MAX; c++)
+		if (!strcmp(cause, stop_cause_names[c]))
+			job->stop_cause = (job_stop_cause_t)c;
+	job->position_lost = lost;
+	job->has_work_offset = offset != NULL;
+	return 0;
+}
+
+void job_resume_point(const job_t *job, char *buf, size_t bufsz)
+{
+	snprintf(buf, bufsz, "pit %zu of %zu", MIN(job->pits_done + 1, job->pits_total), job->pits_total);
+}
+
 int job_state_from_json(job_t *job, const json_t *obj, char *err, size_t errsz)
 {
 	json_int_t id, owner, created, updated, finished, total, done;
@@ -75,7 +129,7 @@ int job_state_from_json(job_t *job, const json_t *obj, char *err, size_t errsz)
 	job->pits_total = (size_t)total;
 	job->pits_done = (size_t)done;
 	job->estimate_seconds = estimate;
-	return 0;
+	return recovery_from_json(job, obj, err, errsz);
 }
 
 json_t *job_to_json(const job_t *job)

@@ -3,6 +3,7 @@
  */
 #include "daemon/params.h"
 #include "common/macro.h"
+#include "common/parse.h"
 
 #include <ctype.h>
 #include <math.h>
@@ -17,42 +18,6 @@ void params_defaults(job_params_t *p)
 	*p = (job_params_t){ .width = 130, .height = 130, .pits = 0, .lambda = 4, .seed = 1 };
 	snprintf(p->material, sizeof p->material, "wood");
 	snprintf(p->method, sizeof p->method, "ccpd");
-}
-
-int parse_bool(const char *s, bool *ret)
-{
-	static const char *const yes[] = { "1", "yes", "true", "on" }, *const no[] = { "0", "no", "false", "off" };
-	for (size_t i = 0; i < ARRAY_SIZE(yes); i++) {
-		if (!strcasecmp(s, yes[i]))
-			return *ret = true, 0;
-		if (!strcasecmp(s, no[i]))
-			return *ret = false, 0;
-	}
-	return -EINVAL;
-}
-
-int parse_uint64(const char *s, uint64_t min, uint64_t max, uint64_t *ret)
-{
-	if (!isdigit((unsigned char)*s))
-		return -EINVAL;
-	char *end;
-	errno = 0;
-	unsigned long long v = strtoull(s, &end, 10);
-	if (errno || *end || v < min || v > max)
-		return -ERANGE;
-	*ret = v;
-	return 0;
-}
-
-int parse_double(const char *s, double min, double max, double *ret)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(s, &end);
-	if (end == s || *end || errno || !isfinite(v) || v < min || v > max)
-		return -ERANGE;
-	*ret = v;
-	return 0;
 }
 
 /* A number followed by one optional unit letter from `units`, scaled by the
@@ -131,7 +96,7 @@ int params_set(job_params_t *p, const char *key, const char *value, char *err, s
 		w[x - value] = 0;
 		snprintf(h, sizeof h, "%s", x + 1);
 		double wv, hv;
-		if (parse_double(w, 1, 2000, &wv) < 0 || parse_double(h, 1, 2000, &hv) < 0)
+		if (parse_real(w, 1, 2000, &wv) < 0 || parse_real(h, 1, 2000, &hv) < 0)
 			return bad(err, errsz, key, value, "WIDTHxHEIGHT in mm, each 1..2000, e.g. 130x130");
 		p->width = wv;
 		p->height = hv;
@@ -139,13 +104,13 @@ int params_set(job_params_t *p, const char *key, const char *value, char *err, s
 	}
 	if (!strcmp(key, "pits")) {
 		uint64_t v;
-		if (parse_uint64(value, 0, PARAMS_MAX_PITS, &v) < 0)
+		if (parse_unsigned(value, 10, 0, PARAMS_MAX_PITS, &v) < 0)
 			return bad(err, errsz, key, value, "an integer 0..1000000 (0: one pit per calibration cell)");
 		p->pits = (unsigned)v;
 		return 0;
 	}
 	if (!strcmp(key, "lambda")) {
-		if (parse_double(value, 0, 1000, &p->lambda) < 0)
+		if (parse_real(value, 0, 1000, &p->lambda) < 0)
 			return bad(err, errsz, key, value, "a number 0..1000");
 		return 0;
 	}
@@ -156,7 +121,7 @@ int params_set(job_params_t *p, const char *key, const char *value, char *err, s
 		return bad(err, errsz, key, value, "hex, paper or ccpd");
 	}
 	if (!strcmp(key, "seed")) {
-		if (parse_uint64(value, 0, UINT64_MAX, &p->seed) < 0)
+		if (parse_unsigned(value, 10, 0, UINT64_MAX, &p->seed) < 0)
 			return bad(err, errsz, key, value, "a non-negative integer");
 		return 0;
 	}

@@ -33,10 +33,7 @@ int params_set(job_params_t *p, const char *key, const char *value, char *err, s
 int params_from_json(job_params_t *p, const json_t *obj, char *err, size_t errsz);
 json_t *params_to_json(const job_params_t *p);
 
-/* Small text parsers shared with the config file. */
-int parse_bool(const char *s, bool *ret);
-int parse_uint64(const char *s, uint64_t min, uint64_t max, uint64_t *ret);
-int parse_double(const char *s, double min, double max, double *ret);
+/* Units on top of common/parse.h, shared with the config file. */
 /* "1048576", "64K", "512M", "2G" -> bytes. */
 int parse_size(const char *s, uint64_t *ret);
 /* "90", "90s", "15m", "2h", "7d" -> microseconds. */

@@ -128,7 +128,7 @@ int queue_save(const queue_t *q, const char *spool)
 	return spool_save_queue(spool, ids, q->n, q->paused, q->pause_reason);
 }
 
-int queue_restore(queue_t *q, const char *spool)
+int queue_restore(queue_t *q, const char *spool, void (*on_stopped)(void *userdata, job_t *job), void *userdata)
 {
 	job_t **jobs;
 	size_t n;
@@ -160,10 +160,20 @@ int queue_restore(queue_t *q, const char *spool)
 		if (was == JOB_PLANNING)
 			job->state = JOB_QUEUED;
 		else if (was == JOB_RUNNING || was == JOB_HELD) {
+			/* The journal, not state.json (saved at most once a second),
+			 * says where the job goes on. Whether the controller lost
+			 * its position too (a power loss) is told once it connects. */
+			job->pits_done = MIN(spool_journaled_pits(spool, job->id), job->pits_total);
 			job->state = JOB_STOPPED;
+			job->stop_cause = JOB_STOP_RESTART;
+			char at[64];
+			job_resume_point(job, at, sizeof at);
 			snprintf(job->reason, sizeof job->reason,
-				 "pitmilld stopped while the job was %s; check the machine, then resume",
-				 job_state_name(was));
+				 "pitmilld stopped while the job was %s (a daemon restart, or a power loss: the "
+				 "controller tells which when it connects); resume continues at %s",
+				 job_state_name(was), at);
+			if (on_stopped)
+				on_stopped(userdata, job);
 			q->paused = true;
 			snprintf(q->pause_reason, sizeof q->pause_reason, "job %u came back stopped", job->id);
 		}

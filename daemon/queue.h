@@ -45,8 +45,9 @@ job_t *queue_on_machine(const queue_t *q);
 
 /* Loads the spool: jobs in the order queue.json gives (any it does not
  * name go last, by id), with the states a restart implies — planning goes
- * back to queued, running or held comes back stopped and pauses the queue. */
-int queue_restore(queue_t *q, const char *spool);
+ * back to queued, running or held comes back stopped (on_stopped is called
+ * for it) at its first pit not in the journal, and pauses the queue. */
+int queue_restore(queue_t *q, const char *spool, void (*on_stopped)(void *userdata, job_t *job), void *userdata);
 int queue_save(const queue_t *q, const char *spool);
 
 #endif

@@ -42,15 +42,18 @@
  * split; there the monitor is never told of a plunge and so never judges.
  */
 #include "daemon/session.h"
+#include "daemon/hooks.h"
 #include "daemon/program.h"
 #include "daemon/spool.h"
 #include "common/log.h"
 #include "common/macro.h"
+#include "common/parse.h"
 #include "drivers/mill.h"
 #include "drivers/spindle.h"
 
 #include <fcntl.h>
 #include <limits.h>
+#include <math.h>
 #include <poll.h>
 #include <string.h>
 
@@ -88,6 +91,21 @@ struct session {
 	} spin_wait;
 	bool cutting;               /* last told to spindle_set_cutting */
 	bool spindle_link_lost;     /* COMM_LOST without COMM_RESTORED yet: no job starts */
+
+	/* [machine] keys that are pitmilld's own, not the driver's */
+	bool auto_resume;
+	uint64_t homing_timeout_usec;
+
+	/* The recovery sequence of a resume, before the job streams again. */
+	job_t *rec_job;
+	enum recover_step {
+		RECOVER_NONE,
+		RECOVER_HOMING,     /* $H sent: its `ok` comes when homing is done */
+		RECOVER_UNLOCK,     /* $X sent */
+		RECOVER_OFFSET,     /* G10 L2 P1 sent: the job's work offset */
+		RECOVER_IDLE,       /* waiting for a report of Idle, then the job starts */
+	} rec_step;
+	sd_event_source *homing_timer;
 };
 
 static session_t *session_of(daemon_t *d) { return d->session; }
@@ -289,6 +307,14 @@ static int start_job(session_t *s, job_t *job, size_t first_pit, char *err, size
 	s->job = job;
 	s->next_pit = first_pit;
 	job->pits_done = first_pit;
+	/* The offset the job is cut in; a resume after a power loss restores it. */
+	const mill_info_t *in = mill_info(s->mill);
+	if (!job->has_work_offset && in->have_g54) {
+		memcpy(job->work_offset, in->g54, sizeof job->work_offset);
+		job->has_work_offset = true;
+	}
+	job->position_lost = false;
+	job->stop_cause = JOB_STOP_FAULT;
 	job->run_started_usec = now_usec(s);
 	job->run_started_pits = first_pit;
 	log_notice("job %u: %s %zu lines to %s from pit %zu of %zu", job->id,
@@ -370,46 +396,243 @@ static void schedule_reconnect(session_t *s)
 	sd_event_source_set_enabled(s->reconnect, SD_EVENT_ONESHOT);
 }
 
-/* The job (if any) is stopped with `reason`; the queue pauses. */
-static void stop_with_reason(session_t *s, const char *reason)
+static void end_recovery(session_t *s)
 {
-	if (s->job) {
-		job_t *job = s->job;
-		spool_save_state(s->d->cfg.spool_dir, job);
-		finish_job(s, JOB_STOPPED, reason);
-	} else {
-		spindle_off(s);
-		daemon_pause_queue(s->d, reason);
-	}
+	s->rec_job = NULL;
+	s->rec_step = RECOVER_NONE;
+	s->homing_timer = sd_event_source_disable_unref(s->homing_timer);
 }
 
-static void stop_job(session_t *s, const char *fmt, const char *text, int code)
+/* The job on the machine, or the one being brought back, stops with
+ * `reason` and where it will go on; the queue pauses. */
+static void stop_with_reason(session_t *s, job_stop_cause_t cause, const char *reason)
 {
-	char reason[256];
+	job_t *job = s->job ? s->job : s->rec_job;
+	if (!job) {
+		spindle_off(s);
+		daemon_pause_queue(s->d, reason);
+		return;
+	}
+	char text[sizeof job->reason], at[64];
+	job_resume_point(job, at, sizeof at);
+	snprintf(text, sizeof text, "%s; resume continues at %s", reason, at);
+	job->stop_cause = cause;
+	if (s->job) {
+		finish_job(s, JOB_STOPPED, text);
+		return;
+	}
+	end_recovery(s);
+	spindle_off(s);
+	daemon_pause_queue(s->d, reason);
+	daemon_set_state(s->d, job, JOB_STOPPED, "%s", text);
+}
+
+static void stop_job(session_t *s, job_stop_cause_t cause, const char *fmt, const char *text, int code)
+{
+	char reason[384];
 	snprintf(reason, sizeof reason, fmt, code, text ? text : "");
-	stop_with_reason(s, reason);
+	stop_with_reason(s, cause, reason);
 }
 
 static void finish_shutdown(session_t *s)
 {
 	if (s->job) {
 		char reason[256];
-		snprintf(reason, sizeof reason, "pitmilld stopped; the job was held at pit %zu of %zu", s->job->pits_done,
-			 s->job->pits_total);
+		char at[64];
+		job_resume_point(s->job, at, sizeof at);
+		snprintf(reason, sizeof reason, "pitmilld stopped; the job was held, resume continues at %s", at);
 		job_t *job = s->job;
 		s->job = NULL;
 		release_program(s);
 		spindle_off(s);
 		job->state = JOB_STOPPED;
+		job->stop_cause = JOB_STOP_SHUTDOWN;
 		snprintf(job->reason, sizeof job->reason, "%s", reason);
 		spool_save_state(s->d->cfg.spool_dir, job);
+		hooks_job_changed(s->d->event, &s->d->cfg.hooks, job);
 		s->d->queue.paused = true;
 		snprintf(s->d->queue.pause_reason, sizeof s->d->queue.pause_reason, "job %u was stopped by a shutdown",
 			 job->id);
 		daemon_save_queue(s->d);
 		log_notice("job %u: %s", job->id, reason);
 	}
-	sd_event_exit(s->d->event, 0);
+	daemon_exit(s->d);
+}
+
+/* ---------------------------------------------------------------- the recovery sequence */
+
+/*
+ * A stopped job resumes in a fixed order: bring the machine back (home it
+ * with $H when homing is enabled and the controller lost its position, or
+ * clear its alarm with $X once the operator has confirmed the machine was
+ * not moved), restore the work offset the job was started with (G10 L2 P1,
+ * only if the controller's differs), wait for a report of Idle, and only
+ * then start the program from the first unconfirmed pit. That program
+ * rises to the safe height first and starts the spindle (M3, or the VFD
+ * with its wait for speed) before its first plunge. Each step waits for
+ * the controller's answer to the last (MILL_EVENT_COMMAND_DONE); an
+ * error, an alarm (a homing failure is ALARM:8/9), a reset, a stall or a
+ * lost port stops the job with the reason, and homing that takes longer
+ * than [machine] homing_timeout is aborted with a soft reset.
+ */
+
+static bool offset_differs(const double a[3], const double b[3])
+{
+	for (int i = 0; i < 3; i++)
+		if (fabs(a[i] - b[i]) > 0.0005)
+			return true;
+	return false;
+}
+
+static void recovery_advance(session_t *s);
+
+static int on_homing_timeout(sd_event_source *src, uint64_t usec, void *userdata)
+{
+	session_t *s = userdata;
+	char reason[256];
+	snprintf(reason, sizeof reason, "homing ($H) did not finish within %llu s; check the limit switches and "
+		 "$22-$27, then resume", (unsigned long long)(s->homing_timeout_usec / 1000000));
+	mill_cancel(s->mill);  /* a soft reset aborts the homing cycle */
+	rearm(s);
+	s->rec_job->position_lost = true;
+	stop_with_reason(s, JOB_STOP_FAULT, reason);
+	return 0;
+}
+
+/* A step's command could not even be queued. */
+static void recovery_failed(session_t *s, const char *what, int r)
+{
+	char reason[256];
+	snprintf(reason, sizeof reason, "resume failed: cannot send %s: %s", what, strerror(-r));
+	stop_with_reason(s, JOB_STOP_FAULT, reason);
+}
+
+/* G10 L2 P1 with the job's work offset if the controller's differs: 1 when
+ * sent, 0 when nothing needs restoring, or a negative errno. */
+static bool restore_work_offset_needed(session_t *s, const job_t *job)
+{
+	const mill_info_t *in = mill_info(s->mill);
+	return job->has_work_offset && (!in->have_g54 || offset_differs(in->g54, job->work_offset));
+}
+
+static int restore_work_offset(session_t *s, job_t *job)
+{
+	if (!restore_work_offset_needed(s, job))
+		return 0;
+	char line[128];
+	snprintf(line, sizeof line, "G10 L2 P1 X%.4f Y%.4f Z%.4f", job->work_offset[0], job->work_offset[1],
+		 job->work_offset[2]);
+	log_notice("job %u: restoring the work offset it was started with: %s", job->id, line);
+	int r = mill_command(s->mill, line);
+	rearm(s);
+	return r < 0 ? r : 1;
+}
+
+static void recovery_advance(session_t *s)
+{
+	job_t *job = s->rec_job;
+	int r;
+	switch (s->rec_step) {
+	case RECOVER_HOMING:
+	case RECOVER_UNLOCK:
+		s->homing_timer = sd_event_source_disable_unref(s->homing_timer);
+		r = restore_work_offset(s, job);
+		if (r < 0)
+			return recovery_failed(s, "G10 L2 P1", r);
+		if (r > 0) {
+			s->rec_step = RECOVER_OFFSET;
+			return;
+		}
+		/* fall through */
+	case RECOVER_OFFSET:
+		s->rec_step = RECOVER_IDLE;
+		/* fall through */
+	case RECOVER_IDLE:
+		if (mill_status(s->mill)->state != MILL_IDLE)
+			return;  /* the next report of Idle comes back here */
+		break;
+	case RECOVER_NONE:
+		return;
+	}
+	end_recovery(s);
+	char err[512];
+	r = start_job(s, job, job->pits_done, err, sizeof err);
+	if (r < 0)
+		stop_with_reason(s, JOB_STOP_FAULT, err);
+}
+
+/* Starts the sequence for `job`: $H, $X, or (RECOVER_OFFSET) straight to
+ * the work offset. */
+static int begin_recovery(session_t *s, job_t *job, enum recover_step first, char *err, size_t errsz)
+{
+	int r = first == RECOVER_HOMING ? mill_home(s->mill)
+		: first == RECOVER_UNLOCK ? mill_unlock(s->mill)
+					  : restore_work_offset(s, job);
+	rearm(s);
+	if (r < 0) {
+		snprintf(err, errsz, "cannot send %s: %s", first == RECOVER_HOMING ? "$H" : first == RECOVER_UNLOCK ? "$X"
+			 : "G10 L2 P1", strerror(-r));
+		return r;
+	}
+	s->rec_job = job;
+	s->rec_step = first;
+	job->pits_done = spool_journaled_pits(s->d->cfg.spool_dir, job->id);
+	if (first == RECOVER_HOMING)
+		sd_event_add_time_relative(s->d->event, &s->homing_timer, CLOCK_MONOTONIC, s->homing_timeout_usec, 0,
+					   on_homing_timeout, s);
+	daemon_set_state(s->d, job, JOB_RUNNING, "resuming: %s", first == RECOVER_HOMING ? "homing the machine ($H)"
+				 : first == RECOVER_UNLOCK ? "clearing the alarm ($X)" : "restoring the work offset");
+	return 0;
+}
+
+/* The controller connected (at start, or after a lost port). A stopped job
+ * learns whether the controller kept its position: a board that booted as
+ * the port opened, or that is in Alarm, did not (a power loss, a reset);
+ * one that did may resume by itself after a lost port ([machine]
+ * auto_resume). */
+static void controller_came_back(session_t *s)
+{
+	daemon_t *d = s->d;
+	job_t *job = queue_on_machine(&d->queue);
+	if (!job || job->state != JOB_STOPPED)
+		return;
+	const mill_info_t *in = mill_info(s->mill);
+	bool alarm = mill_status(s->mill)->state == MILL_ALARM;
+	bool lost = in->reset_on_open || alarm;
+	char at[64];
+	job_resume_point(job, at, sizeof at);
+	if (lost)
+		job->position_lost = true;
+	if (job->stop_cause == JOB_STOP_FAULT) {
+		spool_save_state(d->cfg.spool_dir, job);
+		return;  /* its reason (an alarm, a reset) stays what the operator reads */
+	}
+	const char *why = job->stop_cause == JOB_STOP_DISCONNECT ? "the machine was disconnected"
+			: job->stop_cause == JOB_STOP_SHUTDOWN	 ? "pitmilld was stopped"
+								 : "pitmilld stopped while the job ran";
+	if (lost && in->homing_enabled) {
+		daemon_set_state(d, job, JOB_STOPPED, "%s, and the controller came back without its position (%s: a "
+			"power loss or reset); resume homes it ($H), restores the job's work offset and continues at %s%s",
+			why, alarm ? "in alarm" : "it rebooted", at,
+			s->auto_resume && job->stop_cause == JOB_STOP_DISCONNECT ? "; not resumed automatically" : "");
+	} else if (lost) {
+		daemon_set_state(d, job, JOB_STOPPED, "%s, and the controller came back without its position (%s: a "
+			"power loss or reset) and homing is off ($22=0): make sure the machine was not moved, then "
+			"resume with machine_unmoved (pitmill resume --machine-unmoved); it continues at %s%s",
+			why, alarm ? "in alarm" : "it rebooted", at,
+			s->auto_resume && job->stop_cause == JOB_STOP_DISCONNECT ? "; not resumed automatically" : "");
+	} else if (job->stop_cause == JOB_STOP_DISCONNECT && s->auto_resume) {
+		log_notice("job %u: the controller is back with its position; resuming by itself ([machine] auto_resume)",
+			   job->id);
+		daemon_unpause_queue(d, "[machine] auto_resume");
+		char err[512];
+		if (session_restart(d, job, false, err, sizeof err) < 0)
+			daemon_set_state(d, job, JOB_STOPPED, "the automatic resume failed: %s; resume continues at %s", err,
+					 at);
+	} else {
+		daemon_set_state(d, job, JOB_STOPPED, "%s; the controller kept its position (no reset): it was not a "
+			"power loss; resume continues at %s", why, at);
+	}
 }
 
 static void on_mill_event(void *userdata, const mill_event_t *ev)
@@ -419,8 +642,10 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 	switch (ev->kind) {
 	case MILL_EVENT_CONNECTED:
 		s->connected = true;
-		log_notice("machine: connected (%s)", mill_info(s->mill)->firmware);
+		log_notice("machine: connected (%s)%s", mill_info(s->mill)->firmware,
+			   mill_info(s->mill)->reset_on_open ? "; it booted as the port opened" : "");
 		daemon_emit(d, "machine", json_pack("{s:o}", "machine", session_status_json(d)));
+		controller_came_back(s);
 		sd_event_source_set_enabled(s->kick, SD_EVENT_ONESHOT);
 		break;
 	case MILL_EVENT_STATE:
@@ -436,8 +661,22 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 			s->job->run_started_pits = s->job->pits_done;
 			daemon_set_state(d, s->job, JOB_RUNNING, NULL);
 		}
+		if (ev->status.state == MILL_IDLE && s->rec_step == RECOVER_IDLE)
+			recovery_advance(s);
 		if (ev->status.state == MILL_IDLE)
 			sd_event_source_set_enabled(s->kick, SD_EVENT_ONESHOT);
+		break;
+	case MILL_EVENT_COMMAND_DONE:
+		if (!s->rec_job || s->rec_step == RECOVER_IDLE)
+			break;
+		if (ev->code) {
+			char reason[384];
+			snprintf(reason, sizeof reason, "resume failed: %s %s", s->rec_step == RECOVER_HOMING ? "homing ($H)"
+				 : s->rec_step == RECOVER_UNLOCK ? "unlocking ($X)" : "restoring the work offset (G10 L2)",
+				 ev->text ? ev->text : "");
+			stop_with_reason(s, JOB_STOP_FAULT, reason);
+		} else
+			recovery_advance(s);
 		break;
 	case MILL_EVENT_PROGRESS:
 		if (s->job)
@@ -472,26 +711,30 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 						  "code", ev->code, "text", ev->text ? ev->text : ""));
 		hooks_run(d->event, &d->cfg.hooks, HOOK_ALARM, s->job ? s->job->id : 0,
 			  s->job ? "stopped" : "alarm", ev->text);
-		stop_job(s, "alarm %d: %s", ev->text, ev->code);
+		stop_job(s, JOB_STOP_FAULT, "alarm %d: %s", ev->text, ev->code);
 		/* GRBL takes nothing after a limit alarm until a soft reset; the
 		 * reset moves nothing, and leaves the machine locked for `resume`. */
 		mill_cancel(s->mill);
 		break;
 	case MILL_EVENT_RESET:
-		stop_job(s, "the controller reset unexpectedly (%d) %s", ev->text, ev->code);
+		/* GRBL starts its machine position from zero after a reboot, and
+		 * a reset while moving loses it: either way, home or confirm. */
+		if (s->job || s->rec_job)
+			(s->job ? s->job : s->rec_job)->position_lost = true;
+		stop_job(s, JOB_STOP_FAULT, "the controller reset unexpectedly (%d) %s", ev->text, ev->code);
 		break;
 	case MILL_EVENT_STALLED:
 		/* The driver would go on streaming once the controller answers
 		 * again: hold, then reset, so a stopped job cuts nothing more. */
 		mill_cancel(s->mill);
-		stop_job(s, "the controller stopped answering (%d) %s", ev->text, ev->code);
+		stop_job(s, JOB_STOP_FAULT, "the controller stopped answering (%d) %s", ev->text, ev->code);
 		break;
 	case MILL_EVENT_DISCONNECTED:
 		s->connected = false;
 		log_warning(0, "machine: disconnected: %s", ev->text ? ev->text : "");
 		hooks_run(d->event, &d->cfg.hooks, HOOK_DISCONNECTED, s->job ? s->job->id : 0,
 			  s->job ? "stopped" : "offline", ev->text);
-		stop_job(s, "the machine was disconnected (%d) %s", ev->text, ev->code);
+		stop_job(s, JOB_STOP_DISCONNECT, "the machine was disconnected (%d) %s", ev->text, ev->code);
 		daemon_emit(d, "machine", json_pack("{s:o}", "machine", session_status_json(d)));
 		schedule_reconnect(s);
 		break;
@@ -503,7 +746,7 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 		break;
 	}
 	if (s->shutting_down && !s->job)
-		sd_event_exit(d->event, 0);
+		daemon_exit(d);
 }
 
 /* ---------------------------------------------------------------- the spindle */
@@ -538,7 +781,7 @@ static void spindle_trouble(session_t *s, const char *reason)
 	job_t *job = s->job;
 	log_warning(0, "spindle: %s", reason);
 	if (!job || !s->streaming) {
-		stop_with_reason(s, reason);
+		stop_with_reason(s, JOB_STOP_FAULT, reason);
 		return;
 	}
 	mill_hold(s->mill);
@@ -594,7 +837,7 @@ static void on_spindle_event(void *userdata, const spindle_event_t *ev)
 		break;
 	}
 	if (s->shutting_down && !s->job)
-		sd_event_exit(s->d->event, 0);
+		daemon_exit(s->d);
 }
 
 static int on_spindle_io(sd_event_source *src, int fd, uint32_t revents, void *userdata)
@@ -665,11 +908,44 @@ static int on_reconnect(sd_event_source *src, uint64_t usec, void *userdata)
 	return 0;
 }
 
-/* [machine] into a mill config; profile and dialect are pitmilld's own. */
-static int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *enabled, char *err, size_t errsz)
+/* The [machine] keys that are pitmilld's, not the driver's. */
+struct machine_policy {
+	bool auto_resume;
+	uint64_t homing_timeout_usec;
+};
+
+#define HOMING_TIMEOUT_DEFAULT_USEC (120 * 1000000ull)
+
+static int policy_set(struct machine_policy *pol, const char *key, const char *value, char *msg, size_t msgsz)
+{
+	if (!strcmp(key, "auto_resume")) {
+		if (parse_boolean(value, &pol->auto_resume) == 0)
+			return 0;
+		snprintf(msg, msgsz, "auto_resume = \"%s\" is not valid; allowed: yes (a job stopped by a lost "
+			 "controller resumes by itself when it comes back with its position) or no", value);
+		return -EINVAL;
+	}
+	if (!strcmp(key, "homing_timeout")) {
+		uint64_t usec;
+		if (parse_duration(value, &usec) == 0 && usec >= 1000000 && usec <= 3600 * 1000000ull) {
+			pol->homing_timeout_usec = usec;
+			return 0;
+		}
+		snprintf(msg, msgsz, "homing_timeout = \"%s\" is not valid; allowed: a duration 1s..1h (e.g. 120s, 5m)",
+			 value);
+		return -EINVAL;
+	}
+	return -ENOENT;
+}
+
+/* [machine] into a mill config; profile and dialect are pitmilld's own
+ * (program.c), and so are auto_resume and homing_timeout. */
+static int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *enabled, struct machine_policy *pol,
+			  char *err, size_t errsz)
 {
 	mill_config_defaults(mc);
 	*enabled = false;
+	*pol = (struct machine_policy){ .homing_timeout_usec = HOMING_TIMEOUT_DEFAULT_USEC };
 	for (size_t i = 0; i < cfg->machine.n; i++) {
 		const config_pair_t *p = &cfg->machine.pairs[i];
 		if (!strcmp(p->key, "profile") || !strcmp(p->key, "dialect"))
@@ -679,7 +955,11 @@ static int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *e
 			continue;
 		}
 		char msg[384];
-		if (mill_config_set(mc, p->key, p->value, msg, sizeof msg) < 0) {
+		int r = policy_set(pol, p->key, p->value, msg, sizeof msg);
+		if (r == -ENOENT && (r = mill_config_set(mc, p->key, p->value, msg, sizeof msg)) == -ENOENT)
+			snprintf(msg + strlen(msg), sizeof msg - strlen(msg),
+				 "; pitmilld's own: profile, dialect, auto_resume, homing_timeout");
+		if (r < 0) {
 			snprintf(err, errsz, "line %u: [machine] %s", p->line, msg);
 			return -EINVAL;
 		}
@@ -702,11 +982,14 @@ int session_new(daemon_t *d, session_t **ret)
 	s->io_fd = -1;
 	s->journal_fd = -1;
 	char err[512];
-	int r = machine_config(&d->cfg, &s->cfg, &s->enabled, err, sizeof err);
+	struct machine_policy pol;
+	int r = machine_config(&d->cfg, &s->cfg, &s->enabled, &pol, err, sizeof err);
 	if (r < 0) {
 		free(s);
 		return log_error(r, "%s: %s", d->config_path, err);
 	}
+	s->auto_resume = pol.auto_resume;
+	s->homing_timeout_usec = pol.homing_timeout_usec;
 	r = sd_event_add_time(d->event, &s->timer, CLOCK_MONOTONIC, 0, 0, on_timer, s);
 	if (r >= 0)
 		r = sd_event_source_set_enabled(s->timer, SD_EVENT_OFF);
@@ -745,6 +1028,7 @@ void session_free(session_t *s)
 	sd_event_source_disable_unref(s->kick);
 	sd_event_source_disable_unref(s->reconnect);
 	sd_event_source_disable_unref(s->shutdown_timer);
+	sd_event_source_disable_unref(s->homing_timer);
 	free(s);
 }
 
@@ -753,11 +1037,14 @@ void session_reconfigure(daemon_t *d)
 	session_t *s = session_of(d);
 	mill_config_t mc;
 	bool enabled;
+	struct machine_policy pol;
 	char err[512];
-	if (machine_config(&d->cfg, &mc, &enabled, err, sizeof err) < 0) {
+	if (machine_config(&d->cfg, &mc, &enabled, &pol, err, sizeof err) < 0) {
 		log_error(-EINVAL, "reload: %s; the machine keeps its settings", err);
 		return;
 	}
+	s->auto_resume = pol.auto_resume;
+	s->homing_timeout_usec = pol.homing_timeout_usec;
 	if (s->job) {
 		log_warning(0, "reload: [machine] applies after job %u leaves the machine", s->job->id);
 		return;
@@ -789,12 +1076,32 @@ static int need_machine(session_t *s, char *err, size_t errsz)
 	return 0;
 }
 
+/* A hold or cancel while the machine is being brought back: homing cannot
+ * be held, so the controller is reset (which aborts it) and the job stops. */
+static void interrupt_recovery(session_t *s, job_state_t state, const char *reason)
+{
+	job_t *job = s->rec_job;
+	mill_cancel(s->mill);
+	rearm(s);
+	job->position_lost = true;
+	end_recovery(s);
+	daemon_pause_queue(s->d, reason);
+	daemon_set_state(s->d, job, state, "%s", reason);
+}
+
 int session_hold(daemon_t *d, char *err, size_t errsz)
 {
 	session_t *s = session_of(d);
 	int r = need_machine(s, err, errsz);
 	if (r < 0)
 		return r;
+	if (s->rec_job) {
+		char reason[192], at[64];
+		job_resume_point(s->rec_job, at, sizeof at);
+		snprintf(reason, sizeof reason, "held while resuming (the machine was reset); resume continues at %s", at);
+		interrupt_recovery(s, JOB_STOPPED, reason);
+		return 0;
+	}
 	if (s->job && !s->streaming) {
 		spindle_off(s);
 		daemon_set_state(d, s->job, JOB_HELD, "held before the first plunge");
@@ -833,37 +1140,37 @@ int session_resume(daemon_t *d, char *err, size_t errsz)
 	return r;
 }
 
-/* Pits confirmed in the journal: where a stopped job continues. */
-static size_t journaled_pits(daemon_t *d, const job_t *job)
-{
-	_cleanup_free_ char *text = NULL;
-	size_t len, n = 0;
-	if (spool_read(d->cfg.spool_dir, job->id, SPOOL_PITLOG, 256u << 20, &text, &len) < 0)
-		return 0;
-	for (size_t i = 0; i < len; i++)
-		n += text[i] == '\n';
-	return n;
-}
-
-int session_restart(daemon_t *d, job_t *job, char *err, size_t errsz)
+int session_restart(daemon_t *d, job_t *job, bool machine_unmoved, char *err, size_t errsz)
 {
 	session_t *s = session_of(d);
 	int r = need_machine(s, err, errsz);
 	if (r < 0)
 		return r;
-	const mill_status_t *st = mill_status(s->mill);
-	if (st->state == MILL_ALARM) {
-		mill_unlock(s->mill);
-		rearm(s);
-		snprintf(err, errsz, "the machine was in alarm %d; it is unlocked now: check it (home it if position "
-				     "was lost), then resume again", st->alarm);
-		return -EAGAIN;
+	if (s->rec_job || s->job) {
+		snprintf(err, errsz, "job %u is on the machine (%s)", (s->rec_job ? s->rec_job : s->job)->id,
+			 (s->rec_job ? s->rec_job : s->job)->reason);
+		return -EBUSY;
 	}
-	if (!machine_ready(s)) {
+	const mill_status_t *st = mill_status(s->mill);
+	bool lost = job->position_lost || st->state == MILL_ALARM;
+	enum recover_step first = RECOVER_NONE;
+	if (lost && mill_info(s->mill)->homing_enabled)
+		first = RECOVER_HOMING;
+	else if (lost && !machine_unmoved) {
+		snprintf(err, errsz, "the controller lost its position since job %u stopped (%s) and homing is off "
+			 "($22=0): make sure the machine was not moved, then resume with machine_unmoved "
+			 "(pitmill resume --machine-unmoved %u)", job->id,
+			 st->state == MILL_ALARM ? "it is in alarm" : "it reset", job->id);
+		return -EPERM;
+	} else if (st->state == MILL_ALARM)
+		first = RECOVER_UNLOCK;
+	else if (!machine_ready(s)) {
 		snprintf(err, errsz, "the machine is %s, not idle", mill_state_name(st->state));
 		return -EBUSY;
 	}
-	return start_job(s, job, journaled_pits(d, job), err, errsz);
+	if (first != RECOVER_NONE || restore_work_offset_needed(s, job))
+		return begin_recovery(s, job, first == RECOVER_NONE ? RECOVER_OFFSET : first, err, errsz);
+	return start_job(s, job, spool_journaled_pits(d->cfg.spool_dir, job->id), err, errsz);
 }
 
 int session_cancel(daemon_t *d, char *err, size_t errsz)
@@ -872,6 +1179,10 @@ int session_cancel(daemon_t *d, char *err, size_t errsz)
 	int r = need_machine(s, err, errsz);
 	if (r < 0)
 		return r;
+	if (s->rec_job) {
+		interrupt_recovery(s, JOB_CANCELLED, "cancelled while resuming");
+		return 0;
+	}
 	if (!s->job) {
 		snprintf(err, errsz, "no job is streaming");
 		return -EINVAL;
@@ -900,6 +1211,14 @@ static int on_shutdown_timeout(sd_event_source *src, uint64_t usec, void *userda
 bool session_shutdown(daemon_t *d)
 {
 	session_t *s = session_of(d);
+	if (s && s->rec_job) {
+		job_t *job = s->rec_job;
+		char reason[192], at[64];
+		job_resume_point(job, at, sizeof at);
+		snprintf(reason, sizeof reason, "pitmilld stopped while the job was resuming; resume continues at %s", at);
+		job->stop_cause = JOB_STOP_SHUTDOWN;
+		interrupt_recovery(s, JOB_STOPPED, reason);
+	}
 	if (!s || !s->job)
 		return true;
 	s->shutting_down = true;

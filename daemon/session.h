@@ -27,8 +27,13 @@ void session_reconfigure(daemon_t *d);
 void session_start_next(daemon_t *d, job_t *job, bool operator);
 int session_hold(daemon_t *d, char *err, size_t errsz);
 int session_resume(daemon_t *d, char *err, size_t errsz);
-/* Continues a stopped job from its first pit not confirmed as drilled. */
-int session_restart(daemon_t *d, job_t *job, char *err, size_t errsz);
+/* Continues a stopped job from its first pit not confirmed as drilled,
+ * after the recovery sequence: a controller that lost its position is
+ * homed ($H) when homing is enabled, or else unlocked only when the
+ * operator says the machine was not moved (`machine_unmoved`; -EPERM
+ * without it); the job's work offset is restored; then the program (safe
+ * height, spindle, pits) starts. */
+int session_restart(daemon_t *d, job_t *job, bool machine_unmoved, char *err, size_t errsz);
 /* Cancels the job on the machine; the job becomes cancelled once the
  * machine has stopped. */
 int session_cancel(daemon_t *d, char *err, size_t errsz);

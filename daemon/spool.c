@@ -88,7 +88,7 @@ int spool_create_job(const char *spool, const job_t *job, const void *image, siz
 
 int spool_save_state(const char *spool, const job_t *job)
 {
-	return write_json(spool, job->id, SPOOL_STATE, job_state_to_json(job));
+	return write_json(spool, job->id, SPOOL_STATE, job_state_save_json(job));
 }
 
 int spool_remove_job(const char *spool, unsigned id)
@@ -245,4 +245,15 @@ int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused,
 	*ids = list;
 	*n = k;
 	return 0;
+}
+
+size_t spool_journaled_pits(const char *spool, unsigned id)
+{
+	_cleanup_free_ char *text = NULL;
+	size_t len, n = 0;
+	if (spool_read(spool, id, SPOOL_PITLOG, 256u << 20, &text, &len) < 0)
+		return 0;
+	for (size_t i = 0; i < len; i++)
+		n += text[i] == '\n';
+	return n;
 }

@@ -45,6 +45,9 @@ int spool_create_job(const char *spool, const job_t *job, const void *image, siz
 int spool_save_state(const char *spool, const job_t *job);
 int spool_write(const char *spool, unsigned id, const char *name, const void *data, size_t len);
 int spool_read(const char *spool, unsigned id, const char *name, size_t max, char **ret, size_t *ret_len);
+/* The pits confirmed in the job's journal (pits.log): the first pit a
+ * stopped job has not drilled for certain. 0 without a journal. */
+size_t spool_journaled_pits(const char *spool, unsigned id);
 /* Removes the job's directory and everything the spool puts in it. */
 int spool_remove_job(const char *spool, unsigned id);
 

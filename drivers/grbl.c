@@ -12,7 +12,8 @@
  * gives the planner size and the receive-buffer size — GRBL builds differ,
  * so 128 is never assumed: without that field the driver falls back to
  * send-response — and `$$`, whose settings (rates, accelerations, travel,
- * soft limits, homing) go to mill_info_t. If `$10` does not ask for buffer
+ * soft limits, homing) go to mill_info_t, and `$#`, whose G54 line is the
+ * work offset a job is started with. If `$10` does not ask for buffer
  * state in status reports, `$10` is rewritten (an EEPROM write, sent alone):
  * progress needs Bf.
  *
@@ -44,7 +45,10 @@
  *
  * Resets. A banner nobody asked for means the controller rebooted or was
  * reset: its buffers and planner are gone, so everything in flight is
- * forgotten and RESET is reported.
+ * forgotten and RESET is reported. A banner that arrives by itself as the
+ * port opens (before any soft reset of ours) says the board just booted —
+ * power-up, or the DTR pulse of the opening — so its machine position
+ * starts from zero: mill_info_t.reset_on_open tells the caller.
  */
 #include "drivers/mill_driver.h"
 #include "drivers/gcode_line.h"
@@ -76,6 +80,7 @@ enum origin {
 	ORIGIN_CHECK_LEAVE,      /* $C out of check mode (GRBL resets after it) */
 	ORIGIN_INFO,             /* $I */
 	ORIGIN_SETTINGS,         /* $$ */
+	ORIGIN_OFFSETS,          /* $# */
 	ORIGIN_REPORT_MASK,      /* $10=... */
 	ORIGIN_USER,             /* mill_command(), mill_home(), mill_unlock() */
 };
@@ -118,6 +123,7 @@ struct sent {
 	unsigned char origin;
 	bool eeprom;
 	bool homing;
+	bool sets_offset;        /* G10 L2/L20: `$#` is read again after its `ok` */
 	size_t index;            /* program line, for ORIGIN_PROGRAM / ORIGIN_CHECK */
 	char setting[24];        /* a "$N=value" command: applied to mill_info_t on `ok` */
 };
@@ -241,7 +247,8 @@ static int send_line(mill_t *m, const char *text, size_t len, enum origin origin
 		return r;
 	struct sent *s = &g->sent[(g->sent_head + g->sent_count) % SENT_RING];
 	*s = (struct sent){ .len = (unsigned short)(len + 1), .origin = (unsigned char)origin,
-			    .eeprom = eeprom, .homing = !strcmp(text, "$H"), .index = index };
+			    .eeprom = eeprom, .homing = !strcmp(text, "$H"), .index = index,
+			    .sets_offset = origin == ORIGIN_USER && !strncmp(text, "G10L", 4) };
 	if (text[0] == '$' && text[1] >= '0' && text[1] <= '9' && len < sizeof s->setting)
 		memcpy(s->setting, text, len + 1);
 	if (g->sent_count == 0)
@@ -559,6 +566,14 @@ static void status_received(mill_t *m, char *body)
 	}
 }
 
+/* What connecting reads: buffer sizes, settings, work offsets. */
+static void queue_init_commands(mill_t *m)
+{
+	queue_command(m, "$I", ORIGIN_INFO);
+	queue_command(m, "$$", ORIGIN_SETTINGS);
+	queue_command(m, "$#", ORIGIN_OFFSETS);
+}
+
 static void banner_received(mill_t *m, const char *line)
 {
 	grbl_t *g = G(m);
@@ -568,16 +583,17 @@ static void banner_received(mill_t *m, const char *line)
 	forget_in_flight(g);
 	m->status.planner_blocks_free = m->info.planner_blocks;
 	if (g->phase == PHASE_WAIT_BANNER) {
+		/* A banner before our soft reset: the board booted as the port
+		 * opened, and GRBL starts its machine position from zero. */
+		m->info.reset_on_open = !g->reset_sent;
 		g->phase = PHASE_INIT;
-		queue_command(m, "$I", ORIGIN_INFO);
-		queue_command(m, "$$", ORIGIN_SETTINGS);
+		queue_init_commands(m);
 		return;
 	}
 	if (g->phase == PHASE_INIT) {
 		/* reset again while reading settings: start the reading over */
 		drop_commands(g);
-		queue_command(m, "$I", ORIGIN_INFO);
-		queue_command(m, "$$", ORIGIN_SETTINGS);
+		queue_init_commands(m);
 		return;
 	}
 	if (g->cancel == CANCEL_RESETTING) {
@@ -666,7 +682,7 @@ static void init_answered(mill_t *m, enum origin origin, bool ok)
 		}
 	} else if (origin == ORIGIN_REPORT_MASK && !ok)
 		log_warning(-EPROTO, "%s: the controller refused $10; progress is only known when it is idle", m->device);
-	if (g->n_commands == 0) {
+	if (g->n_commands == 0 && g->sent_count == 0) {
 		g->phase = PHASE_WAIT_STATUS;
 		send_realtime(m, RT_STATUS);
 	}
@@ -729,6 +745,10 @@ static void answer_received(mill_t *m, int code)
 		break;
 	case ORIGIN_CHECK_LEAVE:
 		break;
+	case ORIGIN_OFFSETS:
+		if (g->phase != PHASE_INIT)
+			break;
+		/* fall through */
 	case ORIGIN_INFO:
 	case ORIGIN_SETTINGS:
 	case ORIGIN_REPORT_MASK:
@@ -737,10 +757,13 @@ static void answer_received(mill_t *m, int code)
 	case ORIGIN_USER:
 		if (code == 0 && line.setting[0])
 			parse_setting(m, line.setting);
+		if (code == 0 && line.sets_offset)
+			queue_command(m, "$#", ORIGIN_OFFSETS);  /* mill_info_t follows the new offset */
 		if (code) {
 			snprintf(text, sizeof text, "command rejected: error:%d: %s", code, grbl_error_text(code));
 			mill_emit(m, MILL_EVENT_LINE_ERROR, SIZE_MAX, code, text);
 		}
+		mill_emit(m, MILL_EVENT_COMMAND_DONE, SIZE_MAX, code, code ? text : "ok");
 		break;
 	}
 	finish_check(m);
@@ -781,6 +804,10 @@ static void line_received(mill_t *m, char *line)
 		parse_setting(m, line);
 	else if (!strncmp(line, "[OPT:", 5))
 		parse_options(m, line);
+	else if (!strncmp(line, "[G54:", 5)) {
+		parse_triplet(line + 5, m->info.g54);
+		m->info.have_g54 = true;
+	}
 	else if (!strncmp(line, "[MSG:", 5)) {
 		line[strcspn(line, "]")] = 0;
 		mill_emit(m, MILL_EVENT_MESSAGE, 0, 0, line + 5);
@@ -906,10 +933,8 @@ static int grbl_open(mill_t *m)
 	g->phase_deadline = g->now + (uint64_t)m->cfg.connect_timeout_ms * 1000u;
 	m->priv = g;
 	m->info.planner_blocks = 15;
-	if (g->phase == PHASE_INIT) {
-		queue_command(m, "$I", ORIGIN_INFO);
-		queue_command(m, "$$", ORIGIN_SETTINGS);
-	}
+	if (g->phase == PHASE_INIT)
+		queue_init_commands(m);
 	m->status.state = MILL_CONNECTING;
 	return 0;
 }

@@ -64,6 +64,7 @@ typedef enum mill_event_kind {
 	MILL_EVENT_CHECK_DONE,    /* a check-mode dry run finished: code = number of errors */
 	MILL_EVENT_CANCELLED,     /* cancel finished: machine idle, position kept */
 	MILL_EVENT_MESSAGE,       /* informational text from the controller ([MSG:...]) */
+	MILL_EVENT_COMMAND_DONE,  /* a mill_command/home/unlock was answered: code 0 (ok) or its error */
 } mill_event_kind_t;
 
 typedef struct mill_event {
@@ -121,6 +122,10 @@ typedef struct mill_info {
 	bool soft_limits;         /* $20 */
 	bool homing_enabled;      /* $22 */
 	double steps_per_mm[3];   /* $100-$102 */
+	double g54[3];            /* the G54 work offset from `$#`, mm */
+	bool have_g54;
+	bool reset_on_open;       /* the board's banner came unasked as the port opened: it (re)booted
+				   * (power-up, a DTR pulse), so its machine position starts from zero */
 } mill_info_t;
 
 typedef struct mill mill_t;

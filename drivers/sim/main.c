@@ -25,6 +25,10 @@
  *
  * Faults, counted in G-code lines received (not '$' commands):
  * --drop-after N closes the connection (the master; the simulator exits),
+ * --unplug-at N --unplug-for T pulls the cable of a board with its own
+ * power supply: the master is closed (the host reads EIO) while the board
+ * runs on with its position, and after T real seconds a new port appears
+ * under --link (a replugged USB adapter gets a new tty),
  * --alarm-at N raises ALARM:1 (hard limit) at line N, --garble-ok-every N
  * turns every Nth `ok` into `oj`, --stall-at N --stall-for T stops the
  * controller (no reading, no answers, no motion) for T real seconds.
@@ -53,8 +57,8 @@
 
 struct options {
 	const char *link, *state, *pit_log, *stats, *rt_log;
-	double speed, stall_for;
-	uint64_t drop_after, alarm_at, garble_every, stall_at;
+	double speed, stall_for, unplug_for;
+	uint64_t drop_after, alarm_at, garble_every, stall_at, unplug_at;
 	bool reset_on_open, homing;
 };
 
@@ -82,6 +86,8 @@ static void usage(FILE *f)
 		"  --alarm-at N           raise ALARM:1 (hard limit) at line N\n"
 		"  --garble-ok-every N    garble every Nth 'ok'\n"
 		"  --stall-at N --stall-for T   stop answering for T seconds at line N\n"
+		"  --unplug-at N --unplug-for T close the port at line N (the board runs on),\n"
+		"                         a new one appears under --link T seconds later\n"
 		"  --reset-on-open        reset (like DTR on an Arduino) whenever the port is opened\n");
 }
 
@@ -114,7 +120,7 @@ static int parse_positive(const char *opt, const char *v, double lo, double hi, 
 static int parse_options(int argc, char **argv, struct options *o)
 {
 	enum { O_LINK = 256, O_SPEED, O_STATE, O_PITLOG, O_STATS, O_RTLOG, O_DROP, O_ALARM, O_GARBLE,
-	       O_STALL_AT, O_STALL_FOR, O_RESET_OPEN, O_HOMING, O_HELP };
+	       O_STALL_AT, O_STALL_FOR, O_UNPLUG_AT, O_UNPLUG_FOR, O_RESET_OPEN, O_HOMING, O_HELP };
 	static const struct option longopts[] = {
 		{ "link", required_argument, NULL, O_LINK }, { "speed", required_argument, NULL, O_SPEED },
 		{ "state", required_argument, NULL, O_STATE }, { "pit-log", required_argument, NULL, O_PITLOG },
@@ -122,6 +128,8 @@ static int parse_options(int argc, char **argv, struct options *o)
 		{ "drop-after", required_argument, NULL, O_DROP }, { "alarm-at", required_argument, NULL, O_ALARM },
 		{ "garble-ok-every", required_argument, NULL, O_GARBLE },
 		{ "stall-at", required_argument, NULL, O_STALL_AT }, { "stall-for", required_argument, NULL, O_STALL_FOR },
+		{ "unplug-at", required_argument, NULL, O_UNPLUG_AT },
+		{ "unplug-for", required_argument, NULL, O_UNPLUG_FOR },
 		{ "reset-on-open", no_argument, NULL, O_RESET_OPEN }, { "homing", no_argument, NULL, O_HOMING },
 		{ "help", no_argument, NULL, O_HELP }, { 0 },
 	};
@@ -140,6 +148,8 @@ static int parse_options(int argc, char **argv, struct options *o)
 		case O_GARBLE: r = parse_count("--garble-ok-every", optarg, &o->garble_every); break;
 		case O_STALL_AT: r = parse_count("--stall-at", optarg, &o->stall_at); break;
 		case O_STALL_FOR: r = parse_positive("--stall-for", optarg, 0.001, 3600, &o->stall_for); break;
+		case O_UNPLUG_AT: r = parse_count("--unplug-at", optarg, &o->unplug_at); break;
+		case O_UNPLUG_FOR: r = parse_positive("--unplug-for", optarg, 0.001, 3600, &o->unplug_for); break;
 		case O_RESET_OPEN: o->reset_on_open = true; break;
 		case O_HOMING: o->homing = true; break;
 		case O_HELP: usage(stdout); exit(0);
@@ -154,6 +164,10 @@ static int parse_options(int argc, char **argv, struct options *o)
 	}
 	if (!!o->stall_at != (o->stall_for > 0)) {
 		log_error(-EINVAL, "--stall-at and --stall-for go together");
+		return -EINVAL;
+	}
+	if (!!o->unplug_at != (o->unplug_for > 0) || (o->unplug_at && !o->link)) {
+		log_error(-EINVAL, "--unplug-at and --unplug-for go together, with --link (where the new port appears)");
 		return -EINVAL;
 	}
 	return 0;
@@ -201,6 +215,14 @@ static int open_pty(int *ret_master, char *name, size_t namesz)
 	fcntl(master, F_SETFD, FD_CLOEXEC);
 	snprintf(name, namesz, "%s", path);
 	*ret_master = master;
+	return 0;
+}
+
+static int link_port(const char *link, const char *name)
+{
+	unlink(link);
+	if (symlink(name, link) < 0)
+		return log_error(-errno, "cannot link %s to %s: %m", link, name);
 	return 0;
 }
 
@@ -266,6 +288,7 @@ int main(int argc, char **argv)
 	sim.garble_every = o.garble_every;
 	sim.stall_at = o.stall_at;
 	sim.drop_after = o.drop_after;
+	sim.unplug_at = o.unplug_at;
 	sim.empty_since = -1;
 	_cleanup_fclose_ FILE *pit_log = NULL, *rt_log = NULL;
 	if (o.pit_log && !(pit_log = fopen(o.pit_log, "we"))) {
@@ -293,20 +316,15 @@ int main(int argc, char **argv)
 	char name[256];
 	if (open_pty(&master, name, sizeof name) < 0)
 		return 1;
-	if (o.link) {
-		unlink(o.link);
-		if (symlink(name, o.link) < 0) {
-			log_error(-errno, "cannot link %s to %s: %m", o.link, name);
-			return 1;
-		}
-	}
+	if (o.link && link_port(o.link, name) < 0)
+		return 1;
 	printf("%s\n", name);
 	fflush(stdout);
 
 	if (!o.reset_on_open)
 		sim_power_on(&sim);
 	bool host = false, running = true;
-	double last = now_seconds(), stall_until = 0;
+	double last = now_seconds(), stall_until = 0, unplugged_until = 0;
 	while (running) {
 		double now = now_seconds();
 		if (sim.stall_due && stall_until == 0)
@@ -326,7 +344,21 @@ int main(int argc, char **argv)
 			last = now;
 		}
 
-		bool present = host_present(master);
+		if (sim.unplug_due) {
+			sim.unplug_due = false;
+			log_info("unplugging the port for %g s after %llu lines (--unplug-at)", o.unplug_for,
+				 (unsigned long long)sim.gcode_lines);
+			close(master);
+			master = -1;
+			unlink(o.link);
+			unplugged_until = now + o.unplug_for;
+		}
+		if (master < 0 && now >= unplugged_until) {
+			if (open_pty(&master, name, sizeof name) < 0 || link_port(o.link, name) < 0)
+				return 1;
+			log_info("plugged in again as %s", name);
+		}
+		bool present = master >= 0 && host_present(master);
 		if (present && !host && o.reset_on_open)
 			sim_power_on(&sim);  /* the DTR pulse of an opening port reboots the board */
 		if (!present && host)
@@ -347,7 +379,7 @@ int main(int argc, char **argv)
 		if (stalled)
 			timeout = stall_until - now;
 		else if (!host)
-			timeout = 0.010;
+			timeout = 0.010;  /* also while unplugged: the board's clock runs on */
 		else if (busy(&sim) || sim.hold)
 			timeout = CLAMP(TICK_SIM_SECONDS / o.speed, 50e-6, 1e-3);
 		struct timespec ts = { (time_t)timeout, (long)((timeout - floor(timeout)) * 1e9) };

@@ -394,5 +394,9 @@ void sim_process_input(sim_t *sim)
 			sim_answer(sim, status);
 		if (sim->drop_after && sim->gcode_lines >= sim->drop_after)
 			sim->drop_due = true;
+		if (sim->unplug_at && sim->gcode_lines >= sim->unplug_at) {
+			sim->unplug_due = true;  /* the board itself runs on */
+			sim->unplug_at = 0;
+		}
 	}
 }

@@ -118,6 +118,8 @@ typedef struct sim {
 	uint64_t stall_at;
 	uint64_t drop_after;
 	bool drop_due;
+	uint64_t unplug_at;      /* at this G-code line the cable is pulled (main.c), once */
+	bool unplug_due;
 } sim_t;
 
 /* settings.c */

@@ -127,8 +127,14 @@ class Conn:
                 return m
 
     def wait_job_state(self, job, states, timeout=60.0):
-        """Watches events (after a `watch`) until job reaches one of states."""
+        """Watches events (after a `watch`) until job reaches one of states.
+        Events that arrived before the first reply are older than the state
+        it shows (a stop's own events before a resume, say) and are dropped."""
         deadline = time.monotonic() + timeout
+        reply = self.call("job", job=job)
+        if reply.get("ok") and reply["job"]["state"] in states:
+            return reply["job"]
+        self.events.clear()
         while time.monotonic() < deadline:
             reply = self.call("job", job=job)
             if reply.get("ok") and reply["job"]["state"] in states:
@@ -233,3 +239,53 @@ def make_png(path, width=64, height=64):
     with open(path, "wb") as f:
         f.write(png)
     return png
+
+
+# ---------------------------------------------------------------- pit logs against plans
+
+PIT_TOL = 0.002  # pitmill-sim's pit log prints three decimals
+
+
+def planned_pits(spool, job):
+    """The job's planned pits deep enough to plunge (deeper than a step)."""
+    with open(os.path.join(spool, "jobs", str(job), "plan.json")) as f:
+        return [p for p in json.load(f)["pits"] if p["depth"] >= 0.0005]
+
+
+def read_pit_log(path):
+    """pitmill-sim's pit log: (x, y, bottom z) per plunge, work coordinates."""
+    with open(path) as f:
+        return [tuple(map(float, line.split()[:3])) for line in f if line.strip()]
+
+
+def check_pits_against_plan(T, spool, job, log, what):
+    """Every planned pit in the simulator's log at its depth, none deeper,
+    no plunge off the plan; prints how many were drilled more than once and
+    returns the number of extra plunges."""
+    plan = planned_pits(spool, job)
+    hits = [[] for _ in plan]
+    stray = []
+    by_cell = {}
+    for i, p in enumerate(plan):
+        by_cell.setdefault((round(p["x"]), round(p["y"])), []).append(i)
+    for d in log:
+        found = None
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for i in by_cell.get((round(d[0]) + dx, round(d[1]) + dy), ()):
+                    if abs(plan[i]["x"] - d[0]) < PIT_TOL and abs(plan[i]["y"] - d[1]) < PIT_TOL:
+                        found = i
+        if found is None:
+            stray.append(d)
+        else:
+            hits[found].append(-d[2])
+    missing = [i for i, h in enumerate(hits) if not any(abs(z - plan[i]["depth"]) < PIT_TOL for z in h)]
+    deeper = [i for i, h in enumerate(hits) if any(z > plan[i]["depth"] + PIT_TOL for z in h)]
+    redrilled = sum(max(0, len(h) - 1) for h in hits)
+    print("# %s, %d planned pits, %d plunges: %d pits drilled more than once (%d extra plunges)"
+          % (what, len(plan), len(log), sum(len(h) > 1 for h in hits), redrilled), flush=True)
+    T.expect(not missing, "every planned pit at its depth: %d missing, first %r"
+             % (len(missing), [(plan[i], hits[i]) for i in missing[:3]]))
+    T.expect(not deeper, "no pit deeper than planned: %r" % [(plan[i], hits[i]) for i in deeper[:3]])
+    T.expect(not stray, "no plunge off the plan: %r" % stray[:3])
+    return redrilled
