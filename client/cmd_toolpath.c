@@ -7,6 +7,8 @@
  * errors name the option, the value and what is allowed, and exit 2.
  */
 #include "client/commands.h"
+#include "client/options.h"
+#include "common/fileio.h"
 #include "common/macro.h"
 #include "planner/estimate.h"
 #include "planner/gcode.h"
@@ -14,80 +16,45 @@
 #include "planner/order.h"
 #include "planner/plan.h"
 #include "planner/stl.h"
-#include "common/fileio.h"
 
 #include <getopt.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
 #define DEFAULT_MACHINE "desktop-mill"
 #define GCODE_MAX_BYTES (512u * 1024u * 1024u)
 
-static const char *prog = "pitmill";
+/* A refusal of the command line: the message, then -EINVAL. */
+#define usage_error(command, ...) (cli_error(command, EXIT_USAGE, __VA_ARGS__), -EINVAL)
+/* A failure of the operation: the message, then the exit status. */
+#define failed(command, ...) cli_error(command, EXIT_FAILED, __VA_ARGS__)
 
-static int usage_error(const char *fmt, ...) _printf_(1, 2);
-static int usage_error(const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	fprintf(stderr, "%s: ", prog);
-	vfprintf(stderr, fmt, ap);
-	fprintf(stderr, " (see '%s --help')\n", prog);
-	va_end(ap);
-	return EXIT_USAGE;
-}
-
-static int failed(const char *fmt, ...) _printf_(1, 2);
-static int failed(const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	fprintf(stderr, "%s: ", prog);
-	vfprintf(stderr, fmt, ap);
-	fputc('\n', stderr);
-	va_end(ap);
-	return EXIT_FAILED;
-}
-
-/* A number option in [lo, hi]; on error prints which option, what value and
- * what is allowed. */
-static int number_arg(const char *opt, const char *value, double lo, double hi, double *out)
-{
-	char *end;
-	errno = 0;
-	double v = strtod(value, &end);
-	if (end == value || *end || errno || !isfinite(v) || v < lo || v > hi) {
-		usage_error("--%s '%s': expected a number from %g to %g", opt, value, lo, hi);
-		return -EINVAL;
-	}
-	*out = v;
-	return 0;
-}
-
-static int load_plan(plan_t *plan, const char *path)
+/* The plan is initialised first: a file that cannot be read leaves it empty,
+ * and the caller's cleanup frees it on every path. */
+static int load_plan(const char *command, plan_t *plan, const char *path)
 {
 	char err[512];
+	plan_init(plan);
 	int r = plan_load(plan, path, err, sizeof err);
 	if (r < 0) {
-		failed("%s", err);
+		failed(command, "%s", err);
 		return r;
 	}
 	r = plan_check_manufacturable(plan, err, sizeof err);
 	if (r < 0)
-		failed("%s: not manufacturable, refusing: %s", path, err);
+		failed(command, "%s: not manufacturable, refusing: %s", path, err);
 	return r;
 }
 
-static int load_machine(machine_t *m, const char *name, const char *grbl_settings)
+static int load_machine(const char *command, machine_t *m, const char *name, const char *grbl_settings)
 {
 	char err[1024];
 	int r = machine_load(m, name, err, sizeof err);
 	if (r >= 0 && grbl_settings)
 		r = machine_load_grbl_settings(m, grbl_settings, err, sizeof err);
 	if (r < 0)
-		failed("%s", err);
+		failed(command, "%s", err);
 	return r;
 }
 
@@ -95,8 +62,8 @@ static int load_machine(machine_t *m, const char *name, const char *grbl_setting
 
 enum {
 	OPT_MACHINE = 1000, OPT_ORDER, OPT_BUDGET, OPT_COST, OPT_SEED, OPT_KICKS, OPT_DIALECT, OPT_RETRACT,
-	OPT_SAFE, OPT_PECK, OPT_DWELL, OPT_FEED, OPT_RPM, OPT_NO_SPINDLE, OPT_ORIGIN, OPT_OFFSET, OPT_NUMBERS,
-	OPT_FIRST, OPT_JOB, OPT_GRBL, OPT_JSON, OPT_COMPARE, OPT_THICKNESS, OPT_SEGMENTS,
+	OPT_SAFE, OPT_LONG_MOVE, OPT_PECK, OPT_DWELL, OPT_FEED, OPT_RPM, OPT_NO_SPINDLE, OPT_ORIGIN, OPT_OFFSET,
+	OPT_NUMBERS, OPT_FIRST, OPT_JOB, OPT_GRBL, OPT_JSON, OPT_COMPARE, OPT_THICKNESS, OPT_SEGMENTS,
 };
 
 #define ORDER_LONGOPTS                                                              \
@@ -109,6 +76,7 @@ enum {
 #define GCODE_LONGOPTS                                                              \
 	{ "retract", required_argument, NULL, OPT_RETRACT },                        \
 	{ "safe-height", required_argument, NULL, OPT_SAFE },                       \
+	{ "long-move", required_argument, NULL, OPT_LONG_MOVE },                    \
 	{ "peck", required_argument, NULL, OPT_PECK },                              \
 	{ "dwell", required_argument, NULL, OPT_DWELL },                            \
 	{ "plunge-feed", required_argument, NULL, OPT_FEED },                       \
@@ -117,66 +85,87 @@ enum {
 	{ "origin", required_argument, NULL, OPT_ORIGIN },                          \
 	{ "work-offset", required_argument, NULL, OPT_OFFSET }
 
-/* Returns 1 if the option was one of the order options, 0 if not, <0 on error. */
-static int order_option(int c, const char *arg, order_options_t *o)
+/* getopt_long's name of the option being parsed, with its dashes. */
+static const char *option_name(const struct option *longopts, int idx, char *buf, size_t sz)
 {
-	double v;
+	snprintf(buf, sz, "--%s", longopts[idx].name);
+	return buf;
+}
+
+/* An option value that is one of an enum's names, the names read from the
+ * enum's own to_string so the list printed is the list accepted. */
+static int enum_arg(const char *command, const char *opt, const char *arg, const char *(*name)(int), int n)
+{
+	const char *words[8];
+	for (int i = 0; i < n && i < (int)ARRAY_SIZE(words); i++)
+		words[i] = name(i);
+	return cli_word(command, opt, arg, words, (size_t)MIN(n, (int)ARRAY_SIZE(words)));
+}
+
+static const char *method_name(int i) { return order_method_to_string((order_method_t)i); }
+static const char *cost_name(int i) { return order_cost_to_string((order_cost_t)i); }
+static const char *dialect_name(int i) { return gcode_dialect_to_string((gcode_dialect_t)i); }
+
+/* Returns 1 if the option was one of the order options, 0 if not, <0 on error. */
+static int order_option(const char *command, int c, const char *opt, const char *arg, order_options_t *o)
+{
+	int k;
 	switch (c) {
 	case OPT_ORDER:
-		if (order_method_from_string(arg, &o->method) < 0)
-			return usage_error("--order '%s': allowed none, serpentine, tsp", arg), -EINVAL;
+		if ((k = enum_arg(command, opt, arg, method_name, ORDER_TSP + 1)) < 0)
+			return k;
+		o->method = (order_method_t)k;
 		return 1;
 	case OPT_BUDGET:
-		if (number_arg("order-budget", arg, 0, 86400, &o->budget_s) < 0)
-			return -EINVAL;
-		return 1;
+		return cli_real(command, opt, arg, 0, 86400, "a number of seconds", &o->budget_s) < 0 ? -EINVAL : 1;
 	case OPT_KICKS:
-		if (number_arg("order-kicks", arg, 0, 1e12, &v) < 0)
-			return -EINVAL;
-		o->max_kicks = (uint64_t)v;
-		return 1;
+		return cli_count(command, opt, arg, 0, 1000000000000ull, "a kick count", &o->max_kicks) < 0 ? -EINVAL : 1;
 	case OPT_COST:
-		if (order_cost_from_string(arg, &o->cost) < 0)
-			return usage_error("--cost '%s': allowed time, distance", arg), -EINVAL;
+		if ((k = enum_arg(command, opt, arg, cost_name, ORDER_COST_DISTANCE + 1)) < 0)
+			return k;
+		o->cost = (order_cost_t)k;
 		return 1;
 	case OPT_SEED:
-		if (number_arg("seed", arg, 0, 9e15, &v) < 0)
-			return -EINVAL;
-		o->seed = (uint64_t)v;
-		return 1;
+		return cli_count(command, opt, arg, 0, UINT64_MAX, "a seed", &o->seed) < 0 ? -EINVAL : 1;
 	}
 	return 0;
 }
 
-static int gcode_option(int c, const char *arg, gcode_options_t *o)
+static int gcode_option(const char *command, int c, const char *opt, const char *arg, gcode_options_t *o)
 {
+	static const char *const origins[] = { "corner", "centre", "center" };
+	double *real = NULL, lo = 0, hi = 0;
+	const char *what = NULL;
+	int k;
 	switch (c) {
-	case OPT_RETRACT: return number_arg("retract", arg, 0.01, 100, &o->retract) < 0 ? -EINVAL : 1;
-	case OPT_SAFE: return number_arg("safe-height", arg, 0.01, 500, &o->safe_height) < 0 ? -EINVAL : 1;
-	case OPT_PECK: return number_arg("peck", arg, 0, 100, &o->peck) < 0 ? -EINVAL : 1;
-	case OPT_DWELL: return number_arg("dwell", arg, 0, 60, &o->dwell) < 0 ? -EINVAL : 1;
-	case OPT_FEED: return number_arg("plunge-feed", arg, 0.1, 1e5, &o->plunge_feed) < 0 ? -EINVAL : 1;
-	case OPT_RPM: return number_arg("spindle-rpm", arg, 1, 1e6, &o->spindle_rpm) < 0 ? -EINVAL : 1;
+	case OPT_RETRACT: real = &o->retract, lo = 0.01, hi = 100, what = "a height in mm"; break;
+	case OPT_SAFE: real = &o->safe_height, lo = 0.01, hi = 500, what = "a height in mm"; break;
+	case OPT_LONG_MOVE: real = &o->long_move, lo = 0, hi = 1e5, what = "a hop length in mm (0: never)"; break;
+	case OPT_PECK: real = &o->peck, lo = 0, hi = 100, what = "a peck depth in mm"; break;
+	case OPT_DWELL: real = &o->dwell, lo = 0, hi = 60, what = "a dwell in seconds"; break;
+	case OPT_FEED: real = &o->plunge_feed, lo = 0.1, hi = 1e5, what = "a feed in mm/min"; break;
+	case OPT_RPM: real = &o->spindle_rpm, lo = 1, hi = 1e6, what = "a spindle speed in rpm"; break;
 	case OPT_NO_SPINDLE: o->spindle = false; return 1;
 	case OPT_ORIGIN:
-		if (!strcmp(arg, "corner") || !strcmp(arg, "centre") || !strcmp(arg, "center")) {
-			o->centre_origin = strcmp(arg, "corner");
-			return 1;
-		}
-		return usage_error("--origin '%s': allowed corner, centre", arg), -EINVAL;
+		if ((k = cli_word(command, opt, arg, origins, ARRAY_SIZE(origins))) < 0)
+			return k;
+		o->centre_origin = k > 0;
+		return 1;
 	case OPT_OFFSET:
 		if ((arg[0] == 'G' || arg[0] == 'g') && arg[1] == '5' && arg[2] >= '4' && arg[2] <= '9' && !arg[3]) {
 			o->work_offset = 50 + (arg[2] - '0');
 			return 1;
 		}
-		return usage_error("--work-offset '%s': allowed G54..G59", arg), -EINVAL;
+		return usage_error(command, "%s: '%s' is not one of G54..G59", opt, arg);
+	default: return 0;
 	}
-	return 0;
+	return cli_real(command, opt, arg, lo, hi, what, real) < 0 ? -EINVAL : 1;
 }
 
 /* Parses argv with the given long options; `handle` gets every option. One
  * positional argument (the input) and -o are common to all four commands. */
 struct parsed {
+	const char *command;   /* "order", "gcode", "estimate", "stl" */
 	const char *input, *output, *machine, *grbl_settings;
 	order_options_t order;
 	gcode_options_t gcode;
@@ -185,28 +174,30 @@ struct parsed {
 	int segments;
 };
 
-static void parsed_init(struct parsed *p);
+static void parsed_init(struct parsed *p, const char *command);
 
 /* `output` names what -o must give, or NULL when the command writes no file. */
-static int parse_args(int argc, char **argv, const struct option *longopts, const char *usage, const char *output,
-		      struct parsed *p)
+static int parse_args(const char *command, int argc, char **argv, const struct option *longopts, const char *usage,
+		      const char *output, struct parsed *p)
 {
-	parsed_init(p);
+	parsed_init(p, command);
 	optind = 0;
 	opterr = 0;
 	for (;;) {
-		int idx = 0, c = getopt_long(argc, argv, ":o:h", longopts, &idx);
+		int idx = -1, c = getopt_long(argc, argv, ":o:h", longopts, &idx);
 		if (c == -1)
 			break;
 		const char *arg = optarg;
-		int r = order_option(c, arg, &p->order);
+		char name[32];
+		const char *opt = idx >= 0 ? option_name(longopts, idx, name, sizeof name) : "-o";
+		int r = order_option(command, c, opt, arg, &p->order);
 		if (r == 0)
-			r = gcode_option(c, arg, &p->gcode);
+			r = gcode_option(command, c, opt, arg, &p->gcode);
 		if (r < 0)
 			return -EINVAL;
 		if (r > 0)
 			continue;
-		double v;
+		uint64_t n;
 		switch (c) {
 		case 'o': p->output = arg; break;
 		case 'h': p->help = true; break;
@@ -217,27 +208,26 @@ static int parse_args(int argc, char **argv, const struct option *longopts, cons
 		case OPT_NUMBERS: p->gcode.line_numbers = true; break;
 		case OPT_JOB: snprintf(p->gcode.job, sizeof p->gcode.job, "%s", arg); break;
 		case OPT_DIALECT:
-			if (gcode_dialect_from_string(arg, &p->gcode.dialect) < 0)
-				return usage_error("--dialect '%s': allowed grbl, linuxcnc, mach3", arg), -EINVAL;
+			if ((r = enum_arg(command, opt, arg, dialect_name, GCODE_MACH3 + 1)) < 0)
+				return r;
+			p->gcode.dialect = (gcode_dialect_t)r;
 			break;
 		case OPT_FIRST:
-			if (number_arg("first-pit", arg, 0, 1e9, &v) < 0)
+			if (cli_count(command, opt, arg, 0, 1000000000, "a pit index", &n) < 0)
 				return -EINVAL;
-			p->gcode.first_pit = (size_t)v;
+			p->gcode.first_pit = (size_t)n;
 			break;
 		case OPT_THICKNESS:
-			if (number_arg("thickness", arg, 0.01, 1000, &p->thickness) < 0)
+			if (cli_real(command, opt, arg, 0.01, 1000, "a thickness in mm", &p->thickness) < 0)
 				return -EINVAL;
 			break;
 		case OPT_SEGMENTS:
-			if (number_arg("segments", arg, 3, 1024, &v) < 0)
+			if (cli_count(command, opt, arg, 3, 1024, "a number of sides", &n) < 0)
 				return -EINVAL;
-			if (v != floor(v))
-				return usage_error("--segments '%s': expected a whole number from 3 to 1024", arg), -EINVAL;
-			p->segments = (int)v;
+			p->segments = (int)n;
 			break;
-		case ':': return usage_error("option '%s' needs a value", argv[optind - 1]), -EINVAL;
-		default: return usage_error("unknown option '%s'", argv[optind - 1]), -EINVAL;
+		case ':': return usage_error(command, "option '%s' needs a value", argv[optind - 1]);
+		default: return usage_error(command, "unknown option '%s'", argv[optind - 1]);
 		}
 	}
 	if (p->help) {
@@ -245,17 +235,18 @@ static int parse_args(int argc, char **argv, const struct option *longopts, cons
 		return 1;
 	}
 	if (optind + 1 != argc)
-		return usage_error(optind >= argc ? "missing input file" : "one input file expected, got '%s' too",
-				   optind < argc ? argv[optind + 1] : ""), -EINVAL;
+		return optind >= argc ? usage_error(command, "missing input file")
+				      : usage_error(command, "one input file expected, got '%s' too", argv[optind + 1]);
 	p->input = argv[optind];
 	if (output && !p->output)
-		return usage_error("-o %s is required", output), -EINVAL;
+		return usage_error(command, "-o %s is required", output);
 	return 0;
 }
 
-static void parsed_init(struct parsed *p)
+static void parsed_init(struct parsed *p, const char *command)
 {
 	memset(p, 0, sizeof *p);
+	p->command = command;
 	order_options_init(&p->order);
 	gcode_options_init(&p->gcode);
 	p->machine = DEFAULT_MACHINE;
@@ -277,7 +268,6 @@ static void print_order_report(FILE *f, const order_report_t *r, order_method_t 
 
 int cmd_order(int argc, char **argv)
 {
-	prog = "pitmill order";
 	static const struct option longopts[] = {
 		ORDER_LONGOPTS,
 		{ "machine", required_argument, NULL, OPT_MACHINE },
@@ -285,24 +275,24 @@ int cmd_order(int argc, char **argv)
 		{ 0 },
 	};
 	struct parsed p;
-	int r = parse_args(argc, argv, longopts,
+	int r = parse_args("order", argc, argv, longopts,
 			   "pitmill order PLAN.json -o PLAN.json [--order none|serpentine|tsp] [--order-budget S]\n"
 			   "       [--order-kicks N] [--cost time|distance] [--seed N] [--machine PROFILE]", "PLAN.json", &p);
 	if (r)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
 	_cleanup_plan_ plan_t plan;
 	machine_t m;
-	if (load_plan(&plan, p.input) < 0 || load_machine(&m, p.machine, NULL) < 0)
+	if (load_plan(p.command, &plan, p.input) < 0 || load_machine(p.command, &m, p.machine, NULL) < 0)
 		return EXIT_FAILED;
 	order_options_for_machine(&p.order, &m);
 	order_report_t rep;
 	char err[256];
 	if (order_plan(&plan, &p.order, &rep, err, sizeof err) < 0)
-		return failed("%s", err);
+		return failed(p.command, "%s", err);
 	print_order_report(stdout, &rep, p.order.method);
 	r = plan_save(&plan, p.output);
 	if (r < 0)
-		return failed("cannot write %s: %s", p.output, strerror(-r));
+		return failed(p.command, "cannot write %s: %s", p.output, strerror(-r));
 	return EXIT_OK;
 }
 
@@ -310,7 +300,6 @@ int cmd_order(int argc, char **argv)
 
 int cmd_gcode(int argc, char **argv)
 {
-	prog = "pitmill gcode";
 	static const struct option longopts[] = {
 		GCODE_LONGOPTS,
 		{ "dialect", required_argument, NULL, OPT_DIALECT },
@@ -323,16 +312,17 @@ int cmd_gcode(int argc, char **argv)
 		{ 0 },
 	};
 	struct parsed p;
-	int r = parse_args(argc, argv, longopts,
+	int r = parse_args("gcode", argc, argv, longopts,
 			   "pitmill gcode PLAN.json --dialect grbl|linuxcnc|mach3 -o OUT.nc [--machine PROFILE]\n"
-			   "       [--grbl-settings FILE] [--retract MM] [--safe-height MM] [--peck MM] [--dwell S]\n"
-			   "       [--plunge-feed MM_PER_MIN] [--spindle-rpm RPM] [--no-spindle] [--origin corner|centre]\n"
-			   "       [--work-offset G54..G59] [--line-numbers] [--first-pit K] [--job NAME]", "OUT.nc", &p);
+			   "       [--grbl-settings FILE] [--retract MM] [--safe-height MM] [--long-move MM] [--peck MM]\n"
+			   "       [--dwell S] [--plunge-feed MM_PER_MIN] [--spindle-rpm RPM] [--no-spindle]\n"
+			   "       [--origin corner|centre] [--work-offset G54..G59] [--line-numbers] [--first-pit K]\n"
+			   "       [--job NAME]", "OUT.nc", &p);
 	if (r)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
 	_cleanup_plan_ plan_t plan;
 	machine_t m;
-	if (load_plan(&plan, p.input) < 0 || load_machine(&m, p.machine, p.grbl_settings) < 0)
+	if (load_plan(p.command, &plan, p.input) < 0 || load_machine(p.command, &m, p.machine, p.grbl_settings) < 0)
 		return EXIT_FAILED;
 	if (!p.gcode.job[0]) {
 		const char *base = strrchr(p.input, '/');
@@ -341,10 +331,10 @@ int cmd_gcode(int argc, char **argv)
 	_cleanup_gcode_program_ gcode_program_t prog_ = { 0 };
 	char err[1024];
 	if (gcode_generate(&plan, &m, &p.gcode, &prog_, err, sizeof err) < 0)
-		return failed("%s", err);
+		return failed(p.command, "%s", err);
 	r = gcode_program_write(&prog_, p.output);
 	if (r < 0)
-		return failed("cannot write %s: %s", p.output, strerror(-r));
+		return failed(p.command, "cannot write %s: %s", p.output, strerror(-r));
 	printf("%s: %zu lines, %s dialect, estimated %.0f s on %s\n", p.output, prog_.n_lines,
 	       gcode_dialect_to_string(p.gcode.dialect), prog_.estimate.total_s, m.name);
 	return EXIT_OK;
@@ -381,7 +371,7 @@ static int estimate_compare(const plan_t *plan, const machine_t *m, const struct
 	gcode_comparison_t c;
 	char err[1024];
 	if (gcode_compare(plan, m, &p->gcode, &p->order, &c, err, sizeof err) < 0)
-		return failed("%s", err);
+		return failed(p->command, "%s", err);
 	printf("%zu pits on %s (times in s; ratio to paper-style)\n", plan->n_pits, m->name);
 	printf("%-12s %9s %10s %10s %10s %8s   %5s\n", "row", "total", "cutting", "retract", "travel", "dwell", "ratio");
 	print_estimate_row("naive", &c.naive, c.paper.total_s);
@@ -421,7 +411,6 @@ static bool looks_like_plan(const char *path)
 
 int cmd_estimate(int argc, char **argv)
 {
-	prog = "pitmill estimate";
 	static const struct option longopts[] = {
 		GCODE_LONGOPTS,
 		ORDER_LONGOPTS,
@@ -433,40 +422,40 @@ int cmd_estimate(int argc, char **argv)
 		{ 0 },
 	};
 	struct parsed p;
-	int r = parse_args(argc, argv, longopts,
+	int r = parse_args("estimate", argc, argv, longopts,
 			   "pitmill estimate PLAN.json|OUT.nc [--machine PROFILE] [--grbl-settings FILE] [--json]\n"
 			   "       [--compare] [gcode options: --retract MM --safe-height MM --peck MM --plunge-feed F ...]", NULL, &p);
 	if (r)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
 	machine_t m;
-	if (load_machine(&m, p.machine, p.grbl_settings) < 0)
+	if (load_machine(p.command, &m, p.machine, p.grbl_settings) < 0)
 		return EXIT_FAILED;
 	estimate_t e;
 	if (looks_like_plan(p.input)) {
 		_cleanup_plan_ plan_t plan;
-		if (load_plan(&plan, p.input) < 0)
+		if (load_plan(p.command, &plan, p.input) < 0)
 			return EXIT_FAILED;
 		if (p.compare)
 			return estimate_compare(&plan, &m, &p);
 		_cleanup_gcode_program_ gcode_program_t prog_ = { 0 };
 		char err[1024];
 		if (gcode_generate(&plan, &m, &p.gcode, &prog_, err, sizeof err) < 0)
-			return failed("%s", err);
+			return failed(p.command, "%s", err);
 		e = prog_.estimate;
 	} else {
 		if (p.compare)
-			return usage_error("--compare needs a PLAN.json, not a G-code file");
+			return cli_error(p.command, EXIT_USAGE, "--compare needs a PLAN.json, not a G-code file");
 		_cleanup_free_ char *text = NULL;
 		size_t len;
 		r = read_file_full(p.input, GCODE_MAX_BYTES, &text, &len);
 		if (r < 0)
-			return failed("cannot read %s: %s", p.input, strerror(-r));
+			return failed(p.command, "cannot read %s: %s", p.input, strerror(-r));
 		double start[3];
 		for (int a = 0; a < 3; a++)
 			start[a] = m.start[a] - m.plate_at[a];
 		char err[512];
 		if (estimate_gcode(&m, text, len, start, &e, err, sizeof err) < 0)
-			return failed("%s: %s", p.input, err);
+			return failed(p.command, "%s: %s", p.input, err);
 	}
 	if (p.json) {
 		print_estimate_json(&e);
@@ -483,7 +472,6 @@ int cmd_estimate(int argc, char **argv)
 
 int cmd_stl(int argc, char **argv)
 {
-	prog = "pitmill stl";
 	static const struct option longopts[] = {
 		{ "thickness", required_argument, NULL, OPT_THICKNESS },
 		{ "segments", required_argument, NULL, OPT_SEGMENTS },
@@ -491,25 +479,25 @@ int cmd_stl(int argc, char **argv)
 		{ 0 },
 	};
 	struct parsed p;
-	int r = parse_args(argc, argv, longopts,
+	int r = parse_args("stl", argc, argv, longopts,
 			   "pitmill stl PLAN.json -o plate.stl [--thickness MM] [--segments K]\n"
 			   "       (thickness defaults to the deepest possible pit + 1 mm)", "plate.stl", &p);
 	if (r)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
 	_cleanup_plan_ plan_t plan;
-	if (load_plan(&plan, p.input) < 0)
+	if (load_plan(p.command, &plan, p.input) < 0)
 		return EXIT_FAILED;
 	double thickness = p.thickness > 0 ? p.thickness : plan.max_depth + 1.0;
 	stl_mesh_t mesh = { 0 };
 	char err[512];
 	if (stl_build(&plan, thickness, p.segments, &mesh, err, sizeof err) < 0)
-		return failed("%s", err);
+		return failed(p.command, "%s", err);
 	r = stl_write(&mesh, p.output);
 	if (r >= 0)
 		printf("%s: %zu triangles, %zu pits, plate %.1f x %.1f x %.1f mm\n", p.output, mesh.n_tri, mesh.n_holes,
 		       plan.width, plan.height, thickness);
 	stl_mesh_free(&mesh);
 	if (r < 0)
-		return failed("cannot write %s: %s", p.output, strerror(-r));
+		return failed(p.command, "cannot write %s: %s", p.output, strerror(-r));
 	return EXIT_OK;
 }

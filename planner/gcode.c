@@ -7,8 +7,14 @@
  * the plate but wastes no time climbing), feed down at the plunge feed to the
  * pit's depth (in pecks of `peck` when deeper, clearing chips at R), dwell if
  * asked, rapid back to R. The safe height is used where a move may cross
- * something — coming from the start position, leaving at the end — and for
- * every hop when retract_to_safe asks for a naive program to compare with.
+ * something — coming from the start position, leaving at the end, and a hop
+ * longer than `long_move`, which may pass over a clamp or a warped stretch of
+ * plate far from the pits it joins — and for every hop when retract_to_safe
+ * asks for a naive program to compare with. A long hop climbs to the safe
+ * height with its own `G0 Z` before it moves: in the canned-cycle dialects
+ * that ends the cycle's modal group, so the next cycle is written in full,
+ * and its preliminary move (XY at the current height, then down to R) makes
+ * the hop up there and comes down to R only over the pit.
  *
  * The program is generated twice: once to estimate its time on the
  * machine, once more with that estimate in the header. The header has a fixed
@@ -204,9 +210,10 @@ static void emit_preamble(struct writer *w, const struct ctx *c)
 	}
 }
 
-/* GRBL: the cycle spelt out. Pecks follow LinuxCNC's G83 so that both
- * dialects drill (and are estimated) alike. */
-static void emit_pit_grbl(struct writer *w, const struct ctx *c, double x, double y, double depth,
+/* GRBL: the cycle spelt out, from the safe height when `high` (else from R).
+ * Pecks follow LinuxCNC's G83 so that both dialects drill (and are
+ * estimated) alike. */
+static void emit_pit_grbl(struct writer *w, const struct ctx *c, double x, double y, double depth, bool high,
 			  bool *feed_set)
 {
 	const gcode_options_t *o = c->o;
@@ -215,7 +222,7 @@ static void emit_pit_grbl(struct writer *w, const struct ctx *c, double x, doubl
 	if (!*feed_set)
 		snprintf(f, sizeof f, " F%.1f", c->feed);
 	emit(w, "G0 X%s Y%s", mm(x).s, mm(y).s);
-	if (o->retract_to_safe || !*feed_set)
+	if (high)
 		emit(w, "G0 Z%s", r);
 	if (o->peck > 0 && depth > o->peck) {
 		double top = as_written(o->retract), bottom = as_written(-depth), peck = as_written(o->peck);
@@ -262,6 +269,13 @@ static void emit_pit_cycle(struct writer *w, const struct ctx *c, double x, doub
 	*cycle = kind;
 }
 
+/* Is the hop from the last pit drilled (none yet: `from` NULL) to (x, y) one
+ * to make at the safe height? */
+static bool long_hop(const gcode_options_t *o, const double *from, double x, double y)
+{
+	return o->long_move > 0 && from && hypot(x - from[0], y - from[1]) > o->long_move;
+}
+
 static int generate(const struct ctx *c, const char *estimate, gcode_program_t *p)
 {
 	const gcode_options_t *o = c->o;
@@ -273,8 +287,9 @@ static int generate(const struct ctx *c, const char *estimate, gcode_program_t *
 
 	emit_header(&w, c, estimate);
 	emit_preamble(&w, c);
-	bool feed_set = false;
+	bool feed_set = false, high = true; /* the preamble leaves the tool at the safe height */
 	int cycle = 0;
+	double last[2], *from = NULL;       /* the last pit drilled */
 	for (size_t i = 0; i < plan->n_pits; i++) {
 		if (i < o->first_pit) {
 			pit_line[i] = GCODE_NO_LINE;
@@ -284,10 +299,18 @@ static int generate(const struct ctx *c, const char *estimate, gcode_program_t *
 		double x, y;
 		program_xy(c, pit, &x, &y);
 		if (pit->depth >= GCODE_MIN_DEPTH) {
+			if (!high && long_hop(o, from, x, y)) {
+				emit(&w, "G0 Z%s", mm(o->safe_height).s);
+				high = true;
+				cycle = 0;
+			}
 			if (o->dialect == GCODE_GRBL)
-				emit_pit_grbl(&w, c, x, y, pit->depth, &feed_set);
+				emit_pit_grbl(&w, c, x, y, pit->depth, high, &feed_set);
 			else
 				emit_pit_cycle(&w, c, x, y, pit->depth, &cycle);
+			high = o->retract_to_safe;
+			last[0] = x, last[1] = y;
+			from = last;
 		}
 		pit_line[i] = w.n - 1;
 	}
@@ -332,6 +355,9 @@ static int check_options(const struct ctx *c)
 	if (!(o->safe_height >= o->retract))
 		return errmsg(c->err, c->errsz, -EINVAL, "safe height %g mm is below the retract plane %g mm",
 			    o->safe_height, o->retract);
+	if (!(o->long_move >= 0))
+		return errmsg(c->err, c->errsz, -EINVAL, "long move %g mm: must be a hop length >= 0 (0: never rise "
+			    "between pits)", o->long_move);
 	if (!(o->peck >= 0) || !(o->dwell >= 0))
 		return errmsg(c->err, c->errsz, -EINVAL, "peck depth and dwell must be >= 0");
 	if (o->peck > 0 && o->peck < 0.01)

@@ -5,7 +5,8 @@
  * characters with none of GRBL's real-time bytes (`?` `!` `~`, bytes >= 0x80),
  * and three decimals on every coordinate. `linuxcnc` and `mach3` get canned
  * cycles: G81, G82 with a dwell, G83 when a pit is deeper than the peck
- * depth, with G99 so each hole retracts only to the R plane.
+ * depth, with G99 so each hole retracts only to the R plane. A hop longer
+ * than `long_move` rises to the safe height first in every dialect.
  *
  * The daemon streams a program and must be able to resume it after a fault,
  * so a program is built in memory as one buffer plus line offsets, with a
@@ -36,7 +37,8 @@ const char *gcode_dialect_to_string(gcode_dialect_t d);
 typedef struct gcode_options {
 	gcode_dialect_t dialect;
 	double retract;       /* R plane, mm above the surface */
-	double safe_height;   /* mm above the surface: start, end, and (retract_to_safe) every hop */
+	double safe_height;   /* mm above the surface: start, end, long hops, and (retract_to_safe) every hop */
+	double long_move;     /* mm: a hop between pits longer than this is made at the safe height; 0 = never */
 	double peck;          /* peck depth, mm; 0 = never peck */
 	double dwell;         /* s at the bottom of each pit (G82 / G4); 0 = none */
 	double plunge_feed;   /* mm/min; 0 = the plan's material feed */

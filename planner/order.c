@@ -64,6 +64,11 @@ int order_cost_from_string(const char *s, order_cost_t *ret)
 	return 0;
 }
 
+const char *order_cost_to_string(order_cost_t c)
+{
+	return c == ORDER_COST_TIME ? "time" : c == ORDER_COST_DISTANCE ? "distance" : "?";
+}
+
 void order_options_init(order_options_t *o)
 {
 	*o = (order_options_t){ .method = ORDER_TSP, .cost = ORDER_COST_TIME, .budget_s = 1.0, .seed = 1 };

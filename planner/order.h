@@ -31,6 +31,7 @@ typedef enum order_cost { ORDER_COST_TIME, ORDER_COST_DISTANCE } order_cost_t;
 int order_method_from_string(const char *s, order_method_t *ret);
 const char *order_method_to_string(order_method_t m);
 int order_cost_from_string(const char *s, order_cost_t *ret);
+const char *order_cost_to_string(order_cost_t c);
 
 typedef struct order_options {
 	order_method_t method;

@@ -1,8 +1,9 @@
 /*
  * test_gcode.c — the program generator: GRBL's line rules and word set,
  * refusal of programs leaving the envelope and of unmanufacturable plans,
- * option checks, and what the daemon resumes from (first_pit and the map
- * from pits to the lines that complete them).
+ * option checks, what the daemon resumes from (first_pit and the map from
+ * pits to the lines that complete them), and long hops made at the safe
+ * height with their climb in the estimate.
  */
 #include "common/macro.h"
 #include "planner/gcode.h"
@@ -170,6 +171,9 @@ TEST(gcode_refuses_bad_plans_and_options)
 	o.work_offset = 60;
 	EXPECT(gcode_generate(&plan, &m, &o, &p, err, sizeof err) == -EINVAL && strstr(err, "G54..G59"));
 	o.work_offset = 55;
+	o.long_move = -1;
+	EXPECT(gcode_generate(&plan, &m, &o, &p, err, sizeof err) == -EINVAL && strstr(err, "long move"));
+	o.long_move = 0;
 	/* pits too close: not manufacturable, no program */
 	plan.pits[1].x = plan.pits[0].x + 0.5;
 	plan.pits[1].y = plan.pits[0].y;
@@ -300,4 +304,82 @@ TEST(gcode_compare_pitmill_beats_the_paper_by_40_percent)
 	EXPECT(c.floor.total_s > 0);
 	/* the naive and paper rows drill the same pits with the same retracts */
 	EXPECT_NEAR(c.naive.retract_s, c.paper.retract_s, 1e-6 * c.paper.retract_s);
+}
+
+/* Hops between consecutive drilled pits longer than `limit`. */
+static size_t long_hops(const plan_t *plan, double limit)
+{
+	size_t n = 0;
+	const pit_t *prev = NULL;
+	for (size_t i = 0; i < plan->n_pits; i++) {
+		const pit_t *p = &plan->pits[i];
+		if (p->depth < GCODE_MIN_DEPTH)
+			continue;
+		n += prev && hypot(p->x - prev->x, p->y - prev->y) > limit;
+		prev = p;
+	}
+	return n;
+}
+
+TEST(gcode_long_hops_rise_to_safe_height_and_cost_their_climb)
+{
+	/* the placement's own order, which jumps now and then */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 40, 40, 5) == 0);
+	plan.pits[3].depth = 0; /* skipped: the hop is measured from the pit drilled before */
+	machine_t m = desktop();
+	const double limit = 2.5;
+	size_t expected = long_hops(&plan, limit);
+	EXPECT_MSG(expected >= 10, "%zu long hops", expected);
+	double total[3];
+	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++) {
+		gcode_options_t o;
+		gcode_options_init(&o);
+		o.dialect = (gcode_dialect_t)dialect;
+		o.peck = dialect == GCODE_MACH3 ? 0.3 : 0;
+		_cleanup_gcode_program_ gcode_program_t off = { 0 }, on = { 0 };
+		char err[512] = "";
+		ASSERT_OK(gcode_generate(&plan, &m, &o, &off, err, sizeof err));
+		o.long_move = limit;
+		ASSERT_OK(gcode_generate(&plan, &m, &o, &on, err, sizeof err));
+		motion_t mo = { 0 };
+		ASSERT_OK(estimate_parse_gcode(on.text, on.len, on.start, &mo, err, sizeof err));
+		/* every rapid across more than the limit is at the safe height, and
+		 * the only other one up there is the lead-in from the start */
+		size_t high = 0, long_low = 0;
+		double pos[3] = { on.start[0], on.start[1], on.start[2] };
+		for (size_t i = 0; i < mo.n; i++) {
+			const move_t *mv = &mo.moves[i];
+			if (mv->kind == MOVE_DWELL)
+				continue;
+			double hop = hypot(mv->to[0] - pos[0], mv->to[1] - pos[1]);
+			bool up = MIN(pos[2], mv->to[2]) >= o.safe_height - 1e-9;
+			if (hop > 1e-9) {
+				high += up;
+				long_low += hop > limit && !up;
+			}
+			memcpy(pos, mv->to, sizeof pos);
+		}
+		motion_free(&mo);
+		EXPECT_INT_EQ(long_low, 0);
+		EXPECT_INT_EQ(high, expected + 1);
+		/* the climb is in the estimate: at least up and down at the Z rate */
+		double climb = 2 * (o.safe_height - o.retract) / (m.max_rate[2] / 60.0);
+		EXPECT_MSG(on.estimate.retract_s - off.estimate.retract_s >= (double)expected * climb,
+			   "%s: %.3f s more retract for %zu climbs of at least %.3f s", gcode_dialect_to_string(o.dialect),
+			   on.estimate.retract_s - off.estimate.retract_s, expected, climb);
+		EXPECT(on.estimate.total_s > off.estimate.total_s);
+		estimate_t e;
+		ASSERT_OK(estimate_gcode(&m, on.text, on.len, on.start, &e, err, sizeof err));
+		EXPECT_NEAR(e.total_s, on.estimate.total_s, 1e-9);
+		total[dialect] = e.total_s;
+		/* a limit longer than every hop changes nothing */
+		_cleanup_gcode_program_ gcode_program_t far = { 0 };
+		o.long_move = 1000;
+		ASSERT_OK(gcode_generate(&plan, &m, &o, &far, err, sizeof err));
+		EXPECT(far.len == off.len && !memcmp(far.text, off.text, off.len));
+	}
+	/* the dialects still drill the same moves */
+	EXPECT_NEAR(total[GCODE_LINUXCNC], total[GCODE_GRBL], 1e-6);
+	(void)total[GCODE_MACH3]; /* pecks: a different program */
 }

@@ -5,7 +5,9 @@
  * machine calls it prints, each planned pit must be reached once at its XY
  * and fed to its depth within 0.001 mm (pecks to that depth count once),
  * unplanned depths never fed, no feed below the material's maximum depth, no
- * XY move below the retract plane, and nothing outside the machine envelope.
+ * XY move below the retract plane, every hop between pits longer than the
+ * long-move limit made entirely at the safe height or above, and nothing
+ * outside the machine envelope.
  */
 #include "common/macro.h"
 #include "planner/gcode.h"
@@ -78,6 +80,7 @@ struct check {
 	double shift[2];
 	struct visit *visits;
 	size_t n_visits, cap;
+	size_t long_hops;     /* hops longer than the long-move limit seen */
 	int problems;
 };
 
@@ -91,8 +94,9 @@ static void problem(struct check *c, const char *fmt, ...)
 	va_start(ap, fmt);
 	vsnprintf(buf, sizeof buf, fmt, ap);
 	va_end(ap);
-	harness_fail(__FILE__, __LINE__, "%s (%s, peck %g, origin %s)", buf, gcode_dialect_to_string(c->o->dialect),
-		     c->o->peck, c->o->centre_origin ? "centre" : "corner");
+	harness_fail(__FILE__, __LINE__, "%s (%s, peck %g, origin %s, long move %g)", buf,
+		     gcode_dialect_to_string(c->o->dialect), c->o->peck, c->o->centre_origin ? "centre" : "corner",
+		     c->o->long_move);
 }
 
 static void end_visit(struct check *c, double x, double y, double min_z)
@@ -112,6 +116,8 @@ static void check_canon(struct check *c, FILE *f)
 	char line[512];
 	double pos[3] = { 0, 0, 0 }, visit_min = INFINITY;
 	const double retract = c->o->retract, floor_z = -c->plan->max_depth;
+	/* the hop since the last pit: where it began and the lowest Z of its XY moves */
+	double hop_from[2] = { NAN, NAN }, hop_min_z = INFINITY;
 	while (fgets(line, sizeof line, f)) {
 		const char *call = strstr(line, "STRAIGHT_TRAVERSE(");
 		bool feed = false;
@@ -135,6 +141,19 @@ static void check_canon(struct check *c, FILE *f)
 				problem(c, "feed move across XY: %s", line);
 			end_visit(c, pos[0], pos[1], visit_min);
 			visit_min = INFINITY;
+			hop_min_z = MIN(hop_min_z, MIN(pos[2], to[2]));
+		}
+		if (feed && visit_min >= INFINITY) { /* a new pit: judge the hop that led here */
+			double hop = hypot(pos[0] - hop_from[0], pos[1] - hop_from[1]);
+			if (c->o->long_move > 0 && hop > c->o->long_move + 0.002) {
+				c->long_hops++;
+				if (hop_min_z < c->o->safe_height - 1e-6)
+					problem(c, "a %.3f mm hop (long move %.3f) to (%.3f, %.3f) went as low as Z%.3f, "
+						"below the safe height %.3f", hop, c->o->long_move, pos[0], pos[1], hop_min_z,
+						c->o->safe_height);
+			}
+			hop_from[0] = pos[0], hop_from[1] = pos[1];
+			hop_min_z = INFINITY;
 		}
 		if (to[2] < floor_z - 1e-6)
 			problem(c, "move below the material's maximum depth %.3f: %s", floor_z, line);
@@ -186,6 +205,7 @@ TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
 	ASSERT_OK(machine_load(&m, "desktop-mill", err, sizeof err));
 	uint64_t rng = 2026;
 	int runs = 0;
+	size_t long_hops = 0;
 	for (uint64_t seed = 1; seed <= 4; seed++) {
 		_cleanup_plan_ plan_t plan;
 		double w = 20 + 30 * synth_uniform(&rng), h = 20 + 30 * synth_uniform(&rng);
@@ -205,6 +225,8 @@ TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
 			o.spindle = synth_random(&rng) % 4 != 0;
 			o.retract_to_safe = synth_random(&rng) % 4 == 0;
 			o.work_offset = 54 + (int)(synth_random(&rng) % 2);
+			static const double long_moves[] = { 0, 2.5, 6 }; /* each dialect gets each */
+			o.long_move = long_moves[(seed + (uint64_t)dialect) % ARRAY_SIZE(long_moves)];
 			_cleanup_gcode_program_ gcode_program_t p = { 0 };
 			ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
 
@@ -227,8 +249,11 @@ TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
 			fclose(f);
 			check_pits(&c);
 			free(c.visits);
+			long_hops += c.long_hops;
 		}
 	}
+	/* the long-move rule was exercised, not just vacuously true */
+	EXPECT_MSG(long_hops >= 10, "only %zu long hops in all the runs", long_hops);
 }
 
 TEST(rs274_agrees_that_a_broken_program_is_broken)
