@@ -126,6 +126,17 @@ class Conn:
             if m is None or m.get("class") == "event":
                 return m
 
+    def wait_hold_complete(self, timeout=30.0):
+        """Waits until the machine reports a feed hold finished (GRBL Hold:0).
+        A hold decelerates along the path first, and pits finished during
+        the deceleration are real: count pits only after this."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.call("status")["machine"].get("hold_complete") is True:
+                return True
+            time.sleep(0.05)
+        return False
+
     def wait_job_state(self, job, states, timeout=60.0):
         """Watches events (after a `watch`) until job reaches one of states."""
         deadline = time.monotonic() + timeout
