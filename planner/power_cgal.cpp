@@ -3,6 +3,12 @@
  * Regular_triangulation_2. The one translation unit that includes CGAL
  * (it takes ~30 s and ~700 MB to compile; keep it to this file).
  *
+ * CGAL is pitmill's chosen dependency for the power diagram (a project
+ * decision, docs/design.md "Decisions"): the diagram's combinatorics come
+ * from the regular triangulation, never from hand-written geometry. Speed
+ * work goes around it (parallel clipping, fewer builds, warm starts), not
+ * in place of it.
+ *
  * The power diagram is the dual of the regular (weighted Delaunay)
  * triangulation: site i's cell is the intersection of the half-planes
  *   |x - p_i|^2 - w_i <= |x - p_j|^2 - w_j
