@@ -467,6 +467,9 @@ int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 		return log_error(r, "cannot load the spool %s: %s", d->cfg.spool_dir, strerror(-r));
 	log_info("spool %s: %zu jobs, %zu unfinished%s", d->cfg.spool_dir, d->queue.n,
 		 queue_count_unfinished(&d->queue), d->queue.paused ? ", queue paused" : "");
+	r = fdstore_collect(&d->listen);
+	if (r < 0)
+		return r;
 	r = server_new(d, &d->server);
 	if (r < 0)
 		return r;

@@ -15,6 +15,7 @@
 
 #include "common/macro.h"
 #include "daemon/config.h"
+#include "daemon/fdstore.h"
 #include "daemon/queue.h"
 #include "daemon/worker.h"
 
@@ -32,6 +33,7 @@ typedef struct daemon {
 	queue_t queue;
 	server_t *server;
 	session_t *session;
+	listen_fds_t listen;            /* what systemd passed: the socket, the kept serial port */
 
 	job_t *planning_job;            /* the job the worker plans, or NULL */
 	worker_t *worker;

@@ -12,7 +12,6 @@
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/un.h>
-#include <systemd/sd-daemon.h>
 
 struct server {
 	daemon_t *daemon;
@@ -306,15 +305,11 @@ static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userd
 
 /* A socket systemd passed, or one we create. Creating one replaces only a
  * stale socket file, never any other kind of file. */
-static int open_listener(server_t *s, const daemon_config_t *cfg)
+static int open_listener(server_t *s, daemon_t *d)
 {
-	int n = sd_listen_fds(1);
-	if (n > 1)
-		return log_error(-EINVAL, "systemd passed %d sockets; pitmilld.socket should pass exactly one", n);
-	if (n == 1) {
-		if (sd_is_socket_unix(SD_LISTEN_FDS_START, SOCK_STREAM, 1, NULL, 0) <= 0)
-			return log_error(-EINVAL, "the socket systemd passed is not a listening Unix stream socket");
-		s->listen_fd = SD_LISTEN_FDS_START;
+	const daemon_config_t *cfg = &d->cfg;
+	if (d->listen.socket >= 0) {
+		s->listen_fd = TAKE_FD(d->listen.socket);
 		log_info("listening on the socket systemd passed");
 		return 0;
 	}
@@ -364,7 +359,7 @@ int server_new(daemon_t *d, server_t **ret)
 		return -ENOMEM;
 	s->daemon = d;
 	s->listen_fd = -1;
-	int r = open_listener(s, &d->cfg);
+	int r = open_listener(s, d);
 	if (r >= 0)
 		r = sd_event_add_io(d->event, &s->listen_source, s->listen_fd, EPOLLIN, on_listen, s);
 	if (r >= 0)

@@ -42,6 +42,7 @@
  * split; there the monitor is never told of a plunge and so never judges.
  */
 #include "daemon/session.h"
+#include "daemon/fdstore.h"
 #include "daemon/hooks.h"
 #include "daemon/program.h"
 #include "daemon/spool.h"
@@ -54,6 +55,7 @@
 #include <fcntl.h>
 #include <limits.h>
 #include <math.h>
+#include <sys/stat.h>
 #include <poll.h>
 #include <string.h>
 
@@ -731,6 +733,7 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 		break;
 	case MILL_EVENT_DISCONNECTED:
 		s->connected = false;
+		fdstore_forget_serial();
 		log_warning(0, "machine: disconnected: %s", ev->text ? ev->text : "");
 		hooks_run(d->event, &d->cfg.hooks, HOOK_DISCONNECTED, s->job ? s->job->id : 0,
 			  s->job ? "stopped" : "offline", ev->text);
@@ -882,9 +885,33 @@ json_t *session_spindle_json(daemon_t *d)
 
 /* ---------------------------------------------------------------- open, close, configure */
 
+/* The port systemd kept across our restart (daemon/fdstore.h), if it is
+ * the configured device: adopted once, never reopened, so the board sees
+ * no DTR edge. Any later open (a lost port, a reload) opens the device. */
+static int adopt_kept_port(session_t *s)
+{
+	int fd = TAKE_FD(s->d->listen.serial);
+	const char *device = s->cfg.device ? s->cfg.device : s->cfg.device_buf;
+	struct stat kept, dev;
+	if (fd < 0)
+		return -1;
+	if (fstat(fd, &kept) == 0 && stat(device, &dev) == 0 && kept.st_rdev == dev.st_rdev)
+		return fd;
+	log_warning(0, "machine: the port systemd kept is not %s ([machine] device changed?); opening the device",
+		    device);
+	close(fd);
+	return -1;
+}
+
 static int open_mill(session_t *s)
 {
+	s->cfg.fd = adopt_kept_port(s);
 	int r = mill_open(&s->cfg, on_mill_event, s, &s->mill);
+	if (s->cfg.fd >= 0 && r < 0)
+		close(s->cfg.fd);
+	s->cfg.fd = -1;
+	if (r >= 0)
+		fdstore_keep_serial(mill_fd(s->mill));
 	if (r < 0) {
 		log_warning(r, "machine: cannot open %s: %s; retrying", s->cfg.device ? s->cfg.device : s->cfg.device_buf,
 			    strerror(-r));
@@ -1052,6 +1079,7 @@ void session_reconfigure(daemon_t *d)
 	s->cfg = mc;
 	s->enabled = enabled;
 	if (s->mill) {
+		fdstore_forget_serial();
 		mill_close(s->mill);
 		s->mill = NULL;
 		s->connected = false;

@@ -176,11 +176,11 @@ static int parse_options(int argc, char **argv, struct options *o)
 static void write_stats(const sim_t *sim, FILE *f)
 {
 	fprintf(f, "overflow_bytes %llu\nstarved_seconds %.4f\neeprom_writes_with_input %llu\ngcode_lines %llu\n"
-		   "oks %llu\nerrors %llu\nalarms %llu\nresets %llu\npits %llu\nsim_seconds %.3f\n",
+		   "oks %llu\nerrors %llu\nalarms %llu\nresets %llu\nboots %llu\npits %llu\nsim_seconds %.3f\n",
 		(unsigned long long)sim->overflow_bytes, sim->starved, (unsigned long long)sim->eeprom_writes_with_input,
 		(unsigned long long)sim->gcode_lines,
 		(unsigned long long)sim->oks, (unsigned long long)sim->errors, (unsigned long long)sim->alarms,
-		(unsigned long long)sim->resets, (unsigned long long)sim->pits, sim->time);
+		(unsigned long long)sim->resets, (unsigned long long)sim->boots, (unsigned long long)sim->pits, sim->time);
 }
 
 static void save_stats(const sim_t *sim, const char *path)

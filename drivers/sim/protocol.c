@@ -102,6 +102,7 @@ static void print_banner(sim_t *sim)
 
 void sim_power_on(sim_t *sim)
 {
+	sim->boots++;
 	memset(sim->mpos, 0, sizeof sim->mpos);
 	memset(sim->g92, 0, sizeof sim->g92);
 	sim_planner_flush(sim);

@@ -102,6 +102,7 @@ typedef struct sim {
 
 	/* counters */
 	uint64_t overflow_bytes, gcode_lines, oks, errors, alarms, pits, resets;
+	uint64_t boots;          /* power-ons, and resets on opening the port (--reset-on-open) */
 	uint64_t eeprom_writes_with_input;  /* EEPROM written while more input waited */
 	double starved;          /* simulated seconds the planner sat empty between blocks */
 	double empty_since;      /* < 0: not counting */
