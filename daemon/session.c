@@ -18,6 +18,14 @@
  *                 the machine is cancelled (hold, soft reset), so nothing
  *                 more is streamed
  *
+ * A stopped job resumes through the recovery sequence (below, "the
+ * recovery sequence"): home or unlock a controller that lost its position,
+ * restore the job's work offset, then stream from the first unconfirmed
+ * pit. When the controller connects, a stopped job learns whether it kept
+ * its position (a daemon restart) or not (a power loss, a reset), and with
+ * [machine] auto_resume a job stopped by a lost port resumes by itself if
+ * it did. The open port is kept in systemd's fd store (daemon/fdstore.h).
+ *
  * Starting a job never happens inside a driver callback: the scheduler's
  * request is deferred to the loop (the `kick` source), so the driver is
  * never re-entered from its own dispatch.

@@ -651,9 +651,12 @@ TEST(reset_on_open_and_homing_power_up_in_alarm)
 	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
 	EXPECT_INT_EQ(mill_status(r.m)->state, MILL_ALARM);
 	EXPECT(mill_info(r.m)->homing_enabled);
+	EXPECT(mill_info(r.m)->reset_on_open);  /* its banner came by itself: it booted */
 	const char *line = "G0 X-5";
 	EXPECT_INT_EQ(mill_start(r.m, &line, 1), -EBUSY);
 	EXPECT_OK(mill_home(r.m));
+	EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 1, 10));  /* GRBL answers $H once homed */
+	EXPECT_INT_EQ(r.last[MILL_EVENT_COMMAND_DONE].code, 0);
 	uint64_t end = mono_usec() + 10000000;
 	while (mill_status(r.m)->state != MILL_IDLE && mono_usec() < end)
 		run_until(&r, -1, 0, 0.05);
@@ -662,6 +665,39 @@ TEST(reset_on_open_and_homing_power_up_in_alarm)
 		EXPECT_NEAR(mill_status(r.m)->mpos[k], -1, 1e-9);
 	finish(&r, &s);
 	EXPECT(sim_stat(&s, "resets") == 0);
+}
+
+TEST(the_work_offset_is_read_and_a_reopen_is_no_boot)
+{
+	struct sim s = { 0 };
+	ASSERT_OK(sim_start(&s, "100", NULL));
+	struct run r = { 0 };
+	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT(mill_info(r.m)->have_g54);
+	EXPECT_NEAR(mill_info(r.m)->g54[0], 0, 1e-9);
+	EXPECT_OK(mill_command(r.m, "G10 L2 P1 X-150 Y-140.5 Z-30"));
+	EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 1, 5));
+	EXPECT_INT_EQ(r.last[MILL_EVENT_COMMAND_DONE].code, 0);
+	uint64_t end = mono_usec() + 5000000;  /* `$#` is read again after the G10 */
+	while (mill_info(r.m)->g54[1] != -140.5 && mono_usec() < end)
+		run_until(&r, -1, 0, 0.05);
+	EXPECT_NEAR(mill_info(r.m)->g54[0], -150, 1e-9);
+	EXPECT_NEAR(mill_info(r.m)->g54[1], -140.5, 1e-9);
+	EXPECT_NEAR(mill_info(r.m)->g54[2], -30, 1e-9);
+	EXPECT_OK(mill_command(r.m, "G10 L2 P9 X0"));  /* P9 is no coordinate system */
+	EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 2, 5));
+	EXPECT(r.last[MILL_EVENT_COMMAND_DONE].code != 0);
+	mill_close(r.m);
+	/* The same board opened again: no banner of its own, a soft reset asks
+	 * for one, so it did not boot and kept its position and offset. */
+	struct run r2 = { 0 };
+	ASSERT_OK(open_driver(&r2, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r2, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT(!mill_info(r2.m)->reset_on_open);
+	EXPECT_NEAR(mill_info(r2.m)->g54[1], -140.5, 1e-9);
+	r.m = NULL;
+	finish(&r2, &s);
 }
 
 TEST(settings_persist_in_the_state_file_and_soft_limits_need_homing)
