@@ -494,8 +494,6 @@ static bool offset_differs(const double a[3], const double b[3])
 	return false;
 }
 
-static void recovery_advance(session_t *s);
-
 static int on_homing_timeout(sd_event_source *src, uint64_t usec, void *userdata)
 {
 	session_t *s = userdata;
@@ -517,14 +515,14 @@ static void recovery_failed(session_t *s, const char *what, int r)
 	stop_with_reason(s, JOB_STOP_FAULT, reason);
 }
 
-/* G10 L2 P1 with the job's work offset if the controller's differs: 1 when
- * sent, 0 when nothing needs restoring, or a negative errno. */
 static bool restore_work_offset_needed(session_t *s, const job_t *job)
 {
 	const mill_info_t *in = mill_info(s->mill);
 	return job->has_work_offset && (!in->have_g54 || offset_differs(in->g54, job->work_offset));
 }
 
+/* G10 L2 P1 with the job's work offset if the controller's differs: 1 when
+ * sent, 0 when nothing needs restoring, or a negative errno. */
 static int restore_work_offset(session_t *s, job_t *job)
 {
 	if (!restore_work_offset_needed(s, job))
@@ -547,8 +545,10 @@ static void recovery_advance(session_t *s)
 	case RECOVER_UNLOCK:
 		s->homing_timer = sd_event_source_disable_unref(s->homing_timer);
 		r = restore_work_offset(s, job);
-		if (r < 0)
-			return recovery_failed(s, "G10 L2 P1", r);
+		if (r < 0) {
+			recovery_failed(s, "G10 L2 P1", r);
+			return;
+		}
 		if (r > 0) {
 			s->rec_step = RECOVER_OFFSET;
 			return;
@@ -620,18 +620,19 @@ static void controller_came_back(session_t *s)
 	const char *why = job->stop_cause == JOB_STOP_DISCONNECT ? "the machine was disconnected"
 			: job->stop_cause == JOB_STOP_SHUTDOWN	 ? "pitmilld was stopped"
 								 : "pitmilld stopped while the job ran";
-	if (lost && in->homing_enabled) {
+	bool disconnect = job->stop_cause == JOB_STOP_DISCONNECT;
+	if (lost) {
+		char todo[256];
+		if (in->homing_enabled)
+			snprintf(todo, sizeof todo, "resume homes it ($H), restores the job's work offset and continues at %s",
+				 at);
+		else
+			snprintf(todo, sizeof todo, "homing is off ($22=0): make sure the machine was not moved, then "
+				 "resume with machine_unmoved (pitmill resume --machine-unmoved); it continues at %s", at);
 		daemon_set_state(d, job, JOB_STOPPED, "%s, and the controller came back without its position (%s: a "
-			"power loss or reset); resume homes it ($H), restores the job's work offset and continues at %s%s",
-			why, alarm ? "in alarm" : "it rebooted", at,
-			s->auto_resume && job->stop_cause == JOB_STOP_DISCONNECT ? "; not resumed automatically" : "");
-	} else if (lost) {
-		daemon_set_state(d, job, JOB_STOPPED, "%s, and the controller came back without its position (%s: a "
-			"power loss or reset) and homing is off ($22=0): make sure the machine was not moved, then "
-			"resume with machine_unmoved (pitmill resume --machine-unmoved); it continues at %s%s",
-			why, alarm ? "in alarm" : "it rebooted", at,
-			s->auto_resume && job->stop_cause == JOB_STOP_DISCONNECT ? "; not resumed automatically" : "");
-	} else if (job->stop_cause == JOB_STOP_DISCONNECT && s->auto_resume) {
+				 "power loss or reset); %s%s", why, alarm ? "in alarm" : "it rebooted", todo,
+				 s->auto_resume && disconnect ? "; not resumed automatically" : "");
+	} else if (disconnect && s->auto_resume) {
 		log_notice("job %u: the controller is back with its position; resuming by itself ([machine] auto_resume)",
 			   job->id);
 		daemon_unpause_queue(d, "[machine] auto_resume");
@@ -640,8 +641,8 @@ static void controller_came_back(session_t *s)
 			daemon_set_state(d, job, JOB_STOPPED, "the automatic resume failed: %s; resume continues at %s", err,
 					 at);
 	} else {
-		daemon_set_state(d, job, JOB_STOPPED, "%s; the controller kept its position (no reset): it was not a "
-			"power loss; resume continues at %s", why, at);
+		daemon_set_state(d, job, JOB_STOPPED, "%s; the controller is back with its position kept (no reset)%s; "
+				 "resume continues at %s", why, disconnect ? "" : ": it was not a power loss", at);
 	}
 }
 
