@@ -4,7 +4,11 @@
  * and image-driven (λ = 4 on a synthetic image), ccpd against the paper's
  * method (its iterations capped, since it never converges).
  *
- *   build/bench/placement [N ...]       default: 10000 100000
+ *   build/bench/placement [-m ccpd|paper] [-l LAMBDA] [-i STEPS] [N ...]
+ *
+ * default: both methods, λ = 0 and 4, N = 10000 and 100000; -m and -l
+ * narrow the cases to one method or one λ (for profiling one case), -i
+ * sets the Lloyd steps (default: the method's own, paper capped).
  *
  * Each case runs in its own child process so that its peak RSS and CPU
  * time (getrusage of the child) are its own; CPU time is printed beside
@@ -26,6 +30,7 @@
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <time.h>
+#include <unistd.h>
 
 static const double DIAMETER = 0.8, WALL = 0.2, MARGIN = 1;
 
@@ -93,7 +98,7 @@ static int synthetic_error_map(double side, raster_t *e)
 	return 0;
 }
 
-static int run_case(size_t n, place_method_t method, double lambda)
+static int run_case(size_t n, place_method_t method, double lambda, unsigned steps)
 {
 	place_params_t p;
 	place_params_init(&p);
@@ -107,6 +112,8 @@ static int run_case(size_t n, place_method_t method, double lambda)
 	p.seed = 1;
 	if (method == PLACE_PAPER)
 		p.iterations = n > 50000 ? 20 : 50;
+	if (steps)
+		p.iterations = steps;
 	_cleanup_raster_ raster_t e = { 0 };
 	if (synthetic_error_map(p.width, &e) < 0)
 		return 1;
@@ -134,21 +141,39 @@ static int run_case(size_t n, place_method_t method, double lambda)
 int main(int argc, char **argv)
 {
 	size_t sizes[8] = { 10000, 100000 }, n_sizes = 2;
-	if (argc > 1) {
+	int only_method = -1;
+	double only_lambda = -1;
+	unsigned steps = 0;
+	for (int opt; (opt = getopt(argc, argv, "m:l:i:")) != -1;) {
+		place_method_t m;
+		if (opt == 'm' && place_method_from_name(optarg, &m) == 0 && m != PLACE_HEX)
+			only_method = m == PLACE_PAPER;
+		else if (opt == 'l' && (only_lambda = strtod(optarg, NULL)) >= 0)
+			continue;
+		else if (opt == 'i' && (steps = (unsigned)strtoul(optarg, NULL, 10)) > 0)
+			continue;
+		else
+			return fprintf(stderr, "usage: %s [-m ccpd|paper] [-l LAMBDA] [-i STEPS] [N ...]\n", argv[0]), 2;
+	}
+	if (optind < argc) {
 		n_sizes = 0;
-		for (int i = 1; i < argc && n_sizes < ARRAY_SIZE(sizes); i++)
+		for (int i = optind; i < argc && n_sizes < ARRAY_SIZE(sizes); i++)
 			sizes[n_sizes++] = strtoul(argv[i], NULL, 10);
 	}
+	const double lambdas[2] = { 0, 4 };
 	printf("method      N   λ   wall_s  iters   capacity  δ_X    repaired dropped  mean_E   cpu_s  max_RSS_MB\n");
 	for (size_t s = 0; s < n_sizes; s++)
 		for (int m = 0; m < 2; m++)
 			for (int l = 0; l < 2; l++) {
+				if ((only_method >= 0 && m != only_method) || (only_lambda >= 0 && l > 0))
+					continue;
+				const double lambda = only_lambda >= 0 ? only_lambda : lambdas[l];
 				fflush(stdout);
 				pid_t pid = fork();
 				if (pid < 0)
 					return perror("fork"), 1;
 				if (pid == 0)
-					_exit(run_case(sizes[s], m ? PLACE_PAPER : PLACE_CCPD, l ? 4 : 0));
+					_exit(run_case(sizes[s], m ? PLACE_PAPER : PLACE_CCPD, lambda, steps));
 				int status;
 				struct rusage ru;
 				if (wait4(pid, &status, 0, &ru) < 0 || !WIFEXITED(status) || WEXITSTATUS(status))

@@ -257,11 +257,11 @@ static int finish(const place_params_t *p, const place_domain_t *d, place_result
 	if (p->method == PLACE_HEX)
 		memset(out->w, 0, out->n * sizeof *out->w);
 	if (p->method == PLACE_CCPD) {
-		r = place_build_nonempty(out->x, out->y, out->w, out->n, d, &out->cells);
+		r = place_build_nonempty(out->x, out->y, out->w, out->n, d, NULL, &out->cells);
 		if (r >= 0)
 			r = capacity_solve(out->x, out->y, out->w, out->n, d, 1e-10, 0, 50, &out->cells, NULL);
 	} else
-		r = place_build(out->x, out->y, out->w, out->n, d, &out->cells);
+		r = place_build(out->x, out->y, out->w, out->n, d, NULL, &out->cells);
 	if (r < 0)
 		return r;
 	memcpy(out->area, out->cells.area, out->n * sizeof *out->area);

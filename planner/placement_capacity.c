@@ -19,7 +19,11 @@
  * Far from the solution a full step can empty a cell, where the Jacobian
  * loses rank, so the step is damped as in Kitagawa, Mérigot and Thibert
  * (2019): halve it until every cell keeps at least half of the smallest
- * starting area and the residual norm falls by a factor (1 - t/2).
+ * starting area and the residual norm falls by a factor (1 - t/2). Inside a
+ * Lloyd step the full step is also kept when it lowers the residual at
+ * all: measured at 10k pits, λ = 4, a full step short of the factor was
+ * followed by halved steps that lowered the residual less, at a diagram
+ * build each (50 builds for 40 steps; with the rule, 43).
  *
  * Inside a Lloyd step the sites move right after, so the step's systems
  * are solved only to a 5 % residual, by Jacobi-preconditioned conjugate
@@ -176,8 +180,6 @@ static double min_area(const power_diagram_t *pd)
 	return m;
 }
 
-static void power_diagram_freep(power_diagram_t *pd) { power_diagram_free(pd); }
-
 int capacity_solve(const double *x, const double *y, double *w, size_t n, const place_domain_t *d, double tol,
 		   double inexact, unsigned max_iter, power_diagram_t *pd, unsigned *ret_steps)
 {
@@ -196,11 +198,13 @@ int capacity_solve(const double *x, const double *y, double *w, size_t n, const 
 		for (double t = 1; t >= 1.0 / 1024 && !accepted; t /= 2) {
 			for (size_t i = 0; i < n; i++)
 				trial[i] = w[i] + t * delta[i];
-			__attribute__((cleanup(power_diagram_freep))) power_diagram_t next = { 0 };
-			r = place_build(x, y, trial, n, d, &next);
+			_cleanup_power_diagram_ power_diagram_t next = { 0 };
+			r = place_build(x, y, trial, n, d, pd, &next);
 			if (r < 0)
 				return r;
-			if (min_area(&next) >= floor_area && residual_norm(&next, target) <= (1 - t / 2) * norm) {
+			/* in a Lloyd step, a full step that lowers the residual at all */
+			const double decrease = inexact > 0 && t == 1 ? 1 : 1 - t / 2;
+			if (min_area(&next) >= floor_area && residual_norm(&next, target) <= decrease * norm) {
 				memcpy(w, trial, n * sizeof *w);
 				power_diagram_free(pd);
 				*pd = next;
@@ -217,12 +221,12 @@ int capacity_solve(const double *x, const double *y, double *w, size_t n, const 
 }
 
 int place_build_nonempty(const double *x, const double *y, double *w, size_t n, const place_domain_t *d,
-			 power_diagram_t *out)
+			 const power_diagram_t *near, power_diagram_t *out)
 {
-	int r = place_build(x, y, w, n, d, out);
+	int r = place_build(x, y, w, n, d, near, out);
 	if (r < 0 || min_area(out) > 0)
 		return r;
 	power_diagram_free(out);
 	memset(w, 0, n * sizeof *w);
-	return place_build(x, y, w, n, d, out);
+	return place_build(x, y, w, n, d, near, out);
 }

@@ -131,8 +131,6 @@ static void centroid_range(void *ctx, size_t begin, size_t end)
 	}
 }
 
-static void power_diagram_freep(power_diagram_t *pd) { power_diagram_free(pd); }
-
 int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t *out)
 {
 	const size_t n = out->n;
@@ -155,8 +153,8 @@ int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t 
 	int r = place_initial_layout(n, d, p->seed, x, y);
 	if (r < 0)
 		return r;
-	__attribute__((cleanup(power_diagram_freep))) power_diagram_t pd = { 0 };
-	r = place_build_nonempty(x, y, w, n, d, &pd);
+	_cleanup_power_diagram_ power_diagram_t pd = { 0 };
+	r = place_build_nonempty(x, y, w, n, d, NULL, &pd);
 	if (r < 0)
 		return r;
 
@@ -178,10 +176,12 @@ int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t 
 			x[i] = cx[i];
 			y[i] = cy[i];
 		}
-		power_diagram_free(&pd);
-		r = place_build_nonempty(x, y, w, n, d, &pd);
+		power_diagram_t next;
+		r = place_build_nonempty(x, y, w, n, d, &pd, &next);
 		if (r < 0)
 			return r;
+		power_diagram_free(&pd);
+		pd = next;
 		k++;
 		if (p->progress)
 			p->progress(p->progress_ud, k, total, cap);

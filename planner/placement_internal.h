@@ -19,10 +19,13 @@ typedef struct place_domain {
 
 static inline double place_domain_area(const place_domain_t *d) { return (d->x1 - d->x0) * (d->y1 - d->y0); }
 
+/* The diagram over the domain; `near` (may be NULL) is an earlier diagram of
+ * nearby sites whose insertion order is reused. */
 static inline int place_build(const double *x, const double *y, const double *w, size_t n,
-			      const place_domain_t *d, power_diagram_t *out)
+			      const place_domain_t *d, const power_diagram_t *near, power_diagram_t *out)
 {
-	return power_diagram_build(x, y, w, n, d->x0, d->y0, d->x1, d->y1, out);
+	const size_t *order = near && near->n_sites == n ? near->order : NULL;
+	return power_diagram_build_in_order(x, y, w, n, d->x0, d->y0, d->x1, d->y1, order, out);
 }
 
 /* max_i |A_i n / A - 1| over a diagram of n cells tiling area A. */
@@ -46,16 +49,18 @@ int capacity_newton_direction(const power_diagram_t *pd, const double *x, const 
  * or max_iter steps. `pd` holds the diagram of (x, y, w) on entry (every
  * cell non-empty) and of the final weights on return. The line search
  * halves the step until every cell keeps at least half of the smallest
- * area so far and the residual falls. `inexact` as for
- * capacity_newton_direction(). Writes the steps taken. */
+ * area so far and the residual falls by (1 - t/2); with `inexact` > 0 (a
+ * Lloyd step) a full step that lowers it at all is kept too. `inexact` as
+ * for capacity_newton_direction(). Writes the steps taken. */
 int capacity_solve(const double *x, const double *y, double *w, size_t n, const place_domain_t *d, double tol,
 		   double inexact, unsigned max_iter, power_diagram_t *pd, unsigned *ret_steps);
 
 /* A diagram of (x, y, w) in which every cell is non-empty; when the given
  * weights hide a cell they are reset to 0 (the Voronoi diagram, in which
- * distinct sites inside the domain all own their own point). */
+ * distinct sites inside the domain all own their own point). `near` as for
+ * place_build(). */
 int place_build_nonempty(const double *x, const double *y, double *w, size_t n, const place_domain_t *d,
-			 power_diagram_t *out);
+			 const power_diagram_t *near, power_diagram_t *out);
 
 /* Clamps into the centre box and pushes apart pairs closer than the
  * spacing, for at most max_sweeps Gauss–Seidel sweeps. Returns the number

@@ -86,17 +86,19 @@ int place_paper(const place_params_t *p, const place_domain_t *d, place_result_t
 		return r;
 	struct move_job job = { .error_map = p->lambda > 0 ? p->error_map : NULL, .lambda = p->lambda,
 				.inv_area = 1 / area, .inv_n = 1 / (double)n, .x = out->x, .y = out->y, .w = w };
+	_cleanup_power_diagram_ power_diagram_t pd = { 0 };
 	for (unsigned k = 0; k < total; k++) {
 		for (size_t i = 0; i < n; i++)
 			out->w[i] = w[i] * area;
-		power_diagram_t pd;
-		r = place_build(out->x, out->y, out->w, n, d, &pd);
+		power_diagram_t next;
+		r = place_build(out->x, out->y, out->w, n, d, &pd, &next);
 		if (r < 0)
 			return r;
+		power_diagram_free(&pd);
+		pd = next;
 		const double cap = capacity_error(&pd, area);
 		job.pd = &pd;
 		place_parallel(n, place_threads(p), move_range, &job);
-		power_diagram_free(&pd);
 		out->iterations_run = k + 1;
 		if (p->progress)
 			p->progress(p->progress_ud, k + 1, total, cap);

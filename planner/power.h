@@ -31,11 +31,23 @@ typedef struct power_diagram {
 	size_t *nbr;
 	double *nbr_edge;
 	size_t n_hidden;
+	/* the order the sites were inserted in (along a Hilbert curve): a
+	 * permutation of 0 .. n_sites-1 that a build of nearby sites can reuse */
+	size_t *order;
 } power_diagram_t;
 
 int power_diagram_build(const double *x, const double *y, const double *w, size_t n,
 			double x0, double y0, double x1, double y1, power_diagram_t *out);
+/* As power_diagram_build(), but inserting the sites in `order` (a
+ * permutation of 0 .. n-1, usually an earlier diagram's `order` for sites
+ * that have moved a little) instead of sorting them first. The cells are
+ * the same for any order; a spatially coherent one is what keeps the
+ * insertion fast. NULL sorts. -EINVAL also when order is no permutation. */
+int power_diagram_build_in_order(const double *x, const double *y, const double *w, size_t n, double x0, double y0,
+				 double x1, double y1, const size_t *order, power_diagram_t *out);
 void power_diagram_free(power_diagram_t *pd);
+static inline void power_diagram_freep(power_diagram_t *pd) { power_diagram_free(pd); }
+#define _cleanup_power_diagram_ __attribute__((cleanup(power_diagram_freep)))
 
 #ifdef __cplusplus
 }

@@ -14,8 +14,13 @@
  *   |x - p_i|^2 - w_i <= |x - p_j|^2 - w_j
  * over its neighbours j in the triangulation. A site the triangulation
  * hides has no vertex and an empty cell. So the work is:
- *   1. insert all weighted points at once (CGAL sorts them along a Hilbert
- *      curve first), remembering each point's index as vertex info;
+ *   1. insert the weighted points one after another along a Hilbert curve
+ *      (CGAL's spatial_sort), each located from the face of the one before,
+ *      remembering each point's index as vertex info. The order is kept in
+ *      the diagram: a Lloyd loop's next build, of sites that moved a little,
+ *      inserts in the same order and skips the sort (~15 % of an
+ *      insertion); any order gives the same triangulation, a coherent one
+ *      only makes each point's location walk short;
  *   2. for every vertex, start from the rectangle and clip it by the
  *      half-plane of each neighbour (Sutherland–Hodgman), labelling each
  *      polygon edge with the neighbour whose bisector it lies on, or with
@@ -43,6 +48,9 @@
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/Regular_triangulation_2.h>
 #include <CGAL/Triangulation_vertex_base_with_info_2.h>
+#include <CGAL/Spatial_sort_traits_adapter_2.h>
+#include <CGAL/spatial_sort.h>
+#include <boost/property_map/property_map.hpp>
 
 #include <algorithm>
 #include <cerrno>
@@ -92,6 +100,7 @@ struct Input {
 	const double *x, *y, *w;
 	size_t n;
 	double x0, y0, x1, y1;
+	const size_t *order; /* insertion order, or NULL: sort along a Hilbert curve */
 };
 
 /* Clips `poly` by f(u) = 2 u·d - |d|^2 + dw <= 0; the new edge gets `label`. */
@@ -206,12 +215,34 @@ void build_cells(const Input &in, const Regular &rt, const std::vector<Regular::
 
 int build(const Input &in, power_diagram_t *out)
 {
-	std::vector<std::pair<Wpoint, size_t>> points;
-	points.reserve(in.n);
-	for (size_t i = 0; i < in.n; i++)
-		points.emplace_back(Wpoint(Point(in.x[i], in.y[i]), in.w[i]), i);
+	out->order = (size_t *)malloc(std::max<size_t>(in.n, 1) * sizeof(size_t));
+	if (!out->order)
+		return -ENOMEM;
+	if (in.order) {
+		std::copy(in.order, in.order + in.n, out->order);
+	} else {
+		std::vector<Point> points;
+		points.reserve(in.n);
+		for (size_t i = 0; i < in.n; i++) {
+			points.emplace_back(in.x[i], in.y[i]);
+			out->order[i] = i;
+		}
+		typedef boost::iterator_property_map<std::vector<Point>::const_iterator,
+						     boost::typed_identity_property_map<size_t>, Point, const Point &>
+			Index_to_point;
+		CGAL::spatial_sort(out->order, out->order + in.n,
+				   CGAL::Spatial_sort_traits_adapter_2<K, Index_to_point>(Index_to_point(points.cbegin())));
+	}
 	Regular rt;
-	rt.insert(points.begin(), points.end());
+	Regular::Face_handle hint;
+	for (size_t k = 0; k < in.n; k++) {
+		const size_t i = out->order[k];
+		Regular::Vertex_handle v = rt.insert(Wpoint(Point(in.x[i], in.y[i]), in.w[i]), hint);
+		if (v != Regular::Vertex_handle()) { /* Vertex_handle(): hidden on arrival */
+			v->info() = i;
+			hint = v->face();
+		}
+	}
 	std::vector<Regular::Vertex_handle> vertices;
 	vertices.reserve(rt.number_of_vertices());
 	for (Regular::Finite_vertices_iterator v = rt.finite_vertices_begin(); v != rt.finite_vertices_end(); ++v)
@@ -319,10 +350,23 @@ int build(const Input &in, power_diagram_t *out)
 	return 0;
 }
 
+/* The order must be a permutation, or a site would be missed or inserted
+ * twice. */
+static bool is_permutation(const size_t *order, size_t n)
+{
+	std::vector<bool> seen(n, false);
+	for (size_t k = 0; k < n; k++) {
+		if (order[k] >= n || seen[order[k]])
+			return false;
+		seen[order[k]] = true;
+	}
+	return true;
+}
+
 } // namespace
 
-extern "C" int power_diagram_build(const double *x, const double *y, const double *w, size_t n, double x0,
-				   double y0, double x1, double y1, power_diagram_t *out)
+extern "C" int power_diagram_build_in_order(const double *x, const double *y, const double *w, size_t n, double x0,
+					    double y0, double x1, double y1, const size_t *order, power_diagram_t *out)
 {
 	memset(out, 0, sizeof *out);
 	if (!(x0 < x1) || !(y0 < y1) || !std::isfinite(x0) || !std::isfinite(x1) || !std::isfinite(y0) ||
@@ -333,7 +377,9 @@ extern "C" int power_diagram_build(const double *x, const double *y, const doubl
 			return -EINVAL;
 	int r;
 	try {
-		r = build(Input{ x, y, w, n, x0, y0, x1, y1 }, out);
+		if (order && !is_permutation(order, n))
+			return -EINVAL;
+		r = build(Input{ x, y, w, n, x0, y0, x1, y1, order }, out);
 	} catch (const std::bad_alloc &) {
 		r = -ENOMEM;
 	} catch (...) {
@@ -342,6 +388,12 @@ extern "C" int power_diagram_build(const double *x, const double *y, const doubl
 	if (r < 0)
 		power_diagram_free(out);
 	return r;
+}
+
+extern "C" int power_diagram_build(const double *x, const double *y, const double *w, size_t n, double x0,
+				   double y0, double x1, double y1, power_diagram_t *out)
+{
+	return power_diagram_build_in_order(x, y, w, n, x0, y0, x1, y1, NULL, out);
 }
 
 extern "C" void power_diagram_free(power_diagram_t *pd)
@@ -355,5 +407,6 @@ extern "C" void power_diagram_free(power_diagram_t *pd)
 	free(pd->nbr_start);
 	free(pd->nbr);
 	free(pd->nbr_edge);
+	free(pd->order);
 	memset(pd, 0, sizeof *pd);
 }

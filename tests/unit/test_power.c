@@ -79,32 +79,43 @@ TEST(power_cells_tile_the_rectangle)
 	}
 }
 
+/* Weights of the spacing's scale, far larger ones (many sites hidden), and
+ * a steep ramp (a far heavy site cuts deep into a light one's cell): the
+ * cells must be exactly the points nearest in power distance, whichever
+ * sites the builder decided it could skip. */
 TEST(power_each_point_lies_in_the_cell_of_its_nearest_site)
 {
 	enum { N = 300, PROBES = 4000 };
 	static double x[N], y[N], w[N];
-	rng_state = 11;
-	random_sites(N, x, y, w, 0, 0, 20, 10, 1.0);
-	power_diagram_t pd;
-	ASSERT_OK(power_diagram_build(x, y, w, N, 0, 0, 20, 10, &pd));
-	size_t wrong = 0;
-	for (int k = 0; k < PROBES; k++) {
-		double px = 20 * rnd(), py = 10 * rnd();
-		size_t best = 0;
-		double bd = INFINITY;
-		for (size_t i = 0; i < N; i++) {
-			double d = (px - x[i]) * (px - x[i]) + (py - y[i]) * (py - y[i]) - w[i];
-			if (d < bd)
-				bd = d, best = i;
+	for (int trial = 0; trial < 3; trial++) {
+		rng_state = 11;
+		random_sites(N, x, y, w, 0, 0, 20, 10, trial == 1 ? 20.0 : 1.0);
+		for (size_t i = 0; trial == 2 && i < N; i++)
+			w[i] += 6 * x[i];
+		power_diagram_t pd;
+		ASSERT_OK(power_diagram_build(x, y, w, N, 0, 0, 20, 10, &pd));
+		size_t wrong = 0;
+		for (int k = 0; k < PROBES; k++) {
+			double px = 20 * rnd(), py = 10 * rnd();
+			size_t best = 0;
+			double bd = INFINITY;
+			for (size_t i = 0; i < N; i++) {
+				double d = (px - x[i]) * (px - x[i]) + (py - y[i]) * (py - y[i]) - w[i];
+				if (d < bd)
+					bd = d, best = i;
+			}
+			wrong += !in_cell(&pd, best, px, py, 1e-9);
 		}
-		wrong += !in_cell(&pd, best, px, py, 1e-9);
+		EXPECT_MSG(wrong == 0, "trial %d: %zu of %d probes outside their site's cell", trial, wrong, PROBES);
+		EXPECT_NEAR(sum_areas(&pd), 200, 1e-9 * 200);
+		if (trial > 0)
+			EXPECT_MSG(pd.n_hidden > 0, "trial %d should hide some sites", trial);
+		/* centroids are the polygons' centroids: inside their own cells */
+		for (size_t i = 0; i < N; i++)
+			if (pd.area[i] > 0)
+				EXPECT(in_cell(&pd, i, pd.cx[i], pd.cy[i], 1e-9));
+		power_diagram_free(&pd);
 	}
-	EXPECT_INT_EQ(wrong, 0);
-	/* centroids are the polygons' centroids: inside their own cells */
-	for (size_t i = 0; i < N; i++)
-		if (pd.area[i] > 0)
-			EXPECT(in_cell(&pd, i, pd.cx[i], pd.cy[i], 1e-9));
-	power_diagram_free(&pd);
 }
 
 TEST(power_hidden_site_has_an_empty_cell)
@@ -195,4 +206,44 @@ TEST(power_degenerate_inputs)
 	double bad[] = { 1, NAN };
 	EXPECT_INT_EQ(power_diagram_build(x, bad, w, 2, 0, 0, 5, 5, &pd), -EINVAL);
 	EXPECT_INT_EQ(power_diagram_build(x, y, w, 2, 5, 0, 5, 5, &pd), -EINVAL);
+}
+
+/* A build that reuses an insertion order (an earlier diagram's, or any
+ * other permutation) has the same cells; an order that is no permutation is
+ * refused. */
+TEST(power_build_in_a_given_order_has_the_same_cells)
+{
+	enum { N = 1500 };
+	static double x[N], y[N], w[N];
+	static size_t reversed[N];
+	rng_state = 5;
+	random_sites(N, x, y, w, 0, 0, 40, 30, 2.0);
+	power_diagram_t sorted, again, backwards;
+	ASSERT_OK(power_diagram_build(x, y, w, N, 0, 0, 40, 30, &sorted));
+	ASSERT(sorted.order != NULL);
+	for (size_t i = 0; i < N; i++) /* the sites move a little, as in a Lloyd step */
+		x[i] += 0.01 * (rnd() - 0.5);
+	power_diagram_t fresh;
+	ASSERT_OK(power_diagram_build(x, y, w, N, 0, 0, 40, 30, &fresh));
+	ASSERT_OK(power_diagram_build_in_order(x, y, w, N, 0, 0, 40, 30, sorted.order, &again));
+	for (size_t k = 0; k < N; k++)
+		reversed[k] = N - 1 - k;
+	ASSERT_OK(power_diagram_build_in_order(x, y, w, N, 0, 0, 40, 30, reversed, &backwards));
+	EXPECT_INT_EQ(again.n_hidden, fresh.n_hidden);
+	EXPECT_INT_EQ(backwards.n_hidden, fresh.n_hidden);
+	EXPECT(fresh.n_hidden > 0);
+	size_t differ = 0;
+	for (size_t i = 0; i < N; i++)
+		differ += fabs(again.area[i] - fresh.area[i]) > 1e-9 || fabs(backwards.area[i] - fresh.area[i]) > 1e-9 ||
+			  again.nbr_start[i + 1] - again.nbr_start[i] != fresh.nbr_start[i + 1] - fresh.nbr_start[i];
+	EXPECT_INT_EQ(differ, 0);
+	power_diagram_free(&sorted);
+	power_diagram_free(&fresh);
+	power_diagram_free(&again);
+	power_diagram_free(&backwards);
+
+	reversed[7] = reversed[8]; /* a site twice, another never */
+	EXPECT_INT_EQ(power_diagram_build_in_order(x, y, w, N, 0, 0, 40, 30, reversed, &again), -EINVAL);
+	reversed[7] = N;
+	EXPECT_INT_EQ(power_diagram_build_in_order(x, y, w, N, 0, 0, 40, 30, reversed, &again), -EINVAL);
 }
