@@ -3,8 +3,10 @@
  *
  * For blue-noise and ccpd-like pit sets of 10k and 100k pits (and 1M with
  * --1m), orders the pits with the TSP search under the budget the goals
- * allow (1 s, 10 s, 60 s) and prints the wall-clock time, the path length,
- * its ratio to the 2-NN lower bound and the process's peak memory.
+ * allow (1 s, 10 s, 60 s) and prints the wall-clock time of the whole
+ * order_points() call (measured here, around it: construction, search and
+ * report), the path length, its ratio to the 2-NN lower bound and the
+ * process's peak memory.
  * Goals (BENCHMARKS.md): 10k <= 1 s at <= 1.03x; 100k <= 10 s at <= 1.04x;
  * 1M <= 60 s and <= 2 GB.
  *
@@ -16,6 +18,14 @@
 #include <stdio.h>
 #include <string.h>
 #include <sys/resource.h>
+#include <time.h>
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 struct size { const char *name; size_t pits; double budget; };
 
@@ -40,15 +50,17 @@ static void run(const char *kind, const struct size *sz)
 	o.cost = ORDER_COST_DISTANCE;
 	o.budget_s = sz->budget;
 	order_report_t rep;
+	double t0 = now_s();
 	if (order_points(xy, n, &o, perm, &rep) < 0) {
 		fprintf(stderr, "order failed\n");
 		exit(1);
 	}
+	double seconds = now_s() - t0;
 	struct rusage ru;
 	getrusage(RUSAGE_SELF, &ru);
-	printf("%-10s %8zu pits  budget %4.0f s  time %6.2f s  length %10.1f mm  2-NN %10.1f mm  ratio %.4f  "
+	printf("%-10s %8zu pits  budget %4.0f s  time %7.3f s  length %10.1f mm  2-NN %10.1f mm  ratio %.4f  "
 	       "kicks %9llu  max RSS %5.0f MB\n",
-	       kind, n, sz->budget, rep.seconds, rep.length_mm, rep.bound_mm, rep.ratio,
+	       kind, n, sz->budget, seconds, rep.length_mm, rep.bound_mm, rep.ratio,
 	       (unsigned long long)rep.kicks, ru.ru_maxrss / 1024.0);
 	fflush(stdout);
 	free(xy);

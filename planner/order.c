@@ -239,6 +239,7 @@ struct tsp {
 	struct tour_move *log;        /* moves since the last kick, to undo it */
 	size_t n_log, cap_log;
 	bool logging;
+	double stop_at;               /* CLOCK_MONOTONIC s; 0: the local search runs to its end */
 	int r;
 };
 
@@ -471,7 +472,9 @@ static double try_or_opt(struct tsp *t, uint32_t a)
 static double local_search(struct tsp *t)
 {
 	double gained = 0;
-	while (t->q_len && t->r >= 0) {
+	for (size_t pops = 1; t->q_len && t->r >= 0; pops++) {
+		if (t->stop_at > 0 && pops % 1024 == 0 && now_s() >= t->stop_at)
+			break;
 		uint32_t a = pop(t);
 		double g = try_two_three_opt(t, a);
 		if (g <= 0)
@@ -606,10 +609,17 @@ static void tsp_free(struct tsp *t)
 	free(t->log);
 }
 
-static int order_tsp(const double *xy_pits, size_t npits, const order_options_t *o, size_t *perm,
+/* `deadline` (CLOCK_MONOTONIC s, 0: none) is when order_points() must be
+ * done, so the search stops early enough for what follows it: reading the
+ * path out, its length and travel time, freeing. Those are O(n) passes,
+ * cheaper than the O(n log n) construction, so the search keeps the time the
+ * construction took in reserve — measured, so it scales with n and with
+ * the load of the machine. The construction and the candidate lists always
+ * run; past the deadline the local search stops where it is (every hop it
+ * made shortened the path), and no kick starts. */
+static int order_tsp(const double *xy_pits, size_t npits, const order_options_t *o, double deadline, size_t *perm,
 		     order_report_t *rep)
 {
-	double t0 = now_s();
 	_cleanup_free_ double *xy = malloc((npits + 1) * 2 * sizeof *xy);
 	if (!xy)
 		return -ENOMEM;
@@ -627,23 +637,26 @@ static int order_tsp(const double *xy_pits, size_t npits, const order_options_t 
 	t.queue = malloc(t.n * sizeof *t.queue);
 	t.queued = calloc(t.n, sizeof *t.queued);
 	int r = t.tour && t.pos && t.cand && t.queue && t.queued ? 0 : -ENOMEM;
+	double built = now_s();
 	if (r >= 0)
 		r = build_initial(&t, npits);
+	double stop = deadline > 0 ? deadline - (now_s() - built) : 0;
 	if (r >= 0)
 		r = build_candidates(&t, npits, &rep->bound_mm);
 	if (r >= 0) {
 		for (size_t i = 0; i < t.n; i++)
 			push(&t, t.tour[i]);
+		t.stop_at = stop;
 		local_search(&t);
+		t.stop_at = 0; /* a kick's repair runs to its end: it is kept or undone whole */
 
 		uint64_t rng = o->seed ? o->seed : 1, kicks = 0, kept = 0;
-		double deadline = t0 + o->budget_s;
-		bool timed = o->budget_s > 0, limited = o->max_kicks > 0;
+		bool timed = stop > 0, limited = o->max_kicks > 0;
 		t.logging = true;
 		while ((timed || limited) && npits >= 8 && t.r >= 0) {
 			if (limited && kicks >= o->max_kicks)
 				break;
-			if (timed && (kicks & 15) == 0 && now_s() >= deadline)
+			if (timed && (kicks & 15) == 0 && now_s() >= stop)
 				break;
 			kicks++;
 			t.n_log = 0;
@@ -725,7 +738,7 @@ int order_points(const double *xy, size_t n, const order_options_t *o, size_t *p
 	if (n > UINT32_MAX - 4)
 		return -E2BIG;
 	if (o->method == ORDER_TSP && n >= 3)
-		r = order_tsp(xy, n, o, perm, &report);
+		r = order_tsp(xy, n, o, o->budget_s > 0 ? t0 + o->budget_s : 0, perm, &report);
 	else if (o->method == ORDER_SERPENTINE)
 		r = order_serpentine(xy, n, o, perm);
 	else

@@ -7,7 +7,8 @@
  * with 2-opt and Or-opt moves over k-nearest-neighbour candidate lists with
  * don't-look bits, then runs an iterated local search (local double-bridge
  * kicks, kept only when the path gets shorter) until the time budget or the
- * kick limit is spent. The cost of a hop is its travel time on the machine
+ * kick limit is spent. The budget bounds the whole ordering, construction
+ * and report included, not just the search. The cost of a hop is its travel time on the machine
  * (per-axis rate and acceleration: a 1.3 mm hop is acceleration-bound) or,
  * optionally, its length. `serpentine` is the paper's row-by-row order;
  * `none` keeps the order the pits came in.
@@ -38,7 +39,7 @@ typedef struct order_options {
 	order_cost_t cost;          /* time needs a machine; without one, distance */
 	const machine_t *machine;   /* NULL: distance cost */
 	double start[2];            /* where the path starts, plate mm */
-	double budget_s;            /* wall-clock limit of the whole search */
+	double budget_s;            /* wall-clock limit of the whole of order_points() (0: none); see order.c */
 	uint64_t max_kicks;         /* 0: none (budget only); set for reproducible results */
 	uint64_t seed;
 	double row_pitch;           /* serpentine row height, mm; 0: from the plan's pit spacing */

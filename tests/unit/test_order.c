@@ -163,3 +163,26 @@ TEST(order_plan_reorders_pits_and_keeps_them_manufacturable)
 	order_method_t m;
 	EXPECT(order_method_from_string("zigzag", &m) == -EINVAL);
 }
+
+TEST(order_budget_bounds_construction_and_search_alike)
+{
+	/* a budget spent before the search begins: the construction still runs
+	 * and gives a path, the local search stops where it is and no kick
+	 * starts, so the path is longer than the finished local search's */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 60, 60, 4) == 0);
+	size_t n = plan.n_pits;
+	_cleanup_free_ double *xy = points_of(&plan);
+	_cleanup_free_ size_t *perm = malloc(n * sizeof *perm);
+	order_options_t o = counted(ORDER_TSP, 0);
+	order_report_t finished, cut;
+	ASSERT_OK(order_points(xy, n, &o, perm, &finished));
+	o.budget_s = 1e-9;
+	o.max_kicks = 1000;
+	ASSERT_OK(order_points(xy, n, &o, perm, &cut));
+	EXPECT(is_permutation(perm, n));
+	EXPECT_INT_EQ(cut.kicks, 0);
+	EXPECT_MSG(cut.length_mm > finished.length_mm, "cut short %.3f mm, finished %.3f mm", cut.length_mm,
+		   finished.length_mm);
+	EXPECT_NEAR(cut.bound_mm, finished.bound_mm, 1e-9);
+}
