@@ -102,6 +102,7 @@ static void print_banner(sim_t *sim)
 
 void sim_power_on(sim_t *sim)
 {
+	sim->boots++;
 	memset(sim->mpos, 0, sizeof sim->mpos);
 	memset(sim->g92, 0, sizeof sim->g92);
 	sim_planner_flush(sim);
@@ -394,5 +395,9 @@ void sim_process_input(sim_t *sim)
 			sim_answer(sim, status);
 		if (sim->drop_after && sim->gcode_lines >= sim->drop_after)
 			sim->drop_due = true;
+		if (sim->unplug_at && sim->gcode_lines >= sim->unplug_at) {
+			sim->unplug_due = true;  /* the board itself runs on */
+			sim->unplug_at = 0;
+		}
 	}
 }
