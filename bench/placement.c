@@ -131,7 +131,7 @@ static int run_case(size_t n, place_method_t method, double lambda, unsigned ste
 	double mean_e = 0;
 	for (size_t i = 0; i < r.n; i++)
 		mean_e += raster_sample(&e, r.x[i], r.y[i]) / (double)r.n;
-	printf("%-6s %7zu %4g %8.2f %6u %10.2e %7.3f %7zu %6zu %8.4f %7.2f", place_method_name(method), r.n, lambda,
+	printf("%-6s %7zu %4g %8.2f %6u %10.2e %7.3f %7zu %6zu %8.5f %7.2f", place_method_name(method), r.n, lambda,
 	       t, r.iterations_run, r.capacity_error, r.min_spacing_norm, r.repaired, r.dropped, mean_e, cpu);
 	fflush(stdout);
 	place_result_free(&r);

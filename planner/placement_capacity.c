@@ -102,10 +102,8 @@ static int pcg_solve(size_t n, const size_t *start, const size_t *col, const dou
 		rhs2 += rhs[i] * rhs[i];
 	}
 	const double goal = rel_tol * rel_tol * rhs2;
+	double r2 = rhs2; /* |res|^2, summed in the update pass */
 	for (unsigned it = 0; it < max_iter; it++) {
-		double r2 = 0;
-		for (size_t i = 0; i < n; i++)
-			r2 += res[i] * res[i];
 		if (r2 <= goal)
 			return 0;
 		double pap = 0;
@@ -118,11 +116,13 @@ static int pcg_solve(size_t n, const size_t *start, const size_t *col, const dou
 		}
 		const double alpha = rz / pap;
 		double rz_next = 0;
+		r2 = 0;
 		for (size_t i = 0; i < n; i++) {
 			delta[i] += alpha * dir[i];
 			res[i] -= alpha * adir[i];
 			z[i] = res[i] / val[start[i]];
 			rz_next += res[i] * z[i];
+			r2 += res[i] * res[i];
 		}
 		const double beta = rz_next / rz;
 		rz = rz_next;

@@ -4,11 +4,15 @@
  *
  * Each Lloyd step:
  *   1. equal areas: when the diagram of the current sites and weights is
- *      more than 0.5 % off equal areas, one damped Newton step on the
+ *      more than 2 % off equal areas, one damped Newton step on the
  *      weights (placement_capacity.c, its system solved loosely by CG),
  *      whose line-search diagram becomes the step's diagram. Reusing the
- *      previous step's weights, one Newton step per Lloyd step keeps the
- *      areas within ~0.5 %; more buys nothing, since the sites move next;
+ *      previous step's weights, a Newton step brings the areas to ~0.1 %
+ *      and a move takes them 1-3 % off again, so about every other step
+ *      needs one. A tighter bound buys nothing the final solve does not:
+ *      at 0.5 % (a step nearly every time), 10k pits at λ = 4 took 43
+ *      builds in Newton steps instead of 31, for the same δ_X and mean E
+ *      (also at 100k, and at λ = 0);
  *   2. each cell's centroid under the density rho = exp(-λ E), integrated
  *      over the cell polygon: the cell is fanned into triangles and each
  *      triangle cut into m^2 congruent sub-triangles of at most one pixel
@@ -41,8 +45,8 @@
 #include <unistd.h>
 
 #define CCPD_DEFAULT_ITERATIONS 40
-/* the areas each Lloyd step works with: equal to 0.5 % */
-#define STEP_TOLERANCE 5e-3
+/* the areas each Lloyd step works with: equal to 2 % */
+#define STEP_TOLERANCE 2e-2
 /* and the relative residual its Newton systems are solved to */
 #define STEP_SOLVE 0.05
 /* projection sweeps after each centroid move (they stop once clean) */

@@ -31,8 +31,10 @@
  *      the edge's length, averaged over the two cells that share it so the
  *      CSR is symmetric (the Newton solver needs a symmetric Laplacian).
  * Step 2 only reads the triangulation, so the vertices are split between
- * threads; each site's result depends on nothing but its own inputs, so the
- * diagram is the same whatever the thread count.
+ * threads; so are, by site index, step 4's means and the copy into the
+ * output (at 100,000 sites those serial loops took a tenth of a build).
+ * Each site's result depends on nothing but its own inputs, so the diagram
+ * is the same whatever the thread count.
  *
  * In local coordinates u = x - p_i and d = p_j - p_i the half-plane is
  *   f(u) = 2 u·d - |d|^2 + (w_j - w_i) <= 0.
@@ -81,12 +83,13 @@ struct Vertex {
 
 struct Edge {
 	size_t nbr;
-	double length;
+	double length; /* as this cell measured it */
+	double mean;   /* of the two cells' lengths, 0 when the other lacks the edge */
 };
 
 /* Where cell i's results live: in the buffers of the thread that built it. */
 struct Cell {
-	size_t part = 0, poly = 0, n_poly = 0, edge = 0, n_edge = 0;
+	size_t part = 0, poly = 0, n_poly = 0, edge = 0, n_edge = 0, n_kept = 0;
 	double area = 0, cx = 0, cy = 0;
 };
 
@@ -103,20 +106,31 @@ struct Input {
 	const size_t *order; /* insertion order, or NULL: sort along a Hilbert curve */
 };
 
-/* Clips `poly` by f(u) = 2 u·d - |d|^2 + dw <= 0; the new edge gets `label`. */
-void clip(std::vector<Vertex> &poly, std::vector<Vertex> &scratch, double dx, double dy, double dw, size_t label)
+/* Clips `poly` by f(u) = 2 u·d - |d|^2 + dw <= 0; the new edge gets `label`.
+ * f is evaluated once per vertex, and a half-plane that holds every vertex
+ * costs no copy. */
+void clip(std::vector<Vertex> &poly, std::vector<Vertex> &scratch, std::vector<double> &f, double dx, double dy,
+	  double dw, size_t label)
 {
 	const double c = dx * dx + dy * dy - dw;
-	scratch.clear();
 	const size_t m = poly.size();
+	f.resize(m);
+	bool cut = false;
 	for (size_t k = 0; k < m; k++) {
-		const Vertex &a = poly[k], &b = poly[k + 1 < m ? k + 1 : 0];
-		const double fa = 2 * (a.x * dx + a.y * dy) - c, fb = 2 * (b.x * dx + b.y * dy) - c;
-		const bool ain = fa <= 0, bin = fb <= 0;
+		f[k] = 2 * (poly[k].x * dx + poly[k].y * dy) - c;
+		cut |= f[k] > 0;
+	}
+	if (!cut)
+		return;
+	scratch.clear();
+	for (size_t k = 0; k < m; k++) {
+		const size_t k1 = k + 1 < m ? k + 1 : 0;
+		const Vertex &a = poly[k], &b = poly[k1];
+		const bool ain = f[k] <= 0, bin = f[k1] <= 0;
 		if (ain)
 			scratch.push_back(a);
 		if (ain != bin) {
-			const double t = fa / (fa - fb);
+			const double t = f[k] / (f[k] - f[k1]);
 			scratch.push_back({ a.x + t * (b.x - a.x), a.y + t * (b.y - a.y), ain ? label : a.label });
 		}
 	}
@@ -139,7 +153,7 @@ bool measure(const std::vector<Vertex> &p, Cell &cell, std::vector<Edge> &edges)
 		if (a.label != RECTANGLE) {
 			const double ex = b.x - a.x, ey = b.y - a.y, len = std::sqrt(ex * ex + ey * ey);
 			if (len > 0)
-				edges.push_back({ a.label, len });
+				edges.push_back({ a.label, len, 0 });
 		}
 	}
 	if (!(a2 > 0) || m < 3) /* clipped away, or degenerate to a segment */
@@ -186,6 +200,7 @@ void build_cells(const Input &in, const Regular &rt, const std::vector<Regular::
 {
 	std::vector<size_t> nbrs;
 	std::vector<Vertex> poly, scratch;
+	std::vector<double> f;
 	std::vector<Edge> edges;
 	part.polys.reserve((end - begin) * 7);
 	part.edges.reserve((end - begin) * 6);
@@ -198,7 +213,7 @@ void build_cells(const Input &in, const Regular &rt, const std::vector<Regular::
 		for (size_t j : nbrs) {
 			if (poly.empty())
 				break;
-			clip(poly, scratch, in.x[j] - px, in.y[j] - py, in.w[j] - in.w[i], j);
+			clip(poly, scratch, f, in.x[j] - px, in.y[j] - py, in.w[j] - in.w[i], j);
 		}
 		Cell &cell = cells[i];
 		if (!measure(poly, cell, edges))
@@ -211,6 +226,36 @@ void build_cells(const Input &in, const Regular &rt, const std::vector<Regular::
 		part.polys.insert(part.polys.end(), poly.begin(), poly.end());
 		part.edges.insert(part.edges.end(), edges.begin(), edges.end());
 	}
+}
+
+/* Runs work(t) for t in [0, threads): part 0 in the caller, the others in
+ * threads (in the caller, too, when a thread cannot start). False when a
+ * part threw (bad_alloc), reported once all have finished. */
+template <class Work> bool run_parts(unsigned threads, Work work)
+{
+	bool failed = false;
+	auto guarded = [&](unsigned t) {
+		try {
+			work(t);
+		} catch (...) {
+			__atomic_store_n(&failed, true, __ATOMIC_RELAXED);
+		}
+	};
+	std::vector<std::thread> pool;
+	unsigned started = 1;
+	for (; started < threads; started++) {
+		try {
+			pool.emplace_back(guarded, started);
+		} catch (...) {
+			break; /* no more threads: the caller does the rest */
+		}
+	}
+	guarded(0);
+	for (unsigned t = started; t < threads; t++)
+		guarded(t);
+	for (std::thread &t : pool)
+		t.join();
+	return !failed;
 }
 
 int build(const Input &in, power_diagram_t *out)
@@ -254,63 +299,51 @@ int build(const Input &in, power_diagram_t *out)
 		threads = 1;
 	std::vector<Part> parts(threads);
 	const size_t chunk = (vertices.size() + threads - 1) / threads;
-	bool failed = false; /* a worker's bad_alloc, reported once all have joined */
-	auto work = [&](unsigned t) {
-		try {
-			build_cells(in, rt, vertices, std::min(vertices.size(), t * chunk),
-				    std::min(vertices.size(), (t + 1) * chunk), t, parts[t], cells);
-		} catch (...) {
-			__atomic_store_n(&failed, true, __ATOMIC_RELAXED);
-		}
-	};
-	std::vector<std::thread> pool;
-	unsigned started = 1; /* the calling thread takes part 0 */
-	for (; started < threads; started++) {
-		try {
-			pool.emplace_back(work, started);
-		} catch (...) {
-			break; /* no more threads: the caller does the rest */
-		}
-	}
-	work(0);
-	for (unsigned t = started; t < threads; t++)
-		work(t);
-	for (std::thread &t : pool)
-		t.join();
-	if (failed)
+	if (!run_parts(threads, [&](unsigned t) {
+		    build_cells(in, rt, vertices, std::min(vertices.size(), t * chunk),
+				std::min(vertices.size(), (t + 1) * chunk), t, parts[t], cells);
+	    }))
 		return -ENOMEM;
 
 	/* symmetric adjacency: keep an edge only if both cells have it, with
-	 * the mean of the two lengths. Each pair is settled once, from its
-	 * lower index, which writes the partner's entry negated to mark it
-	 * settled; an entry of a higher-index cell still positive when that
-	 * cell comes up was not matched, and is dropped. */
+	 * the mean of the two lengths (a + b and b + a round alike, so both
+	 * cells get the same value); each cell reads the lengths, writes only
+	 * its own means, so the cells are split between threads by index */
 	auto edges_of = [&](size_t i) { return parts[cells[i].part].edges.data() + cells[i].edge; };
-	auto entry_of = [&](size_t j, size_t i) -> double * {
-		Edge *e = edges_of(j), *end = e + cells[j].n_edge;
-		Edge *it = std::lower_bound(e, end, i, [](const Edge &u, size_t v) { return u.nbr < v; });
-		return it != end && it->nbr == i ? &it->length : nullptr;
+	auto length_of = [&](size_t j, size_t i) {
+		const Edge *e = edges_of(j), *end = e + cells[j].n_edge;
+		const Edge *it = std::lower_bound(e, end, i, [](const Edge &u, size_t v) { return u.nbr < v; });
+		return it != end && it->nbr == i ? it->length : 0.0;
 	};
-	size_t n_vertices = 0, n_edges = 0;
-	for (size_t i = 0; i < in.n; i++) {
-		n_vertices += cells[i].n_poly;
-		Edge *e = edges_of(i);
-		for (size_t k = 0; k < cells[i].n_edge; k++) {
-			if (e[k].nbr < i) {
-				e[k].length = e[k].length < 0 ? -e[k].length : 0;
-			} else {
-				double *other = entry_of(e[k].nbr, i);
-				e[k].length = other ? (e[k].length + *other) / 2 : 0;
-				if (other)
-					*other = -e[k].length;
+	const size_t index_chunk = (in.n + threads - 1) / threads;
+	auto index_range = [&](unsigned t, auto &&fn) {
+		for (size_t i = std::min(in.n, t * index_chunk); i < std::min(in.n, (t + 1) * index_chunk); i++)
+			fn(i);
+	};
+	run_parts(threads, [&](unsigned t) {
+		index_range(t, [&](size_t i) {
+			Edge *e = edges_of(i);
+			for (size_t k = 0; k < cells[i].n_edge; k++) {
+				const double other = length_of(e[k].nbr, i);
+				e[k].mean = other > 0 ? (e[k].length + other) / 2 : 0;
+				cells[i].n_kept += e[k].mean > 0;
 			}
-			n_edges += e[k].length > 0;
-		}
-	}
+		});
+	});
 
 	out->n_sites = in.n;
 	out->cell_start = (size_t *)malloc((in.n + 1) * sizeof(size_t));
 	out->nbr_start = (size_t *)malloc((in.n + 1) * sizeof(size_t));
+	if (!out->cell_start || !out->nbr_start)
+		return -ENOMEM;
+	out->cell_start[0] = out->nbr_start[0] = 0;
+	out->n_hidden = 0;
+	for (size_t i = 0; i < in.n; i++) {
+		out->cell_start[i + 1] = out->cell_start[i] + cells[i].n_poly;
+		out->nbr_start[i + 1] = out->nbr_start[i] + cells[i].n_kept;
+		out->n_hidden += cells[i].n_poly == 0;
+	}
+	const size_t n_vertices = out->cell_start[in.n], n_edges = out->nbr_start[in.n];
 	out->vx = (double *)malloc(std::max<size_t>(n_vertices, 1) * sizeof(double));
 	out->vy = (double *)malloc(std::max<size_t>(n_vertices, 1) * sizeof(double));
 	out->area = (double *)malloc(std::max<size_t>(in.n, 1) * sizeof(double));
@@ -318,35 +351,27 @@ int build(const Input &in, power_diagram_t *out)
 	out->cy = (double *)malloc(std::max<size_t>(in.n, 1) * sizeof(double));
 	out->nbr = (size_t *)malloc(std::max<size_t>(n_edges, 1) * sizeof(size_t));
 	out->nbr_edge = (double *)malloc(std::max<size_t>(n_edges, 1) * sizeof(double));
-	if (!out->cell_start || !out->nbr_start || !out->vx || !out->vy || !out->area || !out->cx || !out->cy ||
-	    !out->nbr || !out->nbr_edge)
+	if (!out->vx || !out->vy || !out->area || !out->cx || !out->cy || !out->nbr || !out->nbr_edge)
 		return -ENOMEM;
-
-	size_t v = 0, e = 0;
-	out->n_hidden = 0;
-	for (size_t i = 0; i < in.n; i++) {
-		const Cell &c = cells[i];
-		out->cell_start[i] = v;
-		out->nbr_start[i] = e;
-		const Vertex *poly = parts[c.part].polys.data() + c.poly;
-		for (size_t k = 0; k < c.n_poly; k++, v++) {
-			out->vx[v] = in.x[i] + poly[k].x;
-			out->vy[v] = in.y[i] + poly[k].y;
-		}
-		const Edge *edge = edges_of(i);
-		for (size_t k = 0; k < c.n_edge; k++)
-			if (edge[k].length > 0) {
-				out->nbr[e] = edge[k].nbr;
-				out->nbr_edge[e] = edge[k].length;
-				e++;
+	run_parts(threads, [&](unsigned t) {
+		index_range(t, [&](size_t i) {
+			const Cell &c = cells[i];
+			const Vertex *poly = parts[c.part].polys.data() + c.poly;
+			for (size_t k = 0, v = out->cell_start[i]; k < c.n_poly; k++, v++) {
+				out->vx[v] = in.x[i] + poly[k].x;
+				out->vy[v] = in.y[i] + poly[k].y;
 			}
-		out->area[i] = c.area;
-		out->cx[i] = in.x[i] + c.cx;
-		out->cy[i] = in.y[i] + c.cy;
-		out->n_hidden += c.n_poly == 0;
-	}
-	out->cell_start[in.n] = v;
-	out->nbr_start[in.n] = e;
+			const Edge *edge = edges_of(i);
+			for (size_t k = 0, e = out->nbr_start[i]; k < c.n_edge; k++)
+				if (edge[k].mean > 0) {
+					out->nbr[e] = edge[k].nbr;
+					out->nbr_edge[e++] = edge[k].mean;
+				}
+			out->area[i] = c.area;
+			out->cx[i] = in.x[i] + c.cx;
+			out->cy[i] = in.y[i] + c.cy;
+		});
+	});
 	return 0;
 }
 
