@@ -44,7 +44,6 @@ static void file_close(mill_t *m)
 	free(f);
 }
 
-static int file_detach_fd(mill_t *m) { return -EBADF; }
 static int file_fd(const mill_t *m) { return -1; }
 static short file_poll_events(const mill_t *m) { return 0; }
 
@@ -112,7 +111,6 @@ const struct mill_ops mill_file_ops = {
 	.name = "file",
 	.open = file_open,
 	.close = file_close,
-	.detach_fd = file_detach_fd,
 	.fd = file_fd,
 	.poll_events = file_poll_events,
 	.next_deadline = file_next_deadline,

@@ -953,12 +953,6 @@ static void grbl_close(mill_t *m)
 	free(g);
 }
 
-static int grbl_detach_fd(mill_t *m)
-{
-	grbl_t *g = G(m);
-	return g->fd >= 0 ? TAKE_FD(g->fd) : -EBADF;
-}
-
 static int grbl_fd(const mill_t *m) { return G(m)->fd; }
 
 static short grbl_poll_events(const mill_t *m)
@@ -1128,7 +1122,6 @@ const struct mill_ops mill_grbl_ops = {
 	.name = "grbl",
 	.open = grbl_open,
 	.close = grbl_close,
-	.detach_fd = grbl_detach_fd,
 	.fd = grbl_fd,
 	.poll_events = grbl_poll_events,
 	.next_deadline = grbl_next_deadline,

@@ -234,7 +234,6 @@ void mill_close(mill_t *m)
 	free(m);
 }
 
-int mill_detach_fd(mill_t *m) { return m->ops->detach_fd(m); }
 int mill_fd(const mill_t *m) { return m->ops->fd(m); }
 short mill_poll_events(const mill_t *m) { return m->ops->poll_events(m); }
 uint64_t mill_next_deadline(const mill_t *m) { return m->ops->next_deadline(m); }

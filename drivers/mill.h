@@ -132,8 +132,6 @@ typedef struct mill mill_t;
 
 int mill_open(const mill_config_t *cfg, mill_event_fn on_event, void *userdata, mill_t **ret);
 void mill_close(mill_t *m);
-/* Gives up the port's descriptor (for FDSTORE) instead of closing it. */
-int mill_detach_fd(mill_t *m);
 
 int mill_fd(const mill_t *m);               /* -1 when the driver has nothing to poll */
 short mill_poll_events(const mill_t *m);    /* POLLIN, plus POLLOUT while it has bytes to write */

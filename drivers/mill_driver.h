@@ -18,7 +18,6 @@ struct mill_ops {
 	const char *name;
 	int (*open)(mill_t *m);
 	void (*close)(mill_t *m);
-	int (*detach_fd)(mill_t *m);
 	int (*fd)(const mill_t *m);
 	short (*poll_events)(const mill_t *m);
 	uint64_t (*next_deadline)(const mill_t *m);
