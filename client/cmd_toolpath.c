@@ -134,17 +134,20 @@ static int order_option(const char *command, int c, const char *opt, const char 
 static int gcode_option(const char *command, int c, const char *opt, const char *arg, gcode_options_t *o)
 {
 	static const char *const origins[] = { "corner", "centre", "center" };
-	double *real = NULL, lo = 0, hi = 0;
-	const char *what = NULL;
 	int k;
 	switch (c) {
-	case OPT_RETRACT: real = &o->retract, lo = 0.01, hi = 100, what = "a height in mm"; break;
-	case OPT_SAFE: real = &o->safe_height, lo = 0.01, hi = 500, what = "a height in mm"; break;
-	case OPT_LONG_MOVE: real = &o->long_move, lo = 0, hi = 1e5, what = "a hop length in mm (0: never)"; break;
-	case OPT_PECK: real = &o->peck, lo = 0, hi = 100, what = "a peck depth in mm"; break;
-	case OPT_DWELL: real = &o->dwell, lo = 0, hi = 60, what = "a dwell in seconds"; break;
-	case OPT_FEED: real = &o->plunge_feed, lo = 0.1, hi = 1e5, what = "a feed in mm/min"; break;
-	case OPT_RPM: real = &o->spindle_rpm, lo = 1, hi = 1e6, what = "a spindle speed in rpm"; break;
+	case OPT_RETRACT:
+	case OPT_SAFE:
+	case OPT_LONG_MOVE:
+	case OPT_PECK:
+	case OPT_DWELL:
+	case OPT_FEED:
+	case OPT_RPM: {
+		char msg[256];
+		if (gcode_option_set(o, opt + strspn(opt, "-"), arg, msg, sizeof msg) < 0)
+			return usage_error(command, "%s: %s", opt, msg);
+		return 1;
+	}
 	case OPT_NO_SPINDLE: o->spindle = false; return 1;
 	case OPT_ORIGIN:
 		if ((k = cli_word(command, opt, arg, origins, ARRAY_SIZE(origins))) < 0)
@@ -159,7 +162,6 @@ static int gcode_option(const char *command, int c, const char *opt, const char 
 		return usage_error(command, "%s: '%s' is not one of G54..G59", opt, arg);
 	default: return 0;
 	}
-	return cli_real(command, opt, arg, lo, hi, what, real) < 0 ? -EINVAL : 1;
 }
 
 /* Parses argv with the given long options; `handle` gets every option. One

@@ -18,16 +18,37 @@ int daemon_machine_profile(const daemon_config_t *cfg, machine_t *ret, char *err
 	return 0;
 }
 
-static int dialect(const daemon_config_t *cfg, gcode_dialect_t *ret, char *err, size_t errsz)
+int daemon_gcode_key(gcode_options_t *o, const char *key, const char *value, char *msg, size_t msgsz)
 {
-	*ret = GCODE_GRBL;
-	for (size_t i = 0; i < cfg->machine.n; i++)
-		if (!strcmp(cfg->machine.pairs[i].key, "dialect") &&
-		    gcode_dialect_from_string(cfg->machine.pairs[i].value, ret) < 0) {
-			snprintf(err, errsz, "[machine] dialect = \"%s\" is not valid; allowed: grbl, linuxcnc, mach3",
-				 cfg->machine.pairs[i].value);
+	if (!strcmp(key, "dialect")) {
+		if (gcode_dialect_from_string(value, &o->dialect) == 0)
+			return 0;
+		snprintf(msg, msgsz, "dialect = \"%s\" is not valid; allowed: grbl, linuxcnc, mach3", value);
+		return -EINVAL;
+	}
+	char why[256];
+	int r = gcode_option_set(o, key, value, why, sizeof why);
+	if (r == -EINVAL)
+		snprintf(msg, msgsz, "%s = %s", key, why);
+	return r;
+}
+
+int daemon_gcode_options(const daemon_config_t *cfg, gcode_options_t *o, char *err, size_t errsz)
+{
+	gcode_options_init(o);
+	for (size_t i = 0; i < cfg->machine.n; i++) {
+		const config_pair_t *p = &cfg->machine.pairs[i];
+		char msg[384];
+		if (daemon_gcode_key(o, p->key, p->value, msg, sizeof msg) == -EINVAL) {
+			snprintf(err, errsz, "line %u: [machine] %s", p->line, msg);
 			return -EINVAL;
 		}
+	}
+	if (o->safe_height < o->retract) {
+		snprintf(err, errsz, "[machine] safe_height = %g mm is below retract = %g mm; the safe height must "
+			 "clear everything the R plane does", o->safe_height, o->retract);
+		return -EINVAL;
+	}
 	return 0;
 }
 
@@ -50,15 +71,14 @@ int job_program_build(daemon_t *d, job_t *job, size_t first_pit, gcode_program_t
 	if (r < 0)
 		return r;
 	gcode_options_t o;
-	gcode_options_init(&o);
-	r = dialect(&d->cfg, &o.dialect, err, errsz);
+	r = daemon_gcode_options(&d->cfg, &o, err, errsz);
 	if (r < 0)
 		return r;
 	o.first_pit = MIN(first_pit, plan.n_pits);
 	/* A Modbus VFD is the daemon's to start and stop (session.c), so the
 	 * program carries no M3/M5. */
 	o.spindle = !session_drives_spindle(d);
-	snprintf(o.job, sizeof o.job, "pitmill job %u", job->id);
+	snprintf(o.job, sizeof o.job, "%u", job->id);
 	r = gcode_generate(&plan, &machine, &o, ret, err, errsz);
 	if (r < 0)
 		return r;

@@ -18,6 +18,14 @@
 /* Builds the job's program from pit `first_pit` on; fills the job's pit
  * count. -EDOM when the plan is not manufacturable. */
 int job_program_build(daemon_t *d, job_t *job, size_t first_pit, gcode_program_t *ret, char *err, size_t errsz);
+/* The program's options from [machine]: gcode_options_init()'s, then
+ * dialect and the numeric options (retract, safe_height, long_move, peck,
+ * dwell, plunge_feed, spindle_rpm), checked by name, range and safe_height
+ * >= retract; the error names the line and key. */
+int daemon_gcode_options(const daemon_config_t *cfg, gcode_options_t *o, char *err, size_t errsz);
+/* One such key into o: 0, -ENOENT for a key that is not one, -EINVAL with
+ * "KEY = ..." in msg. */
+int daemon_gcode_key(gcode_options_t *o, const char *key, const char *value, char *msg, size_t msgsz);
 /* The [machine] profile (default: GRBL's defaults). */
 int daemon_machine_profile(const daemon_config_t *cfg, machine_t *ret, char *err, size_t errsz);
 

@@ -974,27 +974,32 @@ static int policy_set(struct machine_policy *pol, const char *key, const char *v
 	return -ENOENT;
 }
 
-/* [machine] into a mill config; profile and dialect are pitmilld's own
- * (program.c), and so are auto_resume and homing_timeout. */
+/* [machine] into a mill config; profile and the program's keys are
+ * pitmilld's own (program.c), and so are auto_resume and homing_timeout. */
 static int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *enabled, struct machine_policy *pol,
 			  char *err, size_t errsz)
 {
 	mill_config_defaults(mc);
 	*enabled = false;
 	*pol = (struct machine_policy){ .homing_timeout_usec = HOMING_TIMEOUT_DEFAULT_USEC };
+	gcode_options_t program;
+	int r = daemon_gcode_options(cfg, &program, err, errsz);
+	if (r < 0)
+		return r;
 	for (size_t i = 0; i < cfg->machine.n; i++) {
 		const config_pair_t *p = &cfg->machine.pairs[i];
-		if (!strcmp(p->key, "profile") || !strcmp(p->key, "dialect"))
+		char msg[384];
+		if (!strcmp(p->key, "profile") || daemon_gcode_key(&program, p->key, p->value, msg, sizeof msg) == 0)
 			continue;
 		if (!strcmp(p->key, "driver") && !strcmp(p->value, "none")) {
 			*enabled = false;
 			continue;
 		}
-		char msg[384];
-		int r = policy_set(pol, p->key, p->value, msg, sizeof msg);
+		r = policy_set(pol, p->key, p->value, msg, sizeof msg);
 		if (r == -ENOENT && (r = mill_config_set(mc, p->key, p->value, msg, sizeof msg)) == -ENOENT)
 			snprintf(msg + strlen(msg), sizeof msg - strlen(msg),
-				 "; pitmilld's own: profile, dialect, auto_resume, homing_timeout");
+				 "; pitmilld's own: profile, dialect, auto_resume, homing_timeout, and the program's "
+				 "retract, safe_height, long_move, peck, dwell, plunge_feed, spindle_rpm");
 		if (r < 0) {
 			snprintf(err, errsz, "line %u: [machine] %s", p->line, msg);
 			return -EINVAL;

@@ -25,6 +25,7 @@
 #include "planner/order.h"
 #include "common/fileio.h"
 #include "common/macro.h"
+#include "common/parse.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -60,6 +61,45 @@ void gcode_options_init(gcode_options_t *o)
 		.spindle = true,
 		.work_offset = 54,
 	};
+}
+
+/* The numeric options and what each may be. The lower bounds keep a program
+ * drillable: an R plane on or below the surface would drag the tool across
+ * the plate, a feed of zero would never reach the bottom. */
+static const struct numeric_option {
+	const char *name;
+	size_t offset;
+	double lo, hi;
+	const char *what;
+} numeric_options[] = {
+	{ "retract", offsetof(gcode_options_t, retract), 0.01, 100, "a height in mm" },
+	{ "safe_height", offsetof(gcode_options_t, safe_height), 0.01, 500, "a height in mm" },
+	{ "long_move", offsetof(gcode_options_t, long_move), 0, 1e5, "a hop length in mm (0: never)" },
+	{ "peck", offsetof(gcode_options_t, peck), 0, 100, "a peck depth in mm" },
+	{ "dwell", offsetof(gcode_options_t, dwell), 0, 60, "a dwell in seconds" },
+	{ "plunge_feed", offsetof(gcode_options_t, plunge_feed), 0.1, 1e5, "a feed in mm/min" },
+	{ "spindle_rpm", offsetof(gcode_options_t, spindle_rpm), 1, 1e6, "a spindle speed in rpm" },
+};
+
+static bool same_option_name(const char *a, const char *b)
+{
+	for (; *a && *b; a++, b++)
+		if (*a != *b && !((*a == '-' || *a == '_') && (*b == '-' || *b == '_')))
+			return false;
+	return *a == *b;
+}
+
+int gcode_option_set(gcode_options_t *o, const char *name, const char *value, char *msg, size_t msgsz)
+{
+	for (size_t i = 0; i < ARRAY_SIZE(numeric_options); i++) {
+		const struct numeric_option *n = &numeric_options[i];
+		if (!same_option_name(name, n->name))
+			continue;
+		if (parse_real(value, n->lo, n->hi, (double *)((char *)o + n->offset)) == 0)
+			return 0;
+		return errmsg(msg, msgsz, -EINVAL, "'%s' is not %s from %.10g to %.10g", value, n->what, n->lo, n->hi);
+	}
+	return -ENOENT;
 }
 
 /* Fixed precision, and never "-0.000": the same number always prints the same. */

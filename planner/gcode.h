@@ -53,6 +53,12 @@ typedef struct gcode_options {
 } gcode_options_t;
 
 void gcode_options_init(gcode_options_t *o);
+/* Sets one of the numeric options by the name `pitmill gcode` and pitmilld's
+ * [machine] section give it (retract, safe_height, long_move, peck, dwell,
+ * plunge_feed, spindle_rpm; '-' and '_' alike), refusing values outside the
+ * option's range. Returns 0, -ENOENT for another name, or -EINVAL with
+ * "'VALUE' is not WHAT from LO to HI" in msg. */
+int gcode_option_set(gcode_options_t *o, const char *name, const char *value, char *msg, size_t msgsz);
 
 typedef struct gcode_program {
 	char *text;            /* the whole program, '\n'-terminated lines */
