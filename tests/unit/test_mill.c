@@ -72,6 +72,15 @@ static int sim_start(struct sim *s, const char *speed, const char *const *extra)
 	return n ? 0 : -EIO;
 }
 
+/* pitmill-sim at 100x keeping its settings (and, with homing, $22 = 1) in a
+ * state file in the test's scratch directory, whose path goes into `state`. */
+static int sim_start_stateful(struct sim *s, bool homing, char *state, size_t statesz)
+{
+	snprintf(state, statesz, "%s/grbl.state", harness_tmpdir());
+	const char *const flags[] = { "--homing", "--state", state, NULL };
+	return sim_start(s, "100", homing ? flags : flags + 1);
+}
+
 /* Stops the simulator (SIGTERM: it writes its stats and exits). */
 static void sim_stop(struct sim *s)
 {
@@ -703,10 +712,8 @@ TEST(the_work_offset_is_read_and_a_reopen_is_no_boot)
 TEST(settings_persist_in_the_state_file_and_soft_limits_need_homing)
 {
 	char state[512];
-	snprintf(state, sizeof state, "%s/grbl.state", harness_tmpdir());
-	const char *const extra[] = { "--state", state, NULL };
 	struct sim s = { 0 };
-	ASSERT_OK(sim_start(&s, "100", extra));
+	ASSERT_OK(sim_start_stateful(&s, false, state, sizeof state));
 	struct run r = { 0 };
 	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
 	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
@@ -716,7 +723,7 @@ TEST(settings_persist_in_the_state_file_and_soft_limits_need_homing)
 	EXPECT_INT_EQ(r.last[MILL_EVENT_LINE_ERROR].code, 10);
 	finish(&r, &s);
 	struct run r2 = { 0 };
-	ASSERT_OK(sim_start(&s, "100", extra));
+	ASSERT_OK(sim_start_stateful(&s, false, state, sizeof state));
 	ASSERT_OK(open_driver(&r2, &s, MILL_STREAM_COUNTING, false));
 	EXPECT(run_until(&r2, MILL_EVENT_CONNECTED, 1, 10));
 	EXPECT_NEAR(mill_info(r2.m)->max_rate[0], 2500, 1e-9);
@@ -798,10 +805,8 @@ TEST(config_set_names_key_value_and_what_is_allowed)
 TEST(work_offsets_in_the_pit_log_and_soft_limits_raise_alarm_2)
 {
 	char state[512];
-	snprintf(state, sizeof state, "%s/grbl.state", harness_tmpdir());
-	const char *const extra[] = { "--homing", "--state", state, NULL };
 	struct sim s = { 0 };
-	ASSERT_OK(sim_start(&s, "100", extra));
+	ASSERT_OK(sim_start_stateful(&s, true, state, sizeof state));
 	struct run r = { 0 };
 	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
 	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
@@ -837,10 +842,8 @@ TEST(work_offsets_in_the_pit_log_and_soft_limits_raise_alarm_2)
 TEST(eeprom_writes_go_alone)
 {
 	char state[512];
-	snprintf(state, sizeof state, "%s/grbl.state", harness_tmpdir());
-	const char *const extra[] = { "--state", state, NULL };
 	struct sim s = { 0 };
-	ASSERT_OK(sim_start(&s, "100", extra));
+	ASSERT_OK(sim_start_stateful(&s, false, state, sizeof state));
 	struct run r = { 0 };
 	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
 	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
@@ -854,7 +857,7 @@ TEST(eeprom_writes_go_alone)
 	EXPECT_NEAR(sim_stat(&s, "eeprom_writes_with_input"), 0, 0);
 
 	/* the same commands written in one go: the simulator notices */
-	ASSERT_OK(sim_start(&s, "100", extra));
+	ASSERT_OK(sim_start_stateful(&s, false, state, sizeof state));
 	int fd = open(s.tty, O_RDWR | O_NOCTTY | O_CLOEXEC);
 	ASSERT(fd >= 0);
 	struct termios t;
