@@ -30,7 +30,7 @@ SANFLAGS :=
 OPT      ?= -O2
 endif
 
-PKGS := OpenImageIO libmodbus libusb-1.0 libsystemd jansson inih eigen3
+PKGS := OpenImageIO libmodbus libusb-1.0 libsystemd jansson inih eigen3 libacl
 PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lgmp -lmpfr -lm -lpthread
 

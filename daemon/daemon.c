@@ -416,12 +416,19 @@ void daemon_unpause_queue(daemon_t *d, const char *why)
 int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 {
 	*d = (daemon_t){ 0 };
+	/* The descriptors systemd passed are taken before anything here opens
+	 * one: a launcher that announces a descriptor it did not pass is then
+	 * refused, instead of our taking (and closing) one of our own that got
+	 * its number. */
+	int r = fdstore_collect(&d->listen);
+	if (r < 0)
+		return r;
 	config_init(&d->cfg);
 	d->config_path = strdup(config_path);
 	if (!d->config_path)
 		return -ENOMEM;
 	char err[1024];
-	int r = config_load(&d->cfg, config_path, config_must_exist, err, sizeof err);
+	r = config_load(&d->cfg, config_path, config_must_exist, err, sizeof err);
 	if (r < 0)
 		return log_error(r, "%s", err);
 	r = spool_prepare(d->cfg.spool_dir, err, sizeof err);
@@ -467,9 +474,6 @@ int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 		return log_error(r, "cannot load the spool %s: %s", d->cfg.spool_dir, strerror(-r));
 	log_info("spool %s: %zu jobs, %zu unfinished%s", d->cfg.spool_dir, d->queue.n,
 		 queue_count_unfinished(&d->queue), d->queue.paused ? ", queue paused" : "");
-	r = fdstore_collect(&d->listen);
-	if (r < 0)
-		return r;
 	r = server_new(d, &d->server);
 	if (r < 0)
 		return r;

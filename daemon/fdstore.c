@@ -23,10 +23,12 @@
 int fdstore_collect(listen_fds_t *ret)
 {
 	*ret = (listen_fds_t){ .socket = -1, .serial = -1 };
-	char **names = NULL;
-	int n = sd_listen_fds_with_names(1, &names);
+	char **names = NULL, announced[16];
+	snprintf(announced, sizeof announced, "%s", getenv("LISTEN_FDS") ?: "");
+	int n = sd_listen_fds_with_names(1, &names); /* which unsets LISTEN_FDS */
 	if (n < 0)
-		return log_error(n, "cannot read the descriptors systemd passed: %s", strerror(-n));
+		return log_error(n, "cannot take the descriptors LISTEN_FDS=%s announces: %s; start pitmilld from "
+				 "systemd, or without LISTEN_FDS", announced, strerror(-n));
 	for (int i = 0; i < n; i++) {
 		int fd = SD_LISTEN_FDS_START + i;
 		const char *name = names && names[i] ? names[i] : "unknown";

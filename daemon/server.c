@@ -6,8 +6,11 @@
 #include "common/log.h"
 #include "common/macro.h"
 
+#include <acl/libacl.h>
+#include <fcntl.h>
 #include <grp.h>
 #include <stdarg.h>
+#include <sys/acl.h>
 #include <string.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
@@ -303,6 +306,51 @@ static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userd
 	}
 }
 
+static void acl_freep(acl_t *acl) { if (*acl) acl_free(*acl); }
+
+/* A socket file has one group, the submit group; connecting needs write
+ * permission on it. Operators reach it through a POSIX ACL entry for the
+ * operator group, so an operator need not be in both groups. The ACL is
+ * built from the file's mode each time (idempotent across restarts under
+ * socket activation, where the file outlives the daemon) and its mask
+ * recalculated so the entry takes effect. */
+static int grant_operators(const char *path, gid_t operator_gid)
+{
+	struct stat st;
+	if (stat(path, &st) < 0)
+		return negative_errno();
+	_cleanup_(acl_freep) acl_t acl = acl_from_mode(st.st_mode);
+	acl_entry_t entry;
+	acl_permset_t perms;
+	if (!acl || acl_create_entry(&acl, &entry) < 0 || acl_set_tag_type(entry, ACL_GROUP) < 0 ||
+	    acl_set_qualifier(entry, &operator_gid) < 0 || acl_get_permset(entry, &perms) < 0 ||
+	    acl_clear_perms(perms) < 0 || acl_add_perm(perms, ACL_READ | ACL_WRITE) < 0 || acl_calc_mask(&acl) < 0 ||
+	    acl_set_file(path, ACL_TYPE_ACCESS, acl) < 0)
+		return negative_errno();
+	return 0;
+}
+
+static void open_to_operators(const daemon_config_t *cfg, const char *path)
+{
+	if (!cfg->has_operator_gid || (cfg->has_submit_gid && cfg->operator_gid == cfg->submit_gid))
+		return;
+	int r = grant_operators(path, cfg->operator_gid);
+	if (r < 0)
+		log_warning(r, "cannot give group %s access to %s (%s): its members can connect only if they are in "
+			       "the submit group %s too",
+			    cfg->operator_group, path, strerror(-r), cfg->has_submit_gid ? cfg->submit_group : "(none)");
+}
+
+/* The path of a socket systemd passed, for its ACL; empty if it has none. */
+static void listener_path(int fd, char *path, size_t size)
+{
+	struct sockaddr_un sa = { 0 };
+	socklen_t len = sizeof sa;
+	path[0] = 0;
+	if (getsockname(fd, (struct sockaddr *)&sa, &len) == 0 && sa.sun_family == AF_UNIX && sa.sun_path[0])
+		snprintf(path, size, "%.*s", (int)sizeof sa.sun_path, sa.sun_path);
+}
+
 /* A socket systemd passed, or one we create. Creating one replaces only a
  * stale socket file, never any other kind of file. */
 static int open_listener(server_t *s, daemon_t *d)
@@ -310,6 +358,16 @@ static int open_listener(server_t *s, daemon_t *d)
 	const daemon_config_t *cfg = &d->cfg;
 	if (d->listen.socket >= 0) {
 		s->listen_fd = TAKE_FD(d->listen.socket);
+		/* systemd passes it blocking unless the unit says NonBlocking=yes,
+		 * and on_listen accepts until EAGAIN: a blocking socket would
+		 * stall the whole loop in accept() after the first client. */
+		int flags = fcntl(s->listen_fd, F_GETFL);
+		if (flags < 0 || fcntl(s->listen_fd, F_SETFL, flags | O_NONBLOCK) < 0)
+			return log_error(negative_errno(), "cannot make the socket systemd passed non-blocking: %m");
+		char path[sizeof ((struct sockaddr_un *)0)->sun_path + 1];
+		listener_path(s->listen_fd, path, sizeof path);
+		if (path[0])
+			open_to_operators(cfg, path);
 		log_info("listening on the socket systemd passed");
 		return 0;
 	}
@@ -341,6 +399,7 @@ static int open_listener(server_t *s, daemon_t *d)
 		log_warning(negative_errno(), "cannot give %s to group %s: %m", cfg->socket_path, cfg->submit_group);
 	if (chmod(cfg->socket_path, 0660) < 0)
 		log_warning(negative_errno(), "cannot chmod %s: %m", cfg->socket_path);
+	open_to_operators(cfg, cfg->socket_path);
 	if (listen(fd, SOMAXCONN) < 0) {
 		r = negative_errno();
 		close(fd);
