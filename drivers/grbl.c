@@ -6,8 +6,16 @@
  * comes back as events.
  *
  * Connecting. Opening the port may have reset the board (DTR), whose boot
- * banner `Grbl 1.1x ['$' for help]` then arrives; if none arrives within the
- * connect timeout a soft reset (0x18) asks for one. Then, one command at a
+ * banner `Grbl 1.1x ['$' for help]` then arrives. If none arrives within the
+ * connect timeout, the board did not reset — and may still be running the
+ * moves it had buffered when its port was lost — so `?` asks first: Idle or
+ * Alarm is read as it is; Run, Jog or Hold:1 gets `!` and, once Hold:0, a
+ * soft reset (0x18), which from a standstill clears the old program and
+ * keeps the position; only a board that answers nothing is reset blind.
+ * Every connect query has the connect timeout too: a held board with a full
+ * planner parses no line (an adopted port whose old program was held), so
+ * an unanswered query is followed by `?` and a reset from the standstill,
+ * and a second one ends the connection with a message. Then, one command at a
  * time (the window is not known yet): `$I`, whose [OPT:...,blocks,rxbytes]
  * gives the planner size and the receive-buffer size — GRBL builds differ,
  * so 128 is never assumed: without that field the driver falls back to
@@ -87,7 +95,8 @@ enum origin {
 
 enum phase {
 	PHASE_WAIT_BANNER,
-	PHASE_INIT,              /* $I, $$, $10 */
+	PHASE_PROBE,             /* `?` sent: what is the board doing before anything is reset? */
+	PHASE_INIT,              /* $I, $$, $#, $10 */
 	PHASE_WAIT_STATUS,       /* first status report, then CONNECTED */
 	PHASE_READY,
 	PHASE_OFFLINE,
@@ -139,10 +148,12 @@ typedef struct grbl {
 	enum job job;
 	enum cancel cancel;
 	int cancel_idle_reports;
-	bool reset_sent;
+	bool reset_sent;         /* our soft reset of this connect is out (its banner is no boot) */
+	bool probe_after_init;   /* the probe follows unanswered connect queries: the board needs a reset */
+	bool probe_hold_sent;    /* the probe found it moving: `!` sent, waiting for Hold:0 */
 	bool connected_reported;
 	uint64_t now;
-	uint64_t phase_deadline;
+	uint64_t phase_deadline; /* connecting: the banner, a probe answer or a connect query is late */
 
 	char in[1024];
 	size_t in_len;
@@ -349,10 +360,12 @@ static bool streaming_program(const grbl_t *g)
 	return g->job == JOB_CHECKING || g->job == JOB_CUTTING;
 }
 
-static void fill_window(mill_t *m)
+/* Moves queued commands, then program lines, into the output while the
+ * window allows; writing them is flush_output's. */
+static void queue_window(mill_t *m)
 {
 	grbl_t *g = G(m);
-	if (g->fd < 0 || g->cancel != CANCEL_NONE || g->phase == PHASE_WAIT_BANNER)
+	if (g->fd < 0 || g->cancel != CANCEL_NONE || g->phase < PHASE_INIT)
 		return;
 	while (g->n_commands) {
 		struct command *c = &g->commands[0];
@@ -364,7 +377,7 @@ static void fill_window(mill_t *m)
 		memmove(g->commands, g->commands + 1, --g->n_commands * sizeof *g->commands);
 	}
 	if (g->phase != PHASE_READY || !streaming_program(g) || g->n_commands)
-		goto flush;
+		return;
 	while (g->next_line < g->n_prog) {
 		struct program_line *l = &g->prog[g->next_line];
 		if (l->noop) {
@@ -380,7 +393,11 @@ static void fill_window(mill_t *m)
 		g->next_line++;
 	}
 	finish_check(m);
-flush:
+}
+
+static void fill_window(mill_t *m)
+{
+	queue_window(m);
 	flush_output(m);
 }
 
@@ -428,6 +445,134 @@ static void start_cutting(mill_t *m)
 	g->next_line = g->acked = 0;
 	g->blocks.count = 0;
 	m->lines_executed = 0;
+}
+
+/* ---------------------------------------------------------------- connecting */
+
+static void connect_deadline_from_now(mill_t *m)
+{
+	grbl_t *g = G(m);
+	g->phase_deadline = g->now + (uint64_t)m->cfg.connect_timeout_ms * 1000u;
+}
+
+/* What connecting reads: buffer sizes, settings, work offsets. */
+static void enter_init(mill_t *m)
+{
+	grbl_t *g = G(m);
+	g->phase = PHASE_INIT;
+	connect_deadline_from_now(m);
+	drop_commands(g);
+	queue_command(m, "$I", ORIGIN_INFO);
+	queue_command(m, "$$", ORIGIN_SETTINGS);
+	queue_command(m, "$#", ORIGIN_OFFSETS);
+}
+
+/* A soft reset clears GRBL's buffers and planner and keeps its position —
+ * if nothing moves when it arrives: callers have seen Idle, Hold:0, Alarm or
+ * Check, or nothing answers at all. The banner it brings is no boot. */
+static void reset_to_reconnect(mill_t *m, const char *why)
+{
+	grbl_t *g = G(m);
+	if (!m->cfg.soft_reset_on_connect) {
+		char text[192];
+		snprintf(text, sizeof text, "%s, and soft_reset_on_connect is off: reset the controller by hand", why);
+		disconnect(m, text);
+		return;
+	}
+	log_info("%s: %s; sending a soft reset", m->device, why);
+	g->reset_sent = true;
+	g->phase = PHASE_WAIT_BANNER;
+	connect_deadline_from_now(m);
+	forget_in_flight(g);
+	drop_commands(g);
+	send_realtime(m, RT_RESET);
+}
+
+/* No banner, or connect queries unanswered: before anything is reset, ask
+ * what the board is doing. A board that kept running while its port was
+ * gone (its own power supply, a replugged cable) still executes the moves
+ * it had buffered, and a reset now would abort them mid-motion (ALARM:3)
+ * and lose the position. */
+static void start_probe(mill_t *m, bool after_init)
+{
+	grbl_t *g = G(m);
+	g->phase = PHASE_PROBE;
+	g->probe_after_init = after_init;
+	g->probe_hold_sent = false;
+	connect_deadline_from_now(m);
+	forget_in_flight(g);
+	drop_commands(g);
+	send_realtime(m, RT_STATUS);
+}
+
+/* A status report answered the probe. Idle or Alarm after a missing banner:
+ * a board that simply did not reset as the port opened, read it as it is.
+ * Moving: `!` first and wait for Hold:0. Held, in check mode, or not
+ * answering the connect queries (a held board with a full planner parses
+ * no line, so `$I` waits behind the old program forever): soft reset, which
+ * from a standstill keeps the position, and read it after the banner. */
+static void probe_answered(mill_t *m, mill_state_t state, bool hold_complete)
+{
+	grbl_t *g = G(m);
+	connect_deadline_from_now(m);
+	if (state == MILL_RUN || state == MILL_JOG || (state == MILL_HOLD && !hold_complete)) {
+		if (!g->probe_hold_sent) {
+			log_info("%s: the controller is still moving (%s); holding it before a reset", m->device,
+				 mill_state_name(state));
+			g->probe_hold_sent = true;
+			send_realtime(m, RT_HOLD_AND_STATUS);
+		}
+		return;
+	}
+	if ((state == MILL_IDLE || state == MILL_ALARM || state == MILL_SLEEP) && !g->probe_after_init &&
+	    !g->probe_hold_sent) {
+		enter_init(m);
+		return;
+	}
+	char why[128];
+	snprintf(why, sizeof why, "%s (%s%s)",
+		 g->probe_after_init ? "the controller does not answer the connect queries" : "the controller is busy",
+		 mill_state_name(state), state == MILL_HOLD ? ", stopped" : "");
+	reset_to_reconnect(m, why);
+}
+
+/* The banner, a probe answer or a connect query is overdue. */
+static void connect_timed_out(mill_t *m)
+{
+	grbl_t *g = G(m);
+	char why[192];
+	switch (g->phase) {
+	case PHASE_WAIT_BANNER:
+		if (!g->reset_sent) {
+			log_info("%s: no banner within %u ms; asking for its state", m->device, m->cfg.connect_timeout_ms);
+			start_probe(m, false);
+			return;
+		}
+		snprintf(why, sizeof why, "no GRBL banner from %s within %u ms after a soft reset: is a GRBL controller connected at %u baud?",
+			 m->device, m->cfg.connect_timeout_ms, m->cfg.baud);
+		break;
+	case PHASE_PROBE:
+		if (!g->reset_sent && !g->probe_hold_sent) {
+			reset_to_reconnect(m, "no answer to a status query");
+			return;
+		}
+		snprintf(why, sizeof why, "no status report from %s within %u ms%s: is a GRBL controller connected at %u baud?",
+			 m->device, m->cfg.connect_timeout_ms, g->probe_hold_sent ? " after a feed hold" : "", m->cfg.baud);
+		break;
+	case PHASE_INIT:
+		if (!g->reset_sent) {
+			log_info("%s: a connect query went unanswered for %u ms; asking for its state", m->device,
+				 m->cfg.connect_timeout_ms);
+			start_probe(m, true);
+			return;
+		}
+		snprintf(why, sizeof why, "%s answers no connect query ($I, $$, $#) within %u ms, even after a soft reset",
+			 m->device, m->cfg.connect_timeout_ms);
+		break;
+	default:
+		return;
+	}
+	disconnect(m, why);
 }
 
 /* ---------------------------------------------------------------- replies */
@@ -514,6 +659,10 @@ static void status_received(mill_t *m, char *body)
 			m->status.mpos[i] = pos[i] + g->wco[i];
 		}
 	}
+	if (g->phase == PHASE_PROBE) {
+		probe_answered(m, state, hold_complete);
+		return;
+	}
 	if (state != MILL_ALARM)
 		m->status.alarm = 0;
 	set_state(m, state, hold_complete);
@@ -566,14 +715,6 @@ static void status_received(mill_t *m, char *body)
 	}
 }
 
-/* What connecting reads: buffer sizes, settings, work offsets. */
-static void queue_init_commands(mill_t *m)
-{
-	queue_command(m, "$I", ORIGIN_INFO);
-	queue_command(m, "$$", ORIGIN_SETTINGS);
-	queue_command(m, "$#", ORIGIN_OFFSETS);
-}
-
 static void banner_received(mill_t *m, const char *line)
 {
 	grbl_t *g = G(m);
@@ -582,18 +723,16 @@ static void banner_received(mill_t *m, const char *line)
 	bool lost = g->sent_count || (g->job != JOB_NONE && g->job != JOB_STOPPED);
 	forget_in_flight(g);
 	m->status.planner_blocks_free = m->info.planner_blocks;
-	if (g->phase == PHASE_WAIT_BANNER) {
+	if (g->phase == PHASE_WAIT_BANNER || g->phase == PHASE_PROBE) {
 		/* A banner before our soft reset: the board booted as the port
 		 * opened, and GRBL starts its machine position from zero. */
 		m->info.reset_on_open = !g->reset_sent;
-		g->phase = PHASE_INIT;
-		queue_init_commands(m);
+		enter_init(m);
 		return;
 	}
 	if (g->phase == PHASE_INIT) {
 		/* reset again while reading settings: start the reading over */
-		drop_commands(g);
-		queue_init_commands(m);
+		enter_init(m);
 		return;
 	}
 	if (g->cancel == CANCEL_RESETTING) {
@@ -663,6 +802,7 @@ static void parse_options(mill_t *m, const char *line)
 static void init_answered(mill_t *m, enum origin origin, bool ok)
 {
 	grbl_t *g = G(m);
+	connect_deadline_from_now(m);
 	if (origin == ORIGIN_INFO) {
 		if (m->info.rx_buffer <= 0) {
 			log_warning(-EPROTO, "%s: $I did not report the buffer sizes ([OPT:...,blocks,rx]); streaming with send-response", m->device);
@@ -877,24 +1017,22 @@ static void check_stall(mill_t *m)
 	mill_emit(m, MILL_EVENT_STALLED, 0, 0, text);
 }
 
+/* Status is polled once connected, and while a probe waits for a hold. */
+static bool polling(const grbl_t *g)
+{
+	return (g->phase >= PHASE_WAIT_STATUS && g->phase != PHASE_OFFLINE) ||
+	       (g->phase == PHASE_PROBE && g->probe_hold_sent);
+}
+
 static void run_timers(mill_t *m)
 {
 	grbl_t *g = G(m);
-	if (g->phase == PHASE_WAIT_BANNER && g->now >= g->phase_deadline) {
-		if (m->cfg.soft_reset_on_connect && !g->reset_sent) {
-			log_info("%s: no banner within %u ms; sending a soft reset", m->device, m->cfg.connect_timeout_ms);
-			g->reset_sent = true;
-			g->phase_deadline = g->now + (uint64_t)m->cfg.connect_timeout_ms * 1000u;
-			send_realtime(m, RT_RESET);
-		} else {
-			char why[160];
-			snprintf(why, sizeof why, "no GRBL banner from %s within %u ms%s: is a GRBL controller connected at %u baud?",
-				 m->device, m->cfg.connect_timeout_ms, g->reset_sent ? " after a soft reset" : "", m->cfg.baud);
-			disconnect(m, why);
+	if (g->phase <= PHASE_INIT && g->now >= g->phase_deadline) {
+		connect_timed_out(m);
+		if (g->fd < 0)
 			return;
-		}
 	}
-	if (g->phase >= PHASE_WAIT_STATUS && g->phase != PHASE_OFFLINE && g->now >= g->next_poll) {
+	if (polling(g) && g->now >= g->next_poll) {
 		if (!g->status_sent_at || g->now - g->status_sent_at > STATUS_REPLY_LOST_USEC)
 			send_realtime(m, RT_STATUS);
 		g->next_poll = g->now + 1000000u / m->cfg.status_hz;
@@ -930,11 +1068,13 @@ static int grbl_open(mill_t *m)
 	g->last_rx = g->now;
 	/* An adopted descriptor is a link that was already talking: no banner will come. */
 	g->phase = m->cfg.fd >= 0 ? PHASE_INIT : PHASE_WAIT_BANNER;
-	g->phase_deadline = g->now + (uint64_t)m->cfg.connect_timeout_ms * 1000u;
 	m->priv = g;
+	connect_deadline_from_now(m);
 	m->info.planner_blocks = 15;
-	if (g->phase == PHASE_INIT)
-		queue_init_commands(m);
+	if (g->phase == PHASE_INIT) {
+		enter_init(m);
+		queue_window(m);  /* written once the caller polls: no event can come from here */
+	}
 	m->status.state = MILL_CONNECTING;
 	return 0;
 }
@@ -966,7 +1106,9 @@ static uint64_t grbl_next_deadline(const mill_t *m)
 	const grbl_t *g = G(m);
 	if (g->fd < 0)
 		return UINT64_MAX;
-	uint64_t d = g->phase == PHASE_WAIT_BANNER ? g->phase_deadline : g->next_poll;
+	uint64_t d = g->phase <= PHASE_INIT ? g->phase_deadline : UINT64_MAX;
+	if (polling(g))
+		d = MIN(d, g->next_poll);
 	uint64_t limit = (uint64_t)m->cfg.stall_timeout_ms * 1000u;
 	if (g->sent_count && !g->stall_reported)
 		d = MIN(d, g->last_rx + limit);

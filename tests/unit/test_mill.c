@@ -249,17 +249,26 @@ static bool run_until(struct run *r, int kind, unsigned times, double bound_s)
 	return true;
 }
 
-static int open_driver(struct run *r, const struct sim *s, mill_stream_protocol_t protocol, bool check_first)
+/* Opens the driver on the simulator's port, or adopts `adopt_fd` (an
+ * already open port, as the daemon takes one from systemd's fd store). */
+static int open_driver_on(struct run *r, const struct sim *s, mill_stream_protocol_t protocol, bool check_first,
+			  int adopt_fd)
 {
 	mill_config_t cfg;
 	mill_config_defaults(&cfg);
 	cfg.device = s->tty;
+	cfg.fd = adopt_fd;
 	cfg.protocol = protocol;
 	cfg.check_first = check_first;
 	cfg.stall_timeout_ms = 500;
 	cfg.connect_timeout_ms = 1000;
 	r->sim = s;
 	return mill_open(&cfg, on_event, r, &r->m);
+}
+
+static int open_driver(struct run *r, const struct sim *s, mill_stream_protocol_t protocol, bool check_first)
+{
+	return open_driver_on(r, s, protocol, check_first, -1);
 }
 
 /* Starts a simulator and a connected driver streaming `prog`. */
@@ -870,4 +879,84 @@ TEST(eeprom_writes_go_alone)
 	close(fd);
 	sim_stop(&s);
 	EXPECT(sim_stat(&s, "eeprom_writes_with_input") >= 2);
+}
+
+/* Slow moves along X (1 mm/s): the board is still busy with them seconds
+ * after they were sent. */
+static void make_slow_moves(struct program *p, size_t n)
+{
+	size_t cap = 0;
+	*p = (struct program){ 0 };
+	add_line(p, &cap, "G21 G90 G1 F60");
+	for (size_t i = 0; i < n; i++)
+		add_line(p, &cap, "X%zu", i + 1);
+}
+
+TEST(reconnecting_to_a_moving_board_holds_it_before_any_reset)
+{
+	struct program prog;
+	make_slow_moves(&prog, 12);
+	char link[200];
+	snprintf(link, sizeof link, "%.180s/port", harness_tmpdir());
+	/* the cable is pulled at line 6; the board, on its own supply, runs on */
+	const char *const extra[] = { "--link", link, "--unplug-at", "6", "--unplug-for", "0.3", NULL };
+	struct sim s = { 0 };
+	struct run r = { 0 }, r2 = { 0 };
+	ASSERT_OK(sim_start(&s, "1", extra));
+	snprintf(s.tty, sizeof s.tty, "%s", link);
+	if (open_driver(&r, &s, MILL_STREAM_COUNTING, false) < 0 || !run_until(&r, MILL_EVENT_CONNECTED, 1, 10)) {
+		harness_fail(__FILE__, __LINE__, "no first connection");
+		goto out;
+	}
+	EXPECT_OK(mill_start(r.m, (const char *const *)prog.lines, prog.n));
+	EXPECT(run_until(&r, MILL_EVENT_DISCONNECTED, 1, 10));
+	mill_close(r.m);
+	r.m = NULL;
+	for (int i = 0; i < 100 && access(link, F_OK) < 0; i++)
+		usleep(50000);
+	/* no banner comes (nothing reset the board); it is still moving */
+	ASSERT_OK(open_driver(&r2, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r2, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT_INT_EQ(r2.count[MILL_EVENT_ALARM], 0);
+	EXPECT_INT_EQ(mill_status(r2.m)->state, MILL_IDLE);
+	EXPECT(mill_status(r2.m)->mpos[0] > 0);  /* it had moved, and kept that position */
+	EXPECT(!mill_info(r2.m)->reset_on_open);
+out:
+	finish(&r2, &s);
+	EXPECT_NEAR(sim_stat(&s, "alarms"), 0, 0);  /* a reset while moving would be ALARM:3 */
+	EXPECT_NEAR(sim_stat(&s, "resets"), 1, 0);  /* its buffered moves were cleared from Hold:0 */
+	free_program(&prog);
+}
+
+TEST(an_adopted_port_to_a_held_board_with_buffered_lines_connects)
+{
+	struct program prog;
+	make_slow_moves(&prog, 18);  /* 15 fill the planner, the rest wait unparsed */
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	ASSERT_OK(sim_start(&s, "1", NULL));
+	int fd = open(s.tty, O_RDWR | O_NOCTTY | O_CLOEXEC | O_NONBLOCK);
+	ASSERT(fd >= 0);
+	struct termios t;
+	tcgetattr(fd, &t);
+	cfmakeraw(&t);
+	tcsetattr(fd, TCSANOW, &t);
+	/* an earlier daemon streamed these and held the machine, then restarted */
+	for (size_t i = 0; i < prog.n; i++)
+		EXPECT(write(fd, prog.lines[i], strlen(prog.lines[i])) > 0 && write(fd, "\n", 1) == 1);
+	usleep(300000);
+	EXPECT(write(fd, "!", 1) == 1);
+	usleep(300000);
+	tcflush(fd, TCIFLUSH);  /* its answers went to the old daemon */
+	ASSERT_OK(open_driver_on(&r, &s, MILL_STREAM_COUNTING, false, fd));
+	/* `$I` waits behind the held program: the connect deadline finds it held */
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	EXPECT_INT_EQ(r.count[MILL_EVENT_ALARM], 0);
+	EXPECT_INT_EQ(mill_status(r.m)->state, MILL_IDLE);
+	EXPECT(mill_status(r.m)->mpos[0] > 0);
+	EXPECT_INT_EQ(mill_info(r.m)->rx_buffer, 128);
+	finish(&r, &s);
+	EXPECT_NEAR(sim_stat(&s, "alarms"), 0, 0);
+	EXPECT_NEAR(sim_stat(&s, "resets"), 1, 0);
+	free_program(&prog);
 }
