@@ -194,9 +194,11 @@ static void client_read(client_t *c)
 		}
 		char *line;
 		size_t len;
-		while (!c->closing && (r = frame_next_line(&c->in, &line, &len)) == 1)
+		while (!c->closing && (r = frame_next_line(&c->in, &line, &len)) == 1) {
 			if (len > 0)
 				client_handle_line(c, line, len);
+			frame_drop_line_fds(&c->in);
+		}
 		if (r == -EMSGSIZE && !c->closing) {
 			log_info("client %u (uid %u): request line over the limit, closing", c->serial,
 				 (unsigned)c->uid);

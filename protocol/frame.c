@@ -43,8 +43,9 @@ static int reader_reserve(frame_reader_t *r, size_t need)
 	return 0;
 }
 
-static void reader_keep_fds(frame_reader_t *r, struct msghdr *msg)
+static void reader_keep_fds(frame_reader_t *r, struct msghdr *msg, size_t n_read)
 {
+	unsigned long long arrived_at = r->consumed + r->len + n_read - 1;
 	for (struct cmsghdr *c = CMSG_FIRSTHDR(msg); c; c = CMSG_NXTHDR(msg, c)) {
 		if (c->cmsg_level != SOL_SOCKET || c->cmsg_type != SCM_RIGHTS)
 			continue;
@@ -52,6 +53,7 @@ static void reader_keep_fds(frame_reader_t *r, struct msghdr *msg)
 		int *fds = (int *)CMSG_DATA(c);
 		for (size_t i = 0; i < n; i++) {
 			if (r->n_fds < FRAME_MAX_FDS) {
+				r->fd_arrived_at[r->n_fds] = arrived_at;
 				r->fds[r->n_fds++] = fds[i];
 			} else {
 				close(fds[i]);
@@ -77,7 +79,8 @@ int frame_read(frame_reader_t *r, int fd)
 	ssize_t n = recvmsg(fd, &msg, MSG_DONTWAIT | MSG_CMSG_CLOEXEC);
 	if (n < 0)
 		return errno == EWOULDBLOCK ? -EAGAIN : negative_errno();
-	reader_keep_fds(r, &msg);
+	if (n > 0)
+		reader_keep_fds(r, &msg, (size_t)n);
 	if (msg.msg_flags & MSG_CTRUNC)
 		r->fd_overflow = true;
 	r->len += (size_t)n;
@@ -141,6 +144,8 @@ int frame_next_line(frame_reader_t *r, char **line, size_t *len)
 	*line = base;
 	*len = line_len;
 	size_t used = (size_t)(nl - base) + 1;
+	r->consumed += used;
+	r->line_end = r->consumed;
 	r->start += used;
 	r->len -= used;
 	r->scanned = 0;
@@ -149,13 +154,28 @@ int frame_next_line(frame_reader_t *r, char **line, size_t *len)
 	return 1;
 }
 
+static void reader_forget_fd(frame_reader_t *r, size_t i)
+{
+	r->n_fds--;
+	memmove(r->fds + i, r->fds + i + 1, (r->n_fds - i) * sizeof *r->fds);
+	memmove(r->fd_arrived_at + i, r->fd_arrived_at + i + 1, (r->n_fds - i) * sizeof *r->fd_arrived_at);
+}
+
 int frame_take_fd(frame_reader_t *r)
 {
-	if (r->n_fds == 0)
+	if (r->n_fds == 0 || r->fd_arrived_at[0] >= r->line_end)
 		return -1;
 	int fd = r->fds[0];
-	memmove(r->fds, r->fds + 1, (--r->n_fds) * sizeof(int));
+	reader_forget_fd(r, 0);
 	return fd;
+}
+
+void frame_drop_line_fds(frame_reader_t *r)
+{
+	while (r->n_fds > 0 && r->fd_arrived_at[0] < r->line_end) {
+		close(r->fds[0]);
+		reader_forget_fd(r, 0);
+	}
 }
 
 void frame_writer_init(frame_writer_t *w, size_t max_buffer)

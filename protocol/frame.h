@@ -9,9 +9,15 @@
  * and then closes the connection on, because the rest of the stream can no
  * longer be trusted to start at a line boundary.
  *
- * The reader also collects file descriptors passed with SCM_RIGHTS; they
- * queue in arrival order and a request that names a passed descriptor
- * takes the oldest. The writer is a buffer in front of a non-blocking
+ * The reader also collects file descriptors passed with SCM_RIGHTS. A
+ * descriptor belongs to the line it arrived with. A recvmsg() on a Unix
+ * stream socket may glue earlier data to the sendmsg() that carried
+ * descriptors, but it stops right after that one, so the last byte read
+ * is always that sendmsg's: the reader notes its stream position, and a
+ * request may take only descriptors that arrived no later than the end of
+ * its own line. (A sender passes a descriptor with the bytes of one line,
+ * as frame_send_fds does.) Once a request is handled, those it
+ * left are closed: a refused request's descriptor never passes to the next. The writer is a buffer in front of a non-blocking
  * socket: queueing never blocks, and a peer that does not read until the
  * buffer passes its cap is the caller's to drop.
  */
@@ -29,7 +35,10 @@ typedef struct frame_reader {
 	size_t scanned;           /* bytes of the pending line already searched for '\n' */
 	size_t max_line, max_inline_line;
 	int fds[FRAME_MAX_FDS];
+	unsigned long long fd_arrived_at[FRAME_MAX_FDS]; /* stream position of the last byte each came with */
 	size_t n_fds;
+	unsigned long long consumed; /* stream position of buf[start] */
+	unsigned long long line_end; /* stream position just past the last line returned */
 	bool fd_overflow;         /* more descriptors arrived than fit: they were closed */
 } frame_reader_t;
 
@@ -44,8 +53,12 @@ int frame_feed(frame_reader_t *r, const void *data, size_t len);
  * valid until the next call on `r`. Returns 1 with a line, 0 when more bytes
  * are needed, -EMSGSIZE when the pending line is over its bound. */
 int frame_next_line(frame_reader_t *r, char **line, size_t *len);
-/* Takes the oldest passed descriptor (the caller owns it), or -1. */
+/* Takes the oldest descriptor passed with the last line returned (or an
+ * earlier one); the caller owns it. -1 if there is none. */
 int frame_take_fd(frame_reader_t *r);
+/* Closes the descriptors the last line returned (and earlier ones) brought
+ * and nobody took; those that came with later lines stay. */
+void frame_drop_line_fds(frame_reader_t *r);
 /* Whether the line is allowed the inline-image bound. */
 bool frame_line_may_be_large(const char *text, size_t len);
 

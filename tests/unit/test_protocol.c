@@ -171,6 +171,10 @@ TEST(descriptors_pass_over_a_socketpair)
 	frame_reader_t r;
 	frame_reader_init(&r, 64, 64);
 	EXPECT_INT_EQ(frame_read(&r, sv[1]), 8);
+	EXPECT_INT_EQ(frame_take_fd(&r), -1); /* its line is not read yet */
+	char *line;
+	size_t len;
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
 	int fd = frame_take_fd(&r);
 	ASSERT(fd >= 0);
 	EXPECT(write(pipefd[1], "z", 1) == 1);
@@ -183,6 +187,46 @@ TEST(descriptors_pass_over_a_socketpair)
 	close(pipefd[1]);
 	close(sv[0]);
 	close(sv[1]);
+}
+
+/* Three requests sent at once: the first brings a descriptor nobody takes
+ * (a refused submit), the second brings none, the third brings its own. The
+ * second must not get the first's or the third's, and the third its own. */
+TEST(a_descriptor_belongs_to_the_line_it_came_with)
+{
+	int sv[2], a[2], b[2];
+	ASSERT(socketpair(AF_UNIX, SOCK_STREAM, 0, sv) == 0);
+	ASSERT(pipe(a) == 0 && pipe(b) == 0);
+	ASSERT_OK(frame_send_fds(sv[0], "{\"n\":1}\n", 8, &a[0], 1));
+	ASSERT_OK(frame_send_fds(sv[0], "{\"n\":2}\n", 8, NULL, 0));
+	ASSERT_OK(frame_send_fds(sv[0], "{\"n\":3}\n", 8, &b[0], 1));
+	frame_reader_t r;
+	frame_reader_init(&r, 64, 64);
+	int got = 0;
+	for (int k; got < 24 && (k = frame_read(&r, sv[1])) > 0;)
+		got += k;
+	EXPECT_INT_EQ(got, 24);
+	char *line;
+	size_t len;
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
+	frame_drop_line_fds(&r); /* request 1 refused: its descriptor is closed */
+	EXPECT_INT_EQ(r.n_fds, 1);
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
+	EXPECT_INT_EQ(frame_take_fd(&r), -1); /* request 2 brought none */
+	frame_drop_line_fds(&r);
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
+	int fd = frame_take_fd(&r);
+	ASSERT(fd >= 0);
+	EXPECT(write(b[1], "b", 1) == 1);
+	char c = 0;
+	EXPECT(read(fd, &c, 1) == 1 && c == 'b');
+	close(fd);
+	frame_reader_free(&r);
+	for (int i = 0; i < 2; i++) {
+		close(a[i]);
+		close(b[i]);
+		close(sv[i]);
+	}
 }
 
 TEST(writer_buffers_up_to_its_cap)
