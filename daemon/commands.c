@@ -193,12 +193,20 @@ static int cmd_submit(command_ctx_t *ctx)
 	if (image_len == 0)
 		return fail(ctx, PROTO_E_INVALID, "the image is empty");
 
-	job->id = d->queue.next_id;
 	snprintf(job->name, sizeof job->name, "%s", name);
 	job->owner = ctx->c->uid;
 	job->state = JOB_QUEUED;
 	job->created_usec = job->updated_usec = now_realtime();
-	r = spool_create_job(d->cfg.spool_dir, job, image, image_len);
+	/* An id whose directory exists (put there by hand, or by a crash the
+	 * restart could not clean up) is skipped, never reused. */
+	for (unsigned tries = 0;; tries++) {
+		job->id = d->queue.next_id;
+		r = spool_create_job(d->cfg.spool_dir, job, image, image_len);
+		if (r != -EEXIST || tries == 1000)
+			break;
+		log_warning(r, "spool: job %u's directory exists already; skipping that id", job->id);
+		d->queue.next_id++;
+	}
 	if (r < 0)
 		return fail(ctx, PROTO_E_INTERNAL, "cannot write the job to the spool %s: %s; make room there and submit "
 			    "again", d->cfg.spool_dir, strerror(-r));

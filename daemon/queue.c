@@ -132,9 +132,11 @@ int queue_restore(queue_t *q, const char *spool, void (*on_stopped)(void *userda
 {
 	job_t **jobs;
 	size_t n;
-	int r = spool_load_jobs(spool, &jobs, &n);
+	unsigned highest_id;
+	int r = spool_load_jobs(spool, &jobs, &n, &highest_id);
 	if (r < 0)
 		return r;
+	q->next_id = MAX(q->next_id, highest_id + 1);
 	if (n > 1)
 		qsort(jobs, n, sizeof *jobs, by_id);
 	_cleanup_free_ unsigned *order = NULL;

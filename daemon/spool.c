@@ -11,9 +11,6 @@
 #include <string.h>
 #include <sys/stat.h>
 
-static const char *const spool_files[] = { SPOOL_IMAGE, SPOOL_PARAMS, SPOOL_STATE, SPOOL_PLAN, SPOOL_PROGRAM, SPOOL_PITMAP_PNG,
-					   SPOOL_PITMAP, SPOOL_PREVIEW, SPOOL_METRICS, SPOOL_PITLOG };
-
 static int mkdir_exist_ok(const char *path, mode_t mode)
 {
 	if (mkdir(path, mode) == 0 || errno == EEXIST)
@@ -91,18 +88,34 @@ int spool_save_state(const char *spool, const job_t *job)
 	return write_json(spool, job->id, SPOOL_STATE, job_state_save_json(job));
 }
 
+/* Every entry goes, not only the files the spool names: a crash inside an
+ * atomic write leaves its temporary file, which would keep rmdir() from
+ * removing the directory (and its id from ever being free). */
 int spool_remove_job(const char *spool, unsigned id)
 {
 	char path[PATH_MAX];
-	for (size_t i = 0; i < ARRAY_SIZE(spool_files); i++)
-		if (spool_path(spool, id, spool_files[i], path, sizeof path) == 0)
-			(void)unlink(path);
 	int r = spool_path(spool, id, NULL, path, sizeof path);
 	if (r < 0)
 		return r;
+	DIR *d = opendir(path);
+	if (d) {
+		for (struct dirent *de; (de = readdir(d));)
+			if (strcmp(de->d_name, ".") && strcmp(de->d_name, ".."))
+				(void)unlinkat(dirfd(d), de->d_name, 0);
+		closedir(d);
+	}
 	if (rmdir(path) < 0)
 		return negative_errno();
 	return fsync_parent_dir(path);
+}
+
+/* state.json is the last file spool_create_job writes before the submit is
+ * answered: a directory without one is a submit that never completed (a
+ * crash or power loss in the middle), which no client was told of. */
+static bool job_was_acknowledged(const char *spool, unsigned id)
+{
+	char path[PATH_MAX];
+	return spool_path(spool, id, SPOOL_STATE, path, sizeof path) < 0 || access(path, F_OK) == 0 || errno != ENOENT;
 }
 
 static json_t *read_json(const char *spool, unsigned id, const char *name, char *err, size_t errsz)
@@ -143,8 +156,9 @@ static int load_job(const char *spool, unsigned id, job_t *job, char *err, size_
 	return r;
 }
 
-int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n)
+int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n, unsigned *ret_highest_id)
 {
+	*ret_highest_id = 0;
 	char path[PATH_MAX];
 	if ((size_t)snprintf(path, sizeof path, "%s/jobs", spool) >= sizeof path)
 		return -ENAMETOOLONG;
@@ -159,6 +173,17 @@ int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n)
 		unsigned long id = strtoul(de->d_name, &end, 10);
 		if (de->d_name[0] < '1' || de->d_name[0] > '9' || *end || id > UINT32_MAX)
 			continue;
+		/* The id is taken even if the job cannot be loaded: a new job must
+		 * never be given a directory that exists. */
+		*ret_highest_id = MAX(*ret_highest_id, (unsigned)id);
+		if (!job_was_acknowledged(spool, (unsigned)id)) {
+			log_notice("spool: removing job %lu's directory: its submit never completed (no state.json), "
+				   "so no client was told of it", id);
+			int k = spool_remove_job(spool, (unsigned)id);
+			if (k < 0)
+				log_warning(k, "spool: cannot remove job %lu's directory: %s", id, strerror(-k));
+			continue;
+		}
 		job_t *job = calloc(1, sizeof *job);
 		job_t **grown = job ? realloc(jobs, (n + 1) * sizeof *jobs) : NULL;
 		if (!grown) {

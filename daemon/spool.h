@@ -48,12 +48,14 @@ int spool_read(const char *spool, unsigned id, const char *name, size_t max, cha
 /* The pits confirmed in the job's journal (pits.log): the first pit a
  * stopped job has not drilled for certain. 0 without a journal. */
 size_t spool_journaled_pits(const char *spool, unsigned id);
-/* Removes the job's directory and everything the spool puts in it. */
+/* Removes the job's directory and everything in it. */
 int spool_remove_job(const char *spool, unsigned id);
 
 /* Loads every job (unordered). Jobs whose files are unreadable are skipped
- * with a warning, never fatal: one bad directory must not stop the daemon. */
-int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n);
+ * with a warning, never fatal: one bad directory must not stop the daemon;
+ * a directory of a submit that never completed is removed. The highest id
+ * of any job directory, loadable or not, goes to *ret_highest_id. */
+int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n, unsigned *ret_highest_id);
 
 /* queue.json: {"order":[ids...],"paused":bool,"pause_reason":"..."} */
 int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paused, const char *pause_reason);
