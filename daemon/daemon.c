@@ -415,7 +415,7 @@ void daemon_unpause_queue(daemon_t *d, const char *why)
 
 int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 {
-	*d = (daemon_t){ 0 };
+	*d = (daemon_t){ .spool_lock_fd = -1 };
 	/* The descriptors systemd passed are taken before anything here opens
 	 * one: a launcher that announces a descriptor it did not pass is then
 	 * refused, instead of our taking (and closing) one of our own that got
@@ -432,6 +432,8 @@ int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 	if (r < 0)
 		return log_error(r, "%s", err);
 	r = spool_prepare(d->cfg.spool_dir, err, sizeof err);
+	if (r >= 0)
+		r = spool_lock(d->cfg.spool_dir, &d->spool_lock_fd, err, sizeof err);
 	if (r < 0)
 		return log_error(r, "%s", err);
 
@@ -507,4 +509,6 @@ void daemon_done(daemon_t *d)
 	queue_free(&d->queue);
 	config_free(&d->cfg);
 	free(d->config_path);
+	if (d->spool_lock_fd >= 0)
+		close(d->spool_lock_fd);
 }

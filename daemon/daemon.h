@@ -34,6 +34,7 @@ typedef struct daemon {
 	server_t *server;
 	session_t *session;
 	listen_fds_t listen;            /* what systemd passed: the socket, the kept serial port */
+	int spool_lock_fd;              /* held while we run: one daemon per spool */
 
 	job_t *planning_job;            /* the job the worker plans, or NULL */
 	worker_t *worker;

@@ -353,6 +353,14 @@ static void listener_path(int fd, char *path, size_t size)
 		snprintf(path, size, "%.*s", (int)sizeof sa.sun_path, sa.sun_path);
 }
 
+/* A socket file is stale when connecting to it is refused; another daemon's
+ * live socket (one with its own spool) is never taken over. */
+static bool someone_listens(const struct sockaddr_un *sa)
+{
+	_cleanup_close_ int fd = socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+	return fd >= 0 && (connect(fd, (const struct sockaddr *)sa, sizeof *sa) == 0 || errno == EAGAIN);
+}
+
 /* A socket systemd passed, or one we create. Creating one replaces only a
  * stale socket file, never any other kind of file. */
 static int open_listener(server_t *s, daemon_t *d)
@@ -382,6 +390,9 @@ static int open_listener(server_t *s, daemon_t *d)
 	if (lstat(cfg->socket_path, &st) == 0) {
 		if (!S_ISSOCK(st.st_mode))
 			return log_error(-EEXIST, "%s exists and is not a socket; refusing to replace it", cfg->socket_path);
+		if (someone_listens(&sa))
+			return log_error(-EADDRINUSE, "another process is listening on %s; stop it, or give this pitmilld "
+					 "its own [daemon] socket", cfg->socket_path);
 		unlink(cfg->socket_path);
 	}
 	int fd = socket(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);

@@ -7,6 +7,7 @@
 #include "common/macro.h"
 
 #include <dirent.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -29,6 +30,35 @@ int spool_prepare(const char *spool, char *err, size_t errsz)
 	if (r < 0)
 		snprintf(err, errsz, "cannot create the spool %s: %s", jobs, strerror(-r));
 	return r;
+}
+
+/* A POSIX record lock (F_SETLK), not flock(): it belongs to this process
+ * alone, so the planner child and the hooks, which fork from the daemon,
+ * never hold it after the daemon is gone, and F_GETLK names the holder. */
+int spool_lock(const char *spool, int *ret_fd, char *err, size_t errsz)
+{
+	char path[PATH_MAX];
+	if ((size_t)snprintf(path, sizeof path, "%s/lock", spool) >= sizeof path)
+		return -ENAMETOOLONG;
+	_cleanup_close_ int fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0640);
+	if (fd < 0) {
+		int r = negative_errno();
+		snprintf(err, errsz, "cannot open %s: %s", path, strerror(-r));
+		return r;
+	}
+	struct flock lock = { .l_type = F_WRLCK, .l_whence = SEEK_SET };
+	if (fcntl(fd, F_SETLK, &lock) < 0) {
+		int r = negative_errno();
+		struct flock holder = { .l_type = F_WRLCK, .l_whence = SEEK_SET };
+		if ((r == -EAGAIN || r == -EACCES) && fcntl(fd, F_GETLK, &holder) == 0 && holder.l_type != F_UNLCK)
+			snprintf(err, errsz, "the spool %s is in use by another pitmilld (pid %d); stop it first, or give "
+				 "this one its own [daemon] spool", spool, (int)holder.l_pid);
+		else
+			snprintf(err, errsz, "cannot lock %s: %s", path, strerror(-r));
+		return r == -EACCES ? -EAGAIN : r;
+	}
+	*ret_fd = TAKE_FD(fd);
+	return 0;
 }
 
 int spool_path(const char *spool, unsigned id, const char *name, char *buf, size_t bufsz)

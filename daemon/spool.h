@@ -38,6 +38,9 @@
 
 /* Creates SPOOL and SPOOL/jobs if missing. */
 int spool_prepare(const char *spool, char *err, size_t errsz);
+/* One daemon per spool: locks SPOOL/lock for as long as *ret_fd stays open;
+ * -EAGAIN (and err naming the holder's pid) if another process has it. */
+int spool_lock(const char *spool, int *ret_fd, char *err, size_t errsz);
 /* SPOOL/jobs/ID[/NAME] into buf (NAME may be NULL). */
 int spool_path(const char *spool, unsigned id, const char *name, char *buf, size_t bufsz);
 /* Creates the job's directory with its image, params.json and state.json. */
