@@ -148,12 +148,25 @@ static void start_planning(daemon_t *d)
 	daemon_set_state(d, job, JOB_PLANNING, NULL);
 }
 
+/* Every state change schedules, and scheduling changes states: a call made
+ * while the scheduler runs only asks it to go round once more. Without
+ * that, a run of jobs that each fail to start would recurse once per job,
+ * and a few thousand of them would overflow the stack. */
 void daemon_schedule(daemon_t *d)
 {
 	if (d->stopping)
 		return;
-	start_planning(d);
-	session_start_next(d, NULL, false);
+	if (d->scheduling) {
+		d->schedule_again = true;
+		return;
+	}
+	d->scheduling = true;
+	do {
+		d->schedule_again = false;
+		start_planning(d);
+		session_start_next(d, NULL, false);
+	} while (d->schedule_again && !d->stopping);
+	d->scheduling = false;
 }
 
 int daemon_cancel_job(daemon_t *d, job_t *job, char *err, size_t errsz)
@@ -307,12 +320,23 @@ static int on_cleanup(sd_event_source *s, uint64_t usec, void *userdata)
 	return 0;
 }
 
+static int check_machine_config(const daemon_config_t *cfg, const char *path, char *err, size_t errsz)
+{
+	char why[768];
+	int r = session_check_config(cfg, why, sizeof why);
+	if (r < 0)
+		snprintf(err, errsz, "%s: %s", path, why);
+	return r;
+}
+
 int daemon_reload(daemon_t *d)
 {
 	daemon_config_t fresh;
 	config_init(&fresh);
 	char err[1024];
 	int r = config_load(&fresh, d->config_path, false, err, sizeof err);
+	if (r >= 0)
+		r = check_machine_config(&fresh, d->config_path, err, sizeof err);
 	if (r < 0) {
 		log_error(r, "reload: %s; keeping the running configuration", err);
 		config_free(&fresh);
@@ -429,6 +453,8 @@ int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 		return -ENOMEM;
 	char err[1024];
 	r = config_load(&d->cfg, config_path, config_must_exist, err, sizeof err);
+	if (r >= 0)
+		r = check_machine_config(&d->cfg, config_path, err, sizeof err);
 	if (r < 0)
 		return log_error(r, "%s", err);
 	r = spool_prepare(d->cfg.spool_dir, err, sizeof err);

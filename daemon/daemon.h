@@ -46,6 +46,7 @@ typedef struct daemon {
 	sd_event_source *exit_poll;      /* exiting waits for running hooks */
 
 	bool stopping;
+	bool scheduling, schedule_again; /* daemon_schedule is running / was asked again meanwhile */
 } daemon_t;
 
 int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist);

@@ -1014,6 +1014,16 @@ static int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *e
 	return 0;
 }
 
+int session_check_config(const daemon_config_t *cfg, char *err, size_t errsz)
+{
+	mill_config_t mc;
+	bool enabled;
+	struct machine_policy pol;
+	machine_t profile;
+	int r = machine_config(cfg, &mc, &enabled, &pol, err, errsz);
+	return r < 0 ? r : daemon_machine_profile(cfg, &profile, err, errsz);
+}
+
 int session_new(daemon_t *d, session_t **ret)
 {
 	session_t *s = calloc(1, sizeof *s);
@@ -1086,8 +1096,9 @@ void session_reconfigure(daemon_t *d)
 	}
 	s->auto_resume = pol.auto_resume;
 	s->homing_timeout_usec = pol.homing_timeout_usec;
-	if (s->job) {
-		log_warning(0, "reload: [machine] applies after job %u leaves the machine", s->job->id);
+	if (s->job || s->rec_job) {
+		log_warning(0, "reload: [machine] applies after job %u leaves the machine",
+			    (s->job ? s->job : s->rec_job)->id);
 		return;
 	}
 	s->cfg = mc;

@@ -20,6 +20,10 @@ int session_new(daemon_t *d, session_t **ret);
 void session_free(session_t *m);
 /* [machine] changed (reload): applied when no job is on the machine. */
 void session_reconfigure(daemon_t *d);
+/* Whether [machine] (driver, device, policy, program options, profile
+ * file) is usable: checked before a configuration is taken, at start and
+ * on reload, so a bad value never reaches an accepted job. */
+int session_check_config(const daemon_config_t *cfg, char *err, size_t errsz);
 
 /* Starts `job` (or the first startable planned job when NULL) if the
  * machine is free. `operator` says a person asked, which overrides
