@@ -54,6 +54,7 @@
 #include "daemon/hooks.h"
 #include "daemon/program.h"
 #include "daemon/spool.h"
+#include "common/fileio.h"
 #include "common/log.h"
 #include "common/macro.h"
 #include "common/parse.h"
@@ -86,6 +87,7 @@ struct session {
 	const char **lines;
 	size_t next_pit;            /* the first pit not journaled yet */
 	int journal_fd;
+	off_t journal_len;            /* bytes of whole lines in it */
 	uint64_t state_saved_usec;
 	bool cancelling;
 	char fail_reason[256];      /* a cancel that is really a failure */
@@ -220,13 +222,45 @@ static void tell_cutting(session_t *s, size_t lines_executed)
 	}
 }
 
-/* Pits whose completing line the machine has executed go into the journal. */
+static void hold_job(session_t *s, const char *reason);
+
+/* Whole lines or nothing: a write that fails part way (a full disk takes
+ * what fits) is cut back to the last whole line, so the lines written again
+ * later are never doubled or glued to a torn one — the journal's line count
+ * is where a resume starts. (A torn last line after a crash reads as a pit
+ * not drilled: repeated, never skipped.) */
+static int journal_append(session_t *s, const char *buf, size_t len)
+{
+	size_t done = 0;
+	int r = 0;
+	while (done < len && r == 0) {
+		ssize_t n = write(s->journal_fd, buf + done, len - done);
+		if (n < 0 && errno != EINTR)
+			r = negative_errno();
+		else if (n > 0)
+			done += (size_t)n;
+	}
+	if (r == 0 && fdatasync(s->journal_fd) < 0)
+		r = negative_errno();
+	if (r < 0) {
+		(void)!ftruncate(s->journal_fd, s->journal_len);
+		return r;
+	}
+	s->journal_len += (off_t)len;
+	return 0;
+}
+
+/* Pits whose completing line the machine has executed go into the journal.
+ * If the journal cannot take them (a full spool, a file size limit, a disk
+ * error) the job is held: cutting on would drill pits a crash could not
+ * account for. The pits not written are written again on the next call. */
 static void journal_progress(session_t *s, size_t lines_executed)
 {
 	job_t *job = s->job;
 	char buf[4096];
-	size_t len = 0;
-	while (s->next_pit < s->prog.n_pits) {
+	size_t len = 0, unwritten = s->next_pit;
+	int r = 0;
+	while (s->next_pit < s->prog.n_pits && r == 0) {
 		size_t line = s->prog.pit_line[s->next_pit];
 		if (line != GCODE_NO_LINE && line >= lines_executed)
 			break;
@@ -236,14 +270,25 @@ static void journal_progress(session_t *s, size_t lines_executed)
 		}
 		s->next_pit++;
 		if (len > sizeof buf - 32) {
-			(void)!write(s->journal_fd, buf, len);
+			r = journal_append(s, buf, len);
 			len = 0;
+			if (r == 0)
+				unwritten = s->next_pit;
 		}
 	}
-	if (len)
-		(void)!write(s->journal_fd, buf, len);
-	if (s->journal_fd >= 0)
-		fdatasync(s->journal_fd);
+	if (len && r == 0)
+		r = journal_append(s, buf, len);
+	if (r < 0) {
+		s->next_pit = unwritten;
+		char reason[256];
+		snprintf(reason, sizeof reason, "cannot write the journal (pits.log): %s; held so that no drilled pit goes "
+			 "unrecorded: make room in the spool, then resume", strerror(-r));
+		if (job->state != JOB_HELD) {
+			log_error(r, "job %u: %s", job->id, reason);
+			hold_job(s, reason);
+		}
+		return;
+	}
 	tell_cutting(s, lines_executed);
 	if (job->pits_done != s->next_pit) {
 		job->pits_done = s->next_pit;
@@ -297,8 +342,17 @@ static int start_job(session_t *s, job_t *job, size_t first_pit, char *err, size
 		s->lines[i] = s->lines_text + s->prog.line_start[i];
 	}
 	char path[PATH_MAX];
-	if (spool_path(s->d->cfg.spool_dir, job->id, SPOOL_PITLOG, path, sizeof path) == 0)
+	r = spool_path(s->d->cfg.spool_dir, job->id, SPOOL_PITLOG, path, sizeof path);
+	if (r >= 0) {
 		s->journal_fd = open(path, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC | (first_pit ? 0 : O_TRUNC), 0640);
+		s->journal_len = s->journal_fd < 0 ? -1 : lseek(s->journal_fd, 0, SEEK_END);
+		r = s->journal_len < 0 ? negative_errno() : fsync_parent_dir(path);
+	}
+	if (r < 0) {
+		release_program(s);
+		snprintf(err, errsz, "cannot open the journal %s: %s; a job does not start without one", path, strerror(-r));
+		return r;
+	}
 	if (s->spindle) {
 		r = spin_up(s, SPIN_WAIT_START, err, errsz);
 		if (r < 0) {
@@ -796,12 +850,19 @@ static void spindle_trouble(session_t *s, const char *reason)
 		stop_with_reason(s, JOB_STOP_FAULT, reason);
 		return;
 	}
+	hold_job(s, reason);
+}
+
+/* Feed hold, then the spindle stops; the queue waits for an operator. */
+static void hold_job(session_t *s, const char *reason)
+{
 	mill_hold(s->mill);
 	rearm(s);
 	s->spin_wait = SPIN_WAIT_NONE;
-	spindle_stop(s->spindle);
+	if (s->spindle)
+		spindle_stop(s->spindle);
 	daemon_pause_queue(s->d, reason);
-	daemon_set_state(s->d, job, JOB_HELD, "%s", reason);
+	daemon_set_state(s->d, s->job, JOB_HELD, "%s", reason);
 }
 
 static void on_spindle_event(void *userdata, const spindle_event_t *ev)
