@@ -417,6 +417,26 @@ static bool machine_ready(const session_t *s)
 	       mill_status(s->mill)->state == MILL_IDLE;
 }
 
+int session_can_start(daemon_t *d, char *err, size_t errsz)
+{
+	session_t *s = session_of(d);
+	const job_t *on = queue_on_machine(&d->queue);
+	if (!s || !s->enabled)
+		snprintf(err, errsz, "no machine is configured ([machine] driver in %s)", d->config_path);
+	else if (on)
+		snprintf(err, errsz, "job %u is %s on the machine; it must finish or be cancelled first", on->id,
+			 job_state_name(on->state));
+	else if (!s->mill || !s->connected)
+		snprintf(err, errsz, "the machine is not connected (see `pitmill status`)");
+	else if (s->spindle_link_lost)
+		snprintf(err, errsz, "the spindle drive is not answering (see `pitmill status`)");
+	else if (!machine_ready(s))
+		snprintf(err, errsz, "the machine is not idle (%s)", mill_state_name(mill_status(s->mill)->state));
+	else
+		return 0;
+	return -EBUSY;
+}
+
 static int on_kick(sd_event_source *src, void *userdata)
 {
 	session_t *s = userdata;
