@@ -20,11 +20,17 @@ int session_new(daemon_t *d, session_t **ret);
 void session_free(session_t *m);
 /* [machine] changed (reload): applied when no job is on the machine. */
 void session_reconfigure(daemon_t *d);
+/* Whether [machine] (driver, device, policy, program options, profile
+ * file) is usable: checked before a configuration is taken, at start and
+ * on reload, so a bad value never reaches an accepted job. */
+int session_check_config(const daemon_config_t *cfg, char *err, size_t errsz);
 
 /* Starts `job` (or the first startable planned job when NULL) if the
  * machine is free. `operator` says a person asked, which overrides
  * autostart (not a paused queue: the caller unpauses first). */
 void session_start_next(daemon_t *d, job_t *job, bool operator);
+/* 0 if a job could start on the machine now; else -EBUSY and why. */
+int session_can_start(daemon_t *d, char *err, size_t errsz);
 int session_hold(daemon_t *d, char *err, size_t errsz);
 int session_resume(daemon_t *d, char *err, size_t errsz);
 /* Continues a stopped job from its first pit not confirmed as drilled,

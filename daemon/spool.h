@@ -38,6 +38,9 @@
 
 /* Creates SPOOL and SPOOL/jobs if missing. */
 int spool_prepare(const char *spool, char *err, size_t errsz);
+/* One daemon per spool: locks SPOOL/lock for as long as *ret_fd stays open;
+ * -EAGAIN (and err naming the holder's pid) if another process has it. */
+int spool_lock(const char *spool, int *ret_fd, char *err, size_t errsz);
 /* SPOOL/jobs/ID[/NAME] into buf (NAME may be NULL). */
 int spool_path(const char *spool, unsigned id, const char *name, char *buf, size_t bufsz);
 /* Creates the job's directory with its image, params.json and state.json. */
@@ -48,12 +51,14 @@ int spool_read(const char *spool, unsigned id, const char *name, size_t max, cha
 /* The pits confirmed in the job's journal (pits.log): the first pit a
  * stopped job has not drilled for certain. 0 without a journal. */
 size_t spool_journaled_pits(const char *spool, unsigned id);
-/* Removes the job's directory and everything the spool puts in it. */
+/* Removes the job's directory and everything in it. */
 int spool_remove_job(const char *spool, unsigned id);
 
 /* Loads every job (unordered). Jobs whose files are unreadable are skipped
- * with a warning, never fatal: one bad directory must not stop the daemon. */
-int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n);
+ * with a warning, never fatal: one bad directory must not stop the daemon;
+ * a directory of a submit that never completed is removed. The highest id
+ * of any job directory, loadable or not, goes to *ret_highest_id. */
+int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n, unsigned *ret_highest_id);
 
 /* queue.json: {"order":[ids...],"paused":bool,"pause_reason":"..."} */
 int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paused, const char *pause_reason);
