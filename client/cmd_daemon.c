@@ -165,6 +165,9 @@ static int simple_with(int argc, char **argv, const char *cmd, const char *usage
 			printf(": job %lld%s", (long long)json_integer_value(job), pos ? "" : "\n");
 		if (pos)
 			printf(" is now at position %lld\n", (long long)json_integer_value(pos));
+		const char *waiting = json_string_value(json_object_get(reply, "waiting"));
+		if (waiting)
+			printf("  (%s)\n", waiting);
 	}
 	json_decref(reply);
 	return EXIT_OK;

@@ -330,8 +330,10 @@ static int cmd_resume(command_ctx_t *ctx)
 	} else if (job && job->state != JOB_PLANNED) {
 		return fail(ctx, PROTO_E_BAD_STATE, "job %u is %s; resume applies to a held, stopped or planned job",
 			    job->id, job_state_name(job->state));
-	} else if (job && session_can_start(d, ctx->err, sizeof ctx->err) < 0) {
-		return fail(ctx, PROTO_E_BAD_STATE, "job %u cannot start now: %s", job->id, ctx->err);
+	} else if (job && (r = session_can_start(d, ctx->err, sizeof ctx->err)) != 0) {
+		if (r < 0)
+			return fail(ctx, PROTO_E_BAD_STATE, "job %u cannot start: %s", job->id, ctx->err);
+		json_object_set_new(ctx->reply, "waiting", json_string(ctx->err));
 	} else if (!job && !d->queue.paused) {
 		return fail(ctx, PROTO_E_BAD_STATE, "nothing to resume: no job is held or stopped on the machine and the "
 			    "queue is not paused");

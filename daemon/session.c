@@ -417,24 +417,29 @@ static bool machine_ready(const session_t *s)
 	       mill_status(s->mill)->state == MILL_IDLE;
 }
 
-int session_can_start(daemon_t *d, char *err, size_t errsz)
+int session_can_start(daemon_t *d, char *why, size_t whysz)
 {
 	session_t *s = session_of(d);
 	const job_t *on = queue_on_machine(&d->queue);
-	if (!s || !s->enabled)
-		snprintf(err, errsz, "no machine is configured ([machine] driver in %s)", d->config_path);
-	else if (on)
-		snprintf(err, errsz, "job %u is %s on the machine; it must finish or be cancelled first", on->id,
+	if (!s || !s->enabled) {
+		snprintf(why, whysz, "no machine is configured ([machine] driver in %s)", d->config_path);
+		return -ENODEV;
+	}
+	if (on) {
+		snprintf(why, whysz, "job %u is %s on the machine; it must finish or be cancelled first", on->id,
 			 job_state_name(on->state));
-	else if (!s->mill || !s->connected)
-		snprintf(err, errsz, "the machine is not connected (see `pitmill status`)");
+		return -EBUSY;
+	}
+	if (!s->mill || !s->connected)
+		snprintf(why, whysz, "it starts once the machine is connected");
 	else if (s->spindle_link_lost)
-		snprintf(err, errsz, "the spindle drive is not answering (see `pitmill status`)");
+		snprintf(why, whysz, "it starts once the spindle drive answers");
 	else if (!machine_ready(s))
-		snprintf(err, errsz, "the machine is not idle (%s)", mill_state_name(mill_status(s->mill)->state));
+		snprintf(why, whysz, "it starts once the machine is idle (now %s)",
+			 mill_state_name(mill_status(s->mill)->state));
 	else
 		return 0;
-	return -EBUSY;
+	return 1;
 }
 
 static int on_kick(sd_event_source *src, void *userdata)

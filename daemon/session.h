@@ -29,8 +29,11 @@ int session_check_config(const daemon_config_t *cfg, char *err, size_t errsz);
  * machine is free. `operator` says a person asked, which overrides
  * autostart (not a paused queue: the caller unpauses first). */
 void session_start_next(daemon_t *d, job_t *job, bool operator);
-/* 0 if a job could start on the machine now; else -EBUSY and why. */
-int session_can_start(daemon_t *d, char *err, size_t errsz);
+/* Whether a planned job can start on the machine: 0 now; 1 once the
+ * machine gets ready by itself (connected, idle: `why` says what it waits
+ * for); negative (-ENODEV no machine, -EBUSY another job on it) if never
+ * without someone acting first, `why` saying what. */
+int session_can_start(daemon_t *d, char *why, size_t whysz);
 int session_hold(daemon_t *d, char *err, size_t errsz);
 int session_resume(daemon_t *d, char *err, size_t errsz);
 /* Continues a stopped job from its first pit not confirmed as drilled,
