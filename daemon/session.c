@@ -94,6 +94,7 @@ struct session {
 	bool shutting_down;
 
 	spindle_t *spindle;         /* [spindle] driver = modbus, else NULL */
+	char spindle_map[16];       /* the map it was opened with */
 	sd_event_source *spindle_io;
 	bool streaming;             /* the job's program is on the mill (mill_start done) */
 	enum spin_wait {
@@ -103,6 +104,8 @@ struct session {
 	} spin_wait;
 	bool cutting;               /* last told to spindle_set_cutting */
 	bool spindle_link_lost;     /* COMM_LOST without COMM_RESTORED yet: no job starts */
+
+	bool reconfigure_pending;   /* a reload came while a job was on the machine */
 
 	/* [machine] keys that are pitmilld's own, not the driver's */
 	bool auto_resume;
@@ -446,6 +449,11 @@ static int on_kick(sd_event_source *src, void *userdata)
 {
 	session_t *s = userdata;
 	daemon_t *d = s->d;
+	if (s->reconfigure_pending && !s->job && !s->rec_job && !d->stopping) {
+		log_info("reload: applying [machine] and [spindle] now that the machine is free");
+		session_reconfigure(d);
+		return 0;
+	}
 	if (!machine_ready(s) || d->stopping || queue_on_machine(&d->queue) || s->spindle_link_lost)
 		return 0;
 	if (!d->cfg.autostart || d->queue.paused)
@@ -956,8 +964,17 @@ static int open_spindle(session_t *s)
 	r = sd_event_add_io(s->d->event, &s->spindle_io, spindle_fd(s->spindle), EPOLLIN, on_spindle_io, s);
 	if (r < 0)
 		return log_error(r, "spindle: cannot watch the driver: %s", strerror(-r));
+	snprintf(s->spindle_map, sizeof s->spindle_map, "%s", cfg->map_name);
 	log_info("spindle: Modbus VFD (%s map); the daemon starts and stops it around every job", cfg->map_name);
 	return 0;
+}
+
+static void close_spindle(session_t *s)
+{
+	s->spindle_io = sd_event_source_disable_unref(s->spindle_io);
+	spindle_close(s->spindle);
+	s->spindle = NULL;
+	s->spindle_link_lost = false;
 }
 
 bool session_drives_spindle(daemon_t *d)
@@ -974,7 +991,7 @@ json_t *session_spindle_json(daemon_t *d)
 	spindle_status_t st = spindle_status(s->spindle);
 	json_t *o = spindle_json(&st);
 	json_object_set_new(o, "driver", json_string("modbus"));
-	json_object_set_new(o, "map", json_string(s->d->cfg.spindle_cfg.map_name));
+	json_object_set_new(o, "map", json_string(s->spindle_map));
 	return o;
 }
 
@@ -1158,8 +1175,7 @@ void session_free(session_t *s)
 	release_program(s);
 	if (s->mill)
 		mill_close(s->mill);
-	sd_event_source_disable_unref(s->spindle_io);
-	spindle_close(s->spindle);
+	close_spindle(s);
 	sd_event_source_disable_unref(s->io);
 	sd_event_source_disable_unref(s->timer);
 	sd_event_source_disable_unref(s->kick);
@@ -1182,10 +1198,22 @@ void session_reconfigure(daemon_t *d)
 	}
 	s->auto_resume = pol.auto_resume;
 	s->homing_timeout_usec = pol.homing_timeout_usec;
+	/* The port and the drive are not swapped under a job: on_kick applies
+	 * the new settings once it has left the machine. */
 	if (s->job || s->rec_job) {
-		log_warning(0, "reload: [machine] applies after job %u leaves the machine",
+		log_warning(0, "reload: [machine] and [spindle] apply once job %u leaves the machine",
 			    (s->job ? s->job : s->rec_job)->id);
+		s->reconfigure_pending = true;
 		return;
+	}
+	s->reconfigure_pending = false;
+	close_spindle(s);
+	/* A drive configured but not driven must not let a job plunge with a
+	 * program that leaves the spindle to M3: no job starts until a reload
+	 * opens it. */
+	if (open_spindle(s) < 0) {
+		log_error(-EIO, "reload: [spindle] could not be opened; no job starts until a reload opens it");
+		s->spindle_link_lost = true;
 	}
 	s->cfg = mc;
 	s->enabled = enabled;
