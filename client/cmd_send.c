@@ -8,6 +8,8 @@
  * — never an abrupt one; a second Ctrl-C leaves at once. A rejected line, an
  * alarm, a reset of the controller, a stall or a lost connection end the run
  * with a message; a stall or a rejected line also stop the machine safely.
+ * A controller that stops answering cannot keep it waiting: the driver ends
+ * a cancel whose steps go unanswered, and the stop is bounded here too.
  * At the end it prints lines, errors, alarms and the elapsed time.
  */
 #include "client/commands.h"
@@ -25,6 +27,9 @@
 #include <time.h>
 
 #define PROGRAM_MAX (256u << 20)
+/* The driver ends a cancel whose steps go unanswered; this bounds the wait
+ * for the stop even if it did not. */
+#define STOP_WAIT_USEC (30u * 1000000u)
 
 struct send {
 	mill_t *mill;
@@ -34,7 +39,7 @@ struct send {
 	bool started, finished, ok, interrupted, stopping;
 	bool checking;           /* the check-mode dry run has not reported yet */
 	size_t errors, alarms, executed;
-	uint64_t begin, last_draw;
+	uint64_t begin, last_draw, stop_deadline;
 	const char *failure;
 };
 
@@ -82,6 +87,7 @@ static void safe_stop(struct send *s, const char *why)
 	if (s->stopping)
 		return;
 	s->stopping = true;
+	s->stop_deadline = now_usec() + STOP_WAIT_USEC;
 	if (mill_cancel(s->mill) < 0)
 		s->finished = true;
 }
@@ -142,6 +148,8 @@ static void on_event(void *userdata, const mill_event_t *ev)
 		break;
 	case MILL_EVENT_CANCELLED:
 		say(s, "%s", ev->text);
+		if (ev->code == -ETIMEDOUT)
+			s->failure = "the controller is not answering";
 		s->finished = true;
 		break;
 	case MILL_EVENT_DONE:
@@ -210,6 +218,12 @@ static int run(struct send *s, int sfd)
 			s->interrupted = true;
 			say(s, "interrupted: stopping safely (feed hold, then reset; Ctrl-C again to leave at once)");
 			safe_stop(s, "interrupted");
+		}
+		if (s->stopping && !s->finished && now_usec() > s->stop_deadline) {
+			say(s, "the controller did not confirm the stop within %u s; leaving: check the machine",
+			    STOP_WAIT_USEC / 1000000u);
+			s->failure = "the controller is not answering";
+			s->finished = true;
 		}
 		if (mill_fd(s->mill) < 0 && !s->finished) {
 			s->failure = s->failure ? s->failure : "disconnected";

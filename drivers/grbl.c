@@ -43,13 +43,19 @@
  * the planner; `~` resumes, and only from Hold:0. Cancel is the safe stop:
  * `!`, wait for Hold:0 (position still valid), then 0x18 (clears the RX
  * buffer and planner without losing position, because nothing moves), then
- * a status report to confirm Idle.
+ * a status report to confirm Idle. Right after a `~` the last report is
+ * history (GRBL reports before it acts on a cycle start), so a cancel then
+ * holds first. Each step waits at most stall_timeout for its answer; a
+ * controller that gives none ends the cancel saying so, without a blind
+ * reset that could hit a moving machine.
  *
  * Never silent. With lines unanswered, two situations raise STALLED (the
  * caller holds the job): the controller sends nothing at all for
  * stall_timeout (hung, unplugged without EIO), or it reports Idle with empty
  * buffers for stall_timeout while lines are still unanswered (an `ok` was
- * lost or garbled on the wire: waiting longer would wait forever).
+ * lost or garbled on the wire: waiting longer would wait forever). `$H` is
+ * exempt, and a `G4 P` at the head gets its dwell on top: GRBL answers both
+ * only when they are done.
  *
  * Resets. A banner nobody asked for means the controller rebooted or was
  * reset: its buffers and planner are gone, so everything in flight is
@@ -72,7 +78,7 @@
 #include <string.h>
 #include <unistd.h>
 
-#define LINE_MAX_BYTES 256      /* a compacted program line; GRBL itself takes 80 */
+#define LINE_MAX_BYTES 256      /* room to compact a line into; GRBL takes GRBL_LINE_BUFFER_SIZE */
 #define SENT_RING 512
 #define STATUS_REPLY_LOST_USEC 2000000u
 
@@ -133,8 +139,9 @@ struct sent {
 	bool eeprom;
 	bool homing;
 	bool sets_offset;        /* G10 L2/L20: `$#` is read again after its `ok` */
+	uint32_t dwell_ms;       /* G4 P: GRBL answers it only when the dwell is over */
 	size_t index;            /* program line, for ORIGIN_PROGRAM / ORIGIN_CHECK */
-	char setting[24];        /* a "$N=value" command: applied to mill_info_t on `ok` */
+	char setting[24];        /* a "$N=value" or "$RST=" line: applied to mill_info_t on `ok` */
 };
 
 struct command {
@@ -148,6 +155,8 @@ typedef struct grbl {
 	enum job job;
 	enum cancel cancel;
 	int cancel_idle_reports;
+	int reports_before_fresh; /* status reports that may predate the last `~` */
+	uint64_t cancel_deadline; /* a cancel step unanswered by then: the controller is not answering */
 	bool reset_sent;         /* our soft reset of this connect is out (its banner is no boot) */
 	bool probe_after_init;   /* the probe follows unanswered connect queries: the board needs a reset */
 	bool probe_hold_sent;    /* the probe found it moving: `!` sent, waiting for Hold:0 */
@@ -245,6 +254,22 @@ static void send_realtime(mill_t *m, const char *bytes)
 	flush_output(m);
 }
 
+/* The dwell of a `G4 P<seconds>` line in ms, 0 for any other line. */
+static uint32_t dwell_ms(const char *compact)
+{
+	const char *p = compact;
+	char letter;
+	double v, seconds = 0;
+	bool dwell = false;
+	while (gcode_next_word(&p, &letter, &v) > 0) {
+		if (letter == 'G' && v == 4)
+			dwell = true;
+		else if (letter == 'P')
+			seconds = v;
+	}
+	return dwell && seconds > 0 ? (uint32_t)MIN(seconds * 1000 + 0.5, 4e9) : 0;
+}
+
 static int send_line(mill_t *m, const char *text, size_t len, enum origin origin, size_t index, bool eeprom)
 {
 	grbl_t *g = G(m);
@@ -259,8 +284,8 @@ static int send_line(mill_t *m, const char *text, size_t len, enum origin origin
 	struct sent *s = &g->sent[(g->sent_head + g->sent_count) % SENT_RING];
 	*s = (struct sent){ .len = (unsigned short)(len + 1), .origin = (unsigned char)origin,
 			    .eeprom = eeprom, .homing = !strcmp(text, "$H"), .index = index,
-			    .sets_offset = origin == ORIGIN_USER && !strncmp(text, "G10L", 4) };
-	if (text[0] == '$' && text[1] >= '0' && text[1] <= '9' && len < sizeof s->setting)
+			    .sets_offset = origin == ORIGIN_USER && !strncmp(text, "G10L", 4), .dwell_ms = dwell_ms(text) };
+	if (text[0] == '$' && ((text[1] >= '0' && text[1] <= '9') || !strncmp(text, "$RST=", 5)) && len < sizeof s->setting)
 		memcpy(s->setting, text, len + 1);
 	if (g->sent_count == 0)
 		g->idle_unanswered_since = 0;
@@ -410,6 +435,18 @@ static void set_state(mill_t *m, mill_state_t state, bool hold_complete)
 	m->status.state = state;
 	m->status.hold_complete = hold_complete;
 	mill_emit(m, MILL_EVENT_STATE, 0, 0, NULL);
+}
+
+/* Each step of a cancel waits at most stall_timeout for its answer (a
+ * report during the hold, the banner after the reset, the confirming
+ * report); every answer restarts the wait. */
+static void cancel_step(mill_t *m, enum cancel step, const char *realtime)
+{
+	grbl_t *g = G(m);
+	g->cancel = step;
+	g->cancel_deadline = g->now + (uint64_t)m->cfg.stall_timeout_ms * 1000u;
+	if (realtime)
+		send_realtime(m, realtime);
 }
 
 static void disconnect(mill_t *m, const char *why)
@@ -621,6 +658,13 @@ static void status_received(mill_t *m, char *body)
 	char *save = NULL;
 	mill_state_t state = MILL_OFFLINE;
 	g->status_sent_at = 0;
+	bool stale = g->reports_before_fresh > 0;
+	if (stale)
+		g->reports_before_fresh--;
+	/* each report says for itself whether it carries Bf: after a `$10=`
+	 * without it, an old planner fill would pass for a current one */
+	g->have_bf = false;
+	m->status.planner_blocks_free = m->status.rx_bytes_free = -1;
 	for (char *f = strtok_r(body, "|", &save); f; f = strtok_r(NULL, "|", &save)) {
 		if (state == MILL_OFFLINE) {
 			state = parse_state(f, &hold_complete);
@@ -695,13 +739,17 @@ static void status_received(mill_t *m, char *body)
 	case CANCEL_HOLDING:
 		/* Idle must be seen twice: the first report may have left GRBL
 		 * before our '!' arrived, while the machine was about to move. */
+		if (stale) {
+			cancel_step(m, CANCEL_HOLDING, NULL);
+			break;
+		}
 		if (state == MILL_IDLE)
 			g->cancel_idle_reports++;
 		if ((state == MILL_HOLD && hold_complete) || g->cancel_idle_reports >= 2 || state == MILL_ALARM ||
-		    state == MILL_CHECK) {
-			g->cancel = CANCEL_RESETTING;
-			send_realtime(m, RT_RESET);
-		}
+		    state == MILL_CHECK)
+			cancel_step(m, CANCEL_RESETTING, RT_RESET);
+		else
+			cancel_step(m, CANCEL_HOLDING, NULL);
 		break;
 	case CANCEL_CONFIRMING:
 		g->cancel = CANCEL_NONE;
@@ -737,8 +785,7 @@ static void banner_received(mill_t *m, const char *line)
 	}
 	if (g->cancel == CANCEL_RESETTING) {
 		drop_commands(g);
-		g->cancel = CANCEL_CONFIRMING;
-		send_realtime(m, RT_STATUS);
+		cancel_step(m, CANCEL_CONFIRMING, RT_STATUS);
 		return;
 	}
 	if (g->job == JOB_CHECK_LEAVE) {
@@ -783,6 +830,18 @@ static void parse_setting(mill_t *m, const char *line)
 	}
 }
 
+/* [VER:1.1h.20190825:]: the firmware's name when no banner gave it (a board
+ * connected without a reset). */
+static void parse_version(mill_t *m, const char *version)
+{
+	const char *date = strchr(version, ':');
+	size_t n = date ? (size_t)(date - version) : strlen(version);
+	const char *dot = memrchr(version, '.', n);
+	if (dot && dot > version && memchr(version, '.', (size_t)(dot - version)))
+		n = (size_t)(dot - version);  /* the build date is not part of the version */
+	snprintf(m->info.firmware, sizeof m->info.firmware, GRBL_BANNER_PREFIX "%.*s", (int)n, version);
+}
+
 static void parse_options(mill_t *m, const char *line)
 {
 	/* [OPT:VL,15,128]: the last two fields are planner blocks and RX bytes */
@@ -799,6 +858,35 @@ static void parse_options(mill_t *m, const char *line)
 	m->info.rx_buffer = rx;
 }
 
+/* Progress needs Bf in status reports: if `$10` (as `$$` reported it, or
+ * as a line set it) leaves it out, `$10` is set again with it. True if
+ * that was queued. */
+static bool ask_for_buffer_reports(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (g->report_mask & GRBL_REPORT_BUFFER)
+		return false;
+	char cmd[32];
+	snprintf(cmd, sizeof cmd, "$10=%d", g->report_mask | GRBL_REPORT_BUFFER);
+	log_info("%s: setting %s so status reports carry the planner fill", m->device, cmd);
+	queue_command(m, cmd, ORIGIN_REPORT_MASK);
+	return true;
+}
+
+/* The controller took a setting line (a command's or a program's):
+ * mill_info_t follows it. `$RST=` restores defaults nobody can know here, so
+ * `$$` is read again; either way a `$10` without Bf is put right. */
+static void setting_acknowledged(mill_t *m, const char *setting)
+{
+	if (!strncmp(setting, "$RST=", 5)) {
+		queue_command(m, "$$", ORIGIN_SETTINGS);
+		return;
+	}
+	parse_setting(m, setting);
+	if (!strncmp(setting, "$10=", 4))
+		ask_for_buffer_reports(m);
+}
+
 static void init_answered(mill_t *m, enum origin origin, bool ok)
 {
 	grbl_t *g = G(m);
@@ -812,16 +900,8 @@ static void init_answered(mill_t *m, enum origin origin, bool ok)
 		g->use_counting = m->cfg.protocol == MILL_STREAM_COUNTING && m->info.rx_buffer > 0;
 		return;
 	}
-	if (origin == ORIGIN_SETTINGS) {
-		if (ok && !(g->report_mask & GRBL_REPORT_BUFFER)) {
-			char cmd[32];
-			snprintf(cmd, sizeof cmd, "$10=%d", g->report_mask | GRBL_REPORT_BUFFER);
-			log_info("%s: setting %s so status reports carry the planner fill", m->device, cmd);
-			queue_command(m, cmd, ORIGIN_REPORT_MASK);
-			return;
-		}
-	} else if (origin == ORIGIN_REPORT_MASK && !ok)
-		log_warning(-EPROTO, "%s: the controller refused $10; progress is only known when it is idle", m->device);
+	if (origin == ORIGIN_SETTINGS && ok && ask_for_buffer_reports(m))
+		return;
 	if (g->n_commands == 0 && g->sent_count == 0) {
 		g->phase = PHASE_WAIT_STATUS;
 		send_realtime(m, RT_STATUS);
@@ -851,14 +931,20 @@ static void answer_received(mill_t *m, int code)
 		if (code == 0) {
 			if (g->prog[line.index].adds_block)
 				block_ring_push(&g->blocks, line.index);
+			if (line.setting[0])
+				setting_acknowledged(m, line.setting);
 			break;
 		}
-		if (g->job != JOB_CUTTING)
+		/* Lines in flight behind a rejected one are answered too, and each
+		 * rejection is reported: none may be lost to a later DONE. */
+		if (g->job != JOB_CUTTING && g->job != JOB_PAUSED)
 			break;
 		snprintf(text, sizeof text, "line %zu '%s': error:%d: %s", line.index + 1, g->prog[line.index].text,
 			 code, grbl_error_text(code));
-		g->job = JOB_PAUSED;
-		send_realtime(m, RT_HOLD_AND_STATUS);
+		if (g->job == JOB_CUTTING) {
+			g->job = JOB_PAUSED;
+			send_realtime(m, RT_HOLD_AND_STATUS);
+		}
 		mill_emit(m, MILL_EVENT_LINE_ERROR, line.index, code, text);
 		break;
 	case ORIGIN_CHECK:
@@ -892,11 +978,18 @@ static void answer_received(mill_t *m, int code)
 	case ORIGIN_INFO:
 	case ORIGIN_SETTINGS:
 	case ORIGIN_REPORT_MASK:
-		init_answered(m, (enum origin)line.origin, code == 0);
+		if (line.origin == ORIGIN_REPORT_MASK && code == 0)
+			parse_setting(m, line.setting);
+		else if (line.origin == ORIGIN_REPORT_MASK)
+			log_warning(-EPROTO, "%s: the controller refused $10; progress is only known when it is idle", m->device);
+		if (g->phase == PHASE_INIT)
+			init_answered(m, (enum origin)line.origin, code == 0);
+		else if (line.origin == ORIGIN_SETTINGS && code == 0)
+			ask_for_buffer_reports(m);  /* `$$` read again after a `$RST=` */
 		break;
 	case ORIGIN_USER:
 		if (code == 0 && line.setting[0])
-			parse_setting(m, line.setting);
+			setting_acknowledged(m, line.setting);
 		if (code == 0 && line.sets_offset)
 			queue_command(m, "$#", ORIGIN_OFFSETS);  /* mill_info_t follows the new offset */
 		if (code) {
@@ -940,10 +1033,12 @@ static void line_received(mill_t *m, char *line)
 		alarm_received(m, code);
 	else if (!strncmp(line, GRBL_BANNER_PREFIX, strlen(GRBL_BANNER_PREFIX)) && strstr(line, "['$' for help]"))
 		banner_received(m, line);
-	else if (line[0] == '$' && g->phase == PHASE_INIT)
-		parse_setting(m, line);
+	else if (line[0] == '$' && oldest_sent(g) && oldest_sent(g)->origin == ORIGIN_SETTINGS)
+		parse_setting(m, line);  /* `$$` output */
 	else if (!strncmp(line, "[OPT:", 5))
 		parse_options(m, line);
+	else if (!strncmp(line, "[VER:", 5) && !m->info.firmware[0])
+		parse_version(m, line + 5);
 	else if (!strncmp(line, "[G54:", 5)) {
 		parse_triplet(line + 5, m->info.g54);
 		m->info.have_g54 = true;
@@ -995,12 +1090,22 @@ static void read_input(mill_t *m)
 
 /* ---------------------------------------------------------------- timers */
 
+/* How long the oldest line may go unanswered before STALLED: a G4 is
+ * answered only when its dwell is over, and the machine sits idle with empty
+ * buffers meanwhile — so the dwell is added to the stall timeout. */
+static uint64_t stall_limit_usec(const mill_t *m)
+{
+	const grbl_t *g = G(m);
+	uint64_t limit = (uint64_t)m->cfg.stall_timeout_ms * 1000u;
+	return g->sent_count ? limit + (uint64_t)g->sent[g->sent_head].dwell_ms * 1000u : limit;
+}
+
 static void check_stall(mill_t *m)
 {
 	grbl_t *g = G(m);
 	if (g->stall_reported || g->phase != PHASE_READY)
 		return;
-	uint64_t limit = (uint64_t)m->cfg.stall_timeout_ms * 1000u;
+	uint64_t limit = stall_limit_usec(m);
 	struct sent *head = oldest_sent(g);
 	char text[256];
 	if (head && !head->homing && g->now - g->last_rx > limit) {
@@ -1015,6 +1120,26 @@ static void check_stall(mill_t *m)
 	g->stall_reported = true;
 	log_warning(-ETIMEDOUT, "%s: %s", m->device, text);
 	mill_emit(m, MILL_EVENT_STALLED, 0, 0, text);
+}
+
+/* A cancel step went unanswered: nothing says the machine stopped, and a
+ * reset now could hit it moving. The cancel ends, saying so. */
+static void cancel_timed_out(mill_t *m)
+{
+	grbl_t *g = G(m);
+	static const char *const awaited[] = {
+		[CANCEL_HOLDING] = "a status report after the feed hold",
+		[CANCEL_RESETTING] = "the banner after the soft reset",
+		[CANCEL_CONFIRMING] = "a status report after the soft reset",
+	};
+	char text[256];
+	snprintf(text, sizeof text, "cancel: the controller is not answering (no %s within %.1f s); "
+		 "whether the machine stopped is unknown: check it before going on",
+		 awaited[g->cancel], m->cfg.stall_timeout_ms / 1000.0);
+	log_warning(-ETIMEDOUT, "%s: %s", m->device, text);
+	g->cancel = CANCEL_NONE;
+	g->job = JOB_NONE;
+	mill_emit(m, MILL_EVENT_CANCELLED, 0, -ETIMEDOUT, text);
 }
 
 /* Status is polled once connected, and while a probe waits for a hold. */
@@ -1032,6 +1157,8 @@ static void run_timers(mill_t *m)
 		if (g->fd < 0)
 			return;
 	}
+	if (g->cancel != CANCEL_NONE && g->now >= g->cancel_deadline)
+		cancel_timed_out(m);
 	if (polling(g) && g->now >= g->next_poll) {
 		if (!g->status_sent_at || g->now - g->status_sent_at > STATUS_REPLY_LOST_USEC)
 			send_realtime(m, RT_STATUS);
@@ -1109,7 +1236,9 @@ static uint64_t grbl_next_deadline(const mill_t *m)
 	uint64_t d = g->phase <= PHASE_INIT ? g->phase_deadline : UINT64_MAX;
 	if (polling(g))
 		d = MIN(d, g->next_poll);
-	uint64_t limit = (uint64_t)m->cfg.stall_timeout_ms * 1000u;
+	if (g->cancel != CANCEL_NONE)
+		d = MIN(d, g->cancel_deadline);
+	uint64_t limit = stall_limit_usec(m);
 	if (g->sent_count && !g->stall_reported)
 		d = MIN(d, g->last_rx + limit);
 	if (g->idle_unanswered_since && !g->stall_reported)
@@ -1131,6 +1260,19 @@ static int grbl_dispatch(mill_t *m, uint64_t now)
 	return 0;
 }
 
+/* The longest line GRBL takes, in characters after compaction: its line
+ * buffer (LINE_BUFFER_SIZE, the terminator included) and, when counting,
+ * the receive window less the newline. A longer line is refused (error:11)
+ * only when GRBL gets to it — in the middle of a cut — so it is refused
+ * here, before anything is sent. */
+static size_t line_chars_max(const mill_t *m)
+{
+	size_t n = GRBL_LINE_BUFFER_SIZE - 1;
+	if (G(m)->use_counting)
+		n = MIN(n, (size_t)m->info.rx_buffer - 2);
+	return MIN(n, (size_t)LINE_MAX_BYTES - 1);
+}
+
 static int grbl_start(mill_t *m, const char *const *lines, size_t n_lines)
 {
 	grbl_t *g = G(m);
@@ -1146,13 +1288,13 @@ static int grbl_start(mill_t *m, const char *const *lines, size_t n_lines)
 		return -ENOMEM;
 	gcode_tracker_t tracker;
 	gcode_tracker_init(&tracker, m->status.wpos, g->have_wco, m->info.steps_per_mm);
-	size_t window = g->use_counting ? (size_t)m->info.rx_buffer - 1 : SIZE_MAX;
 	for (size_t i = 0; i < n_lines; i++) {
 		char buf[LINE_MAX_BYTES];
 		size_t n = gcode_compact(lines[i], buf, sizeof buf);
-		if (n >= sizeof buf || n + 1 > window) {
-			log_error(-EMSGSIZE, "program line %zu is %zu bytes after removing spaces and comments; "
-				  "the controller's buffer takes %zu", i + 1, n, MIN(window, sizeof buf - 1));
+		if (n > line_chars_max(m)) {
+			log_error(-EMSGSIZE, "program line %zu is %zu characters after removing spaces and comments; "
+				  "GRBL takes at most %zu (it would reject the line mid-cut): split it, or shorten its "
+				  "numbers", i + 1, n, line_chars_max(m));
 			g->prog = prog;
 			g->n_prog = i;
 			free_program(g);
@@ -1213,6 +1355,10 @@ static int grbl_resume(mill_t *m)
 		return -EAGAIN;
 	if (g->job == JOB_PAUSED)
 		g->job = JOB_CUTTING;
+	/* Until a report answers a `?` sent after this `~`, the stored Hold:0
+	 * is history: GRBL prints a report before it acts on a cycle start that
+	 * arrived in the same pass, and the machine may be accelerating. */
+	g->reports_before_fresh = g->status_sent_at ? 2 : 1;
 	send_realtime(m, RT_RESUME_AND_STATUS);
 	fill_window(m);
 	return 0;
@@ -1229,16 +1375,15 @@ static int grbl_cancel(mill_t *m)
 	drop_commands(g);
 	g->out_len = 0;  /* unsent line bytes never reach the controller */
 	/* Only states in which nothing can start moving skip the hold: the last
-	 * report may be old, and a reset while moving loses the position. */
+	 * report may be old (after a resume it is), and a reset while moving
+	 * loses the position. */
 	mill_state_t s = m->status.state;
 	g->cancel_idle_reports = 0;
-	if ((s == MILL_HOLD && m->status.hold_complete) || s == MILL_ALARM || s == MILL_CHECK) {
-		g->cancel = CANCEL_RESETTING;
-		send_realtime(m, RT_RESET);
-	} else {
-		g->cancel = CANCEL_HOLDING;
-		send_realtime(m, RT_HOLD_AND_STATUS);
-	}
+	bool still = (s == MILL_HOLD && m->status.hold_complete) || s == MILL_ALARM || s == MILL_CHECK;
+	if (still && !g->reports_before_fresh)
+		cancel_step(m, CANCEL_RESETTING, RT_RESET);
+	else
+		cancel_step(m, CANCEL_HOLDING, RT_HOLD_AND_STATUS);
 	return 0;
 }
 
@@ -1251,7 +1396,7 @@ static int grbl_command(mill_t *m, const char *line)
 	size_t n = gcode_compact(line, buf, sizeof buf);
 	if (n == 0)
 		return -EINVAL;
-	if (n >= sizeof buf || (g->use_counting && n + 1 >= (size_t)m->info.rx_buffer))
+	if (n > line_chars_max(m))
 		return -EMSGSIZE;
 	int r = queue_command(m, buf, ORIGIN_USER);
 	if (r < 0)

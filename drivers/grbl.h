@@ -73,6 +73,9 @@ enum {
 };
 
 #define GRBL_BANNER_PREFIX "Grbl "
+/* LINE_BUFFER_SIZE: a line of at most 79 characters (after GRBL dropped
+ * spaces and comments) and its terminator; a longer one is error:11. */
+#define GRBL_LINE_BUFFER_SIZE 80
 
 /* GRBL's message for error:N / ALARM:N; a generic text for unknown codes. */
 const char *grbl_error_text(int code);

@@ -12,6 +12,15 @@
  * cleared, and MILL_DTR_LOW drops DTR and RTS right after opening for boards
  * whose reset circuit has been left in place. A pseudo-terminal has no modem
  * lines; TIOCMBIC fails there with ENOTTY/EINVAL, which is not an error.
+ *
+ * One program per port. A second program opening the port of a running job
+ * would reset the board (DTR) or write into the stream, so the port is
+ * taken exclusively before anything else is done with it: flock(LOCK_EX)
+ * keeps out every pitmill process (and anything else that locks, root
+ * included), TIOCEXCL makes the kernel refuse further opens by programs
+ * that do not lock (a terminal program; root may still open it). The lock
+ * belongs to the open file description, so a port kept in systemd's fd
+ * store stays locked across a daemon restart.
  */
 #include "drivers/serial.h"
 
@@ -21,7 +30,10 @@
 #include <fcntl.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/file.h>
 #include <sys/ioctl.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
 #include <termios.h>
 
 static const struct { unsigned rate; speed_t code; } bauds[] = {
@@ -88,16 +100,70 @@ int serial_configure(int fd, unsigned baud, mill_dtr_t dtr, char *err, size_t er
 	return 0;
 }
 
+/* Who holds the flock on the file open at `fd`: "process PID (NAME)" from
+ * /proc/locks and /proc/PID/comm, or "another program". */
+static void lock_holder(int fd, char *who, size_t whosz)
+{
+	snprintf(who, whosz, "another program");
+	struct stat st;
+	if (fstat(fd, &st) < 0)
+		return;
+	_cleanup_fclose_ FILE *locks = fopen("/proc/locks", "re");
+	char line[256];
+	while (locks && fgets(line, sizeof line, locks)) {
+		char kind[16];
+		int pid;
+		unsigned maj, min;
+		unsigned long ino;
+		if (sscanf(line, "%*d: %15s %*s %*s %d %x:%x:%lu", kind, &pid, &maj, &min, &ino) != 5 ||
+		    strcmp(kind, "FLOCK") || maj != major(st.st_dev) || min != minor(st.st_dev) || ino != st.st_ino)
+			continue;
+		char path[64], comm[32] = "";
+		snprintf(path, sizeof path, "/proc/%d/comm", pid);
+		_cleanup_fclose_ FILE *f = fopen(path, "re");
+		if (f && fgets(comm, sizeof comm, f))
+			comm[strcspn(comm, "\n")] = 0;
+		snprintf(who, whosz, "process %d%s%s%s", pid, comm[0] ? " (" : "", comm, comm[0] ? ")" : "");
+		return;
+	}
+}
+
+static int take_exclusively(int fd, const char *path, char *err, size_t errsz)
+{
+	if (flock(fd, LOCK_EX | LOCK_NB) < 0) {
+		int r = negative_errno();
+		if (r != -EWOULDBLOCK) {
+			snprintf(err, errsz, "cannot lock %s: %s", path, strerror(-r));
+			return r;
+		}
+		char who[96];
+		lock_holder(fd, who, sizeof who);
+		snprintf(err, errsz, "%s is in use by %s: a second program on the port would disturb its job; "
+			 "stop that one first (or submit the job to pitmilld)", path, who);
+		return -EBUSY;
+	}
+	if (ioctl(fd, TIOCEXCL) < 0) {
+		int r = negative_errno();
+		snprintf(err, errsz, "cannot take %s exclusively (TIOCEXCL): %s", path, strerror(-r));
+		return r;
+	}
+	return 0;
+}
+
 int serial_open(const char *path, unsigned baud, mill_dtr_t dtr, char *err, size_t errsz)
 {
 	_cleanup_close_ int fd = open(path, O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
 	if (fd < 0) {
 		int r = negative_errno();
 		snprintf(err, errsz, "cannot open %s: %s%s", path, strerror(-r),
-			 r == -EACCES ? " (is the user in the 'dialout' group?)" : "");
+			 r == -EACCES ? " (is the user in the 'dialout' group?)" :
+			 r == -EBUSY ? " (another program has it open exclusively)" : "");
 		return r;
 	}
-	int r = serial_configure(fd, baud, dtr, err, errsz);
+	int r = take_exclusively(fd, path, err, errsz);
+	if (r < 0)
+		return r;
+	r = serial_configure(fd, baud, dtr, err, errsz);
 	if (r < 0)
 		return r;
 	return TAKE_FD(fd);

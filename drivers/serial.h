@@ -7,8 +7,10 @@
 
 #include "drivers/mill.h"
 
-/* Opens `path` non-blocking and close-on-exec and configures it; returns the
- * descriptor or a negative errno with a message in `err`. */
+/* Opens `path` non-blocking and close-on-exec, takes it exclusively (flock
+ * and TIOCEXCL: -EBUSY naming the holder if another program has it) and
+ * configures it; returns the descriptor or a negative errno with a message
+ * in `err`. */
 int serial_open(const char *path, unsigned baud, mill_dtr_t dtr, char *err, size_t errsz);
 /* Configures an already open descriptor (an adopted one, or after open). */
 int serial_configure(int fd, unsigned baud, mill_dtr_t dtr, char *err, size_t errsz);

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # mill_send.sh — `pitmill send` against a real pitmill-sim process on a pty:
-# a clean run, a check-mode rejection, Ctrl-C as a safe stop, bad options.
+# a clean run, a check-mode rejection, Ctrl-C as a safe stop, a hung controller,
+# a port already in use, bad options.
 set -u
 B=${PITMILL_BUILD:-build}
 dir=$(mktemp -d /tmp/pitmill-send-XXXXXX)
@@ -59,6 +60,48 @@ if [ $rc -eq 6 ] && grep -q "cancelled: machine idle, position kept" "$dir/err" 
 	ok send_ctrl_c_stops_safely
 else
 	bad send_ctrl_c_stops_safely "rc=$rc pits=$n $(cat "$dir/err")"
+fi
+
+# the controller hangs mid-job: the stall stops the run, and the cancel, which
+# nothing answers, ends it too (no wait for ever)
+start_sim 100 --stall-at 30 --stall-for 120
+timeout 60 "$B/pitmill" send "$dir/ok.nc" --device "$dir/tty" >"$dir/out" 2>"$dir/err"; rc=$?
+stop_sim
+if [ $rc -eq 1 ] && grep -q "stopping safely" "$dir/err" && grep -q "controller is not answering" "$dir/err"; then
+	ok send_ends_when_the_controller_hangs
+else
+	bad send_ends_when_the_controller_hangs "rc=$rc $(cat "$dir/err")"
+fi
+
+# one program per port: a second send (or any program holding a lock on the
+# port) is refused with the holder named, and the running job goes on
+program 120 >"$dir/mid.nc"
+start_sim 20
+"$B/pitmill" send "$dir/mid.nc" --device "$dir/tty" >"$dir/out1" 2>"$dir/err1" &
+first=$!
+sleep 1
+"$B/pitmill" send "$dir/ok.nc" --device "$dir/tty" >"$dir/out" 2>"$dir/err"; rc=$?
+wait $first; rc1=$?
+stop_sim
+if [ $rc -eq 1 ] && grep -q "in use by process $first (pitmill)" "$dir/err" && [ $rc1 -eq 0 ] && grep -q "^resets 0" "$dir/stats"; then
+	ok send_refuses_a_port_in_use_and_the_job_goes_on
+else
+	bad send_refuses_a_port_in_use_and_the_job_goes_on "rc=$rc rc1=$rc1 $(cat "$dir/err" "$dir/err1")"
+fi
+start_sim 100
+python3 -c 'import fcntl, os, sys, time
+fd = os.open(sys.argv[1], os.O_RDWR | os.O_NOCTTY)
+fcntl.flock(fd, fcntl.LOCK_EX)
+time.sleep(30)' "$dir/tty" &
+holder=$!
+sleep 0.5
+"$B/pitmill" send "$dir/ok.nc" --device "$dir/tty" >"$dir/out" 2>"$dir/err"; rc=$?
+kill $holder; wait $holder 2>/dev/null
+stop_sim
+if [ $rc -eq 1 ] && grep -q "in use by process $holder (python3)" "$dir/err"; then
+	ok send_names_another_program_locking_the_port
+else
+	bad send_names_another_program_locking_the_port "rc=$rc $(cat "$dir/err")"
 fi
 
 "$B/pitmill" send "$dir/ok.nc" --device "$dir/tty" --protocol fast 2>"$dir/err"; rc=$?

@@ -707,15 +707,19 @@ TEST(the_work_offset_is_read_and_a_reopen_is_no_boot)
 	EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 2, 5));
 	EXPECT(r.last[MILL_EVENT_COMMAND_DONE].code != 0);
 	mill_close(r.m);
-	/* The same board opened again: no banner of its own, a soft reset asks
-	 * for one, so it did not boot and kept its position and offset. */
+	/* The same board opened again: no banner of its own, and `?` finds it
+	 * idle, so it is read as it is: it did not boot, nothing reset it, and
+	 * it kept its position and offset. */
 	struct run r2 = { 0 };
 	ASSERT_OK(open_driver(&r2, &s, MILL_STREAM_COUNTING, false));
 	EXPECT(run_until(&r2, MILL_EVENT_CONNECTED, 1, 10));
 	EXPECT(!mill_info(r2.m)->reset_on_open);
+	EXPECT_STR_EQ(mill_info(r2.m)->firmware, "Grbl 1.1h");  /* from $I's [VER:], no banner came */
+	EXPECT_STR_EQ(r2.text[MILL_EVENT_CONNECTED], "Grbl 1.1h");
 	EXPECT_NEAR(mill_info(r2.m)->g54[1], -140.5, 1e-9);
 	r.m = NULL;
 	finish(&r2, &s);
+	EXPECT_NEAR(sim_stat(&s, "resets"), 0, 0);
 }
 
 TEST(settings_persist_in_the_state_file_and_soft_limits_need_homing)
@@ -958,5 +962,163 @@ TEST(an_adopted_port_to_a_held_board_with_buffered_lines_connects)
 	finish(&r, &s);
 	EXPECT_NEAR(sim_stat(&s, "alarms"), 0, 0);
 	EXPECT_NEAR(sim_stat(&s, "resets"), 1, 0);
+	free_program(&prog);
+}
+
+TEST(cancel_right_after_resume_holds_before_the_reset)
+{
+	struct program prog;
+	make_slow_moves(&prog, 40);
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (start_job(&r, &s, &prog, "10", NULL, MILL_STREAM_COUNTING, false)) {
+		uint64_t end = mono_usec() + 10000000;
+		while (mill_status(r.m)->state != MILL_RUN && mono_usec() < end)
+			run_until(&r, -1, 0, 0.02);
+		EXPECT_OK(mill_hold(r.m));
+		while (!(mill_status(r.m)->state == MILL_HOLD && mill_status(r.m)->hold_complete) && mono_usec() < end)
+			run_until(&r, -1, 0, 0.02);
+		ASSERT(mill_status(r.m)->hold_complete);
+		/* the stored report still says Hold:0, but the `~` sets the machine moving */
+		EXPECT_OK(mill_resume(r.m));
+		EXPECT_OK(mill_cancel(r.m));
+		EXPECT(run_until(&r, MILL_EVENT_CANCELLED, 1, 10));
+		EXPECT(strstr(r.text[MILL_EVENT_CANCELLED], "position kept") != NULL);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_ALARM], 0);
+	}
+	finish(&r, &s);
+	EXPECT_NEAR(sim_stat(&s, "alarms"), 0, 0);  /* a reset while moving is ALARM:3 */
+	free_program(&prog);
+}
+
+/* A short program: a move, the lines under test, a move. */
+static void make_short_program(struct program *p, const char *const *middle)
+{
+	size_t cap = 0;
+	*p = (struct program){ 0 };
+	add_line(p, &cap, "G21 G90");
+	add_line(p, &cap, "G0 X1");
+	for (; *middle; middle++)
+		add_line(p, &cap, "%s", *middle);
+	add_line(p, &cap, "G0 X2");
+}
+
+TEST(every_rejected_line_in_flight_is_reported)
+{
+	struct program prog;
+	/* canned cycles: error:20 */
+	make_short_program(&prog, (const char *const[]){ "G81 X5 Y5 Z-1 R1 F100", "G83 X6 Y5 Z-1 R1 Q1 F100", NULL });
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (start_job(&r, &s, &prog, "100", NULL, MILL_STREAM_COUNTING, false)) {
+		/* all five lines go out in one window: both errors arrive before the hold */
+		EXPECT(run_until(&r, MILL_EVENT_LINE_ERROR, 2, 5));
+		run_until(&r, -1, 0, 0.5);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 2);
+		EXPECT_INT_EQ(r.last[MILL_EVENT_LINE_ERROR].line, 3);
+		EXPECT(strstr(r.text[MILL_EVENT_LINE_ERROR], "line 4 'G83") != NULL);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+	}
+	finish(&r, &s);
+	free_program(&prog);
+}
+
+/* A line of `chars` characters after compaction: a feed move to X1.000…0. */
+static char *line_of(size_t chars)
+{
+	char *l = malloc(chars + 1);
+	memcpy(l, "G1X1.", 5);
+	memset(l + 5, '0', chars - 9);
+	memcpy(l + chars - 4, "F100", 5);
+	return l;
+}
+
+TEST(a_line_longer_than_grbl_takes_is_refused_before_streaming)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	ASSERT_OK(sim_start(&s, "100", NULL));
+	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, false));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	_cleanup_free_ char *fits = line_of(79), *too_long = line_of(80);
+	const char *prog[] = { "G21 G90", fits, too_long, "G0 X0" };
+	EXPECT_INT_EQ(mill_start(r.m, prog, 4), -EMSGSIZE);  /* the whole program, before any line is sent */
+	EXPECT_INT_EQ(mill_command(r.m, too_long), -EMSGSIZE);
+	EXPECT_OK(mill_start(r.m, prog, 2));
+	EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 10));
+	EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+	finish(&r, &s);
+	EXPECT_NEAR(sim_stat(&s, "gcode_lines"), 2, 0);
+	EXPECT_NEAR(sim_stat(&s, "errors"), 0, 0);
+}
+
+TEST(cancel_against_a_hung_controller_ends_saying_so)
+{
+	struct program prog;
+	make_program(&prog, 60, 9);
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	const char *const extra[] = { "--stall-at", "50", "--stall-for", "30", NULL };
+	if (start_job(&r, &s, &prog, "100", extra, MILL_STREAM_COUNTING, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_STALLED, 1, 30));
+		EXPECT_OK(mill_cancel(r.m));
+		/* neither the hold nor a status report is answered */
+		EXPECT(run_until(&r, MILL_EVENT_CANCELLED, 1, 10));
+		EXPECT_INT_EQ(r.last[MILL_EVENT_CANCELLED].code, -ETIMEDOUT);
+		EXPECT(strstr(r.text[MILL_EVENT_CANCELLED], "not answering") != NULL);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+	}
+	finish(&r, &s);
+	free_program(&prog);
+}
+
+TEST(a_dwell_longer_than_the_stall_timeout_is_no_stall)
+{
+	struct program prog;
+	/* idle, buffers empty, unanswered: for 3 stall timeouts */
+	make_short_program(&prog, (const char *const[]){ "G4 P1.5", NULL });
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	/* send-response: nothing waits behind the G4 in the receive buffer */
+	if (start_job(&r, &s, &prog, "1", NULL, MILL_STREAM_RESPONSE, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 10));
+		EXPECT_INT_EQ(r.count[MILL_EVENT_STALLED], 0);
+	}
+	finish(&r, &s);
+	free_program(&prog);
+}
+
+/* Settles the driver until the machine is idle with a report showing Bf, or
+ * the bound passes. */
+static void settle_idle(struct run *r, double bound_s)
+{
+	uint64_t end = mono_usec() + (uint64_t)(bound_s * 1e6);
+	do
+		run_until(r, -1, 0, 0.3);
+	while ((mill_status(r->m)->state != MILL_IDLE || mill_status(r->m)->planner_blocks_free < 0) && mono_usec() < end);
+}
+
+TEST(a_report_mask_without_bf_is_set_back_and_progress_stays_behind_the_machine)
+{
+	struct program prog;
+	make_program(&prog, 150, 12);
+	free(prog.lines[0]);
+	prog.lines[0] = strdup("$10=1");  /* the program's first line drops Bf from the reports */
+	struct sim s = { 0 };
+	struct run r = { .hook = check_progress };
+	struct progress_check pc = { 0 };
+	r.data = &pc;
+	if (start_job(&r, &s, &prog, "40", NULL, MILL_STREAM_COUNTING, false)) {
+		EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 60));
+		EXPECT_INT_EQ(pc.violations, 0);
+		EXPECT(pc.saw_partial);
+		/* `$RST=$` restores the defaults, whose $10 is 1 */
+		EXPECT_OK(mill_command(r.m, "$RST=$"));
+		EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 1, 5));
+		settle_idle(&r, 5);
+		EXPECT_MSG(mill_status(r.m)->planner_blocks_free >= 0, "status reports carry no Bf after $RST=$");
+		EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+	}
+	finish(&r, &s);
 	free_program(&prog);
 }
