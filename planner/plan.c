@@ -321,7 +321,10 @@ int plan_save(const plan_t *plan, const char *path)
 
 /* Neighbours closer than diameter + wall can only be in the same or an
  * adjacent grid cell when the cell side is at least that distance, so a
- * bucket grid makes the all-pairs check linear. */
+ * bucket grid makes the all-pairs check linear. The grid therefore has
+ * floor(side / spacing) cells a side (at least one): one more would make
+ * the cells narrower than the spacing, and two pits two cells apart could
+ * then be too close without ever being compared. */
 int plan_check_manufacturable(const plan_t *plan, char *err, size_t errsz)
 {
 	const double r = plan->diameter / 2, spacing = plan->diameter + plan->wall;
@@ -346,7 +349,7 @@ int plan_check_manufacturable(const plan_t *plan, char *err, size_t errsz)
 		return 0;
 
 	const double cell = spacing > 0 ? spacing : 1;
-	size_t nx = (size_t)(plan->width / cell) + 1, ny = (size_t)(plan->height / cell) + 1;
+	size_t nx = MAX((size_t)(plan->width / cell), (size_t)1), ny = MAX((size_t)(plan->height / cell), (size_t)1);
 	while (nx * ny > 4 * plan->n_pits + 16) { /* keep the grid no larger than the plan */
 		nx = (nx + 1) / 2;
 		ny = (ny + 1) / 2;

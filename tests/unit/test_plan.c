@@ -129,3 +129,80 @@ TEST(read_file_full_enforces_its_cap)
 	EXPECT_STR_EQ(buf, "0123456789");
 	free(buf);
 }
+
+/* The grid check against the definition: every pair compared, on many small
+ * random sets whose pairs sit just inside and just outside diameter + wall,
+ * on plates from one to a dozen spacings wide (where a grid whose cells are
+ * narrower than the spacing misses pairs two cells apart). */
+static bool brute_force_too_close(const plan_t *p)
+{
+	const double spacing = p->diameter + p->wall;
+	for (size_t i = 0; i < p->n_pits; i++)
+		for (size_t j = i + 1; j < p->n_pits; j++)
+			if (hypot(p->pits[i].x - p->pits[j].x, p->pits[i].y - p->pits[j].y) < spacing - 1e-9)
+				return true;
+	return false;
+}
+
+TEST(manufacturable_spacing_agrees_with_all_pairs)
+{
+	srand(12345);
+	size_t disagreements = 0, too_close = 0;
+	for (int trial = 0; trial < 20000; trial++) {
+		_cleanup_plan_ plan_t p;
+		plan_init(&p);
+		p.diameter = 0.5 + 3.0 * rand() / RAND_MAX;
+		p.wall = 0.5 * rand() / RAND_MAX;
+		const double spacing = p.diameter + p.wall, r = p.diameter / 2;
+		p.width = spacing * (1.0 + 11.0 * rand() / RAND_MAX);
+		p.height = spacing * (1.0 + 11.0 * rand() / RAND_MAX);
+		p.max_depth = 1;
+		size_t want = 2 + (size_t)(rand() % 12);
+		p.pits = calloc(want, sizeof *p.pits);
+		ASSERT(p.pits);
+		for (int tries = 0; p.n_pits < want && tries < 200; tries++) {
+			double x, y;
+			if (p.n_pits && rand() % 4) { /* next to an earlier pit, about one spacing away */
+				const pit_t *q = &p.pits[rand() % (int)p.n_pits];
+				double a = 2 * M_PI * rand() / RAND_MAX, d = spacing * (0.995 + 0.05 * rand() / RAND_MAX);
+				x = q->x + d * cos(a), y = q->y + d * sin(a);
+			} else {
+				x = r + (p.width - 2 * r) * rand() / RAND_MAX;
+				y = r + (p.height - 2 * r) * rand() / RAND_MAX;
+			}
+			if (x < r || x > p.width - r || y < r || y > p.height - r)
+				continue;
+			p.pits[p.n_pits++] = (pit_t){ .x = x, .y = y };
+		}
+		char err[256];
+		bool close = brute_force_too_close(&p);
+		int r_check = plan_check_manufacturable(&p, err, sizeof err);
+		too_close += close;
+		if ((r_check == -EDOM) != close && disagreements++ < 3)
+			harness_fail(__FILE__, __LINE__, "trial %d: %zu pits, spacing %.4f on %.3f x %.3f: all pairs say %s, "
+				     "the check returned %d", trial, p.n_pits, spacing, p.width, p.height,
+				     close ? "too close" : "fine", r_check);
+	}
+	EXPECT_INT_EQ(disagreements, 0);
+	/* both outcomes were exercised, many times */
+	EXPECT_MSG(too_close > 2000 && too_close < 18000, "%zu of 20000 sets too close", too_close);
+}
+
+TEST(manufacturable_catches_overlap_two_cells_apart)
+{
+	/* the review's case: 6 mm plate, spacing 3 mm, centres 2.1 mm apart */
+	_cleanup_plan_ plan_t p;
+	plan_init(&p);
+	p.width = p.height = 6;
+	p.diameter = 2.9;
+	p.wall = 0.1;
+	p.max_depth = 1;
+	p.n_pits = 2;
+	p.pits = calloc(2, sizeof *p.pits);
+	ASSERT(p.pits);
+	p.pits[0] = (pit_t){ .x = 1.9, .y = 3 };
+	p.pits[1] = (pit_t){ .x = 4.0, .y = 3 };
+	char err[256];
+	EXPECT_INT_EQ(plan_check_manufacturable(&p, err, sizeof err), -EDOM);
+	EXPECT(strstr(err, "2.1000 mm apart"));
+}
