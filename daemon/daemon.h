@@ -34,6 +34,7 @@ typedef struct daemon {
 	server_t *server;
 	session_t *session;
 	listen_fds_t listen;            /* what systemd passed: the socket, the kept serial port */
+	int spool_lock_fd;              /* held while we run: one daemon per spool */
 
 	job_t *planning_job;            /* the job the worker plans, or NULL */
 	worker_t *worker;
@@ -45,6 +46,7 @@ typedef struct daemon {
 	sd_event_source *exit_poll;      /* exiting waits for running hooks */
 
 	bool stopping;
+	bool scheduling, schedule_again; /* daemon_schedule is running / was asked again meanwhile */
 } daemon_t;
 
 int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist);
