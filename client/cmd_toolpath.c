@@ -3,8 +3,10 @@
  * offline tools that turn a plan into what a machine (or a printer) runs.
  *
  * Each reads a PLAN.json, re-checks it with plan_check_manufacturable() and
- * calls one planner module (order.c, gcode.c, estimate.c, stl.c). Option
- * errors name the option, the value and what is allowed, and exit 2.
+ * against its material's own file (material_check_plan(): a hand-edited
+ * plan may claim deeper pits than the material allows), and calls one
+ * planner module (order.c, gcode.c, estimate.c, stl.c). Option errors name
+ * the option, the value and what is allowed, and exit 2.
  */
 #include "client/commands.h"
 #include "client/options.h"
@@ -13,6 +15,7 @@
 #include "planner/estimate.h"
 #include "planner/gcode.h"
 #include "planner/machine.h"
+#include "planner/material.h"
 #include "planner/order.h"
 #include "planner/plan.h"
 #include "planner/stl.h"
@@ -42,8 +45,13 @@ static int load_plan(const char *command, plan_t *plan, const char *path)
 		return r;
 	}
 	r = plan_check_manufacturable(plan, err, sizeof err);
-	if (r < 0)
+	if (r < 0) {
 		failed(command, "%s: not manufacturable, refusing: %s", path, err);
+		return r;
+	}
+	r = material_check_plan(plan, err, sizeof err);
+	if (r < 0)
+		failed(command, "%s: refusing: %s", path, err);
 	return r;
 }
 

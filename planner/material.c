@@ -11,6 +11,8 @@
  * fits in its calibration cell.
  */
 #include "planner/material.h"
+#include "planner/plan.h"
+#include "planner/errmsg.h"
 #include "common/parse.h"
 #include "common/fileio.h"
 #include "common/macro.h"
@@ -45,15 +47,25 @@ static const struct scalar_key {
 	const char *key;
 	size_t offset;
 	double lo, hi;
+	bool zero_ok;   /* 0 (not known) is allowed besides [lo, hi] */
 	bool required;
 	const char *unit;
 } scalar_keys[] = {
-	{ "cell_area", offsetof(material_t, cell_area), 1e-4, 1e4, true, "mm^2" },
-	{ "pit_diameter", offsetof(material_t, pit_diameter), 1e-3, 100, true, "mm" },
-	{ "max_depth", offsetof(material_t, max_depth), 1e-3, 100, true, "mm" },
-	{ "plunge_feed", offsetof(material_t, plunge_feed), 1e-3, 1e5, true, "mm/min" },
-	{ "spindle_rpm", offsetof(material_t, spindle_rpm), 0, 1e6, true, "rev/min" },
+	{ "cell_area", offsetof(material_t, cell_area), MATERIAL_CELL_AREA_MIN, MATERIAL_CELL_AREA_MAX, false, true, "mm^2" },
+	{ "pit_diameter", offsetof(material_t, pit_diameter), MATERIAL_DIAMETER_MIN, MATERIAL_DIAMETER_MAX, false, true, "mm" },
+	{ "max_depth", offsetof(material_t, max_depth), MATERIAL_DEPTH_MIN, MATERIAL_DEPTH_MAX, false, true, "mm" },
+	{ "plunge_feed", offsetof(material_t, plunge_feed), MATERIAL_FEED_MIN, MATERIAL_FEED_MAX, false, true, "mm/min" },
+	{ "spindle_rpm", offsetof(material_t, spindle_rpm), MATERIAL_RPM_MIN, MATERIAL_RPM_MAX, true, true, "rev/min" },
 };
+
+/* 1-63 letters, digits, '_', '-' or '.': what `name =` may be and what the
+ * search path is searched for. */
+static bool is_material_name(const char *s)
+{
+	size_t n = strlen(s);
+	return n > 0 && n < sizeof ((material_t *)0)->name &&
+	       !s[strspn(s, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")];
+}
 
 static char *trim(char *s)
 {
@@ -168,6 +180,8 @@ int material_parse(material_t *m, const char *text, size_t len, const char *file
 		snprintf(where, sizeof where, "%s:%zu", file, line_no);
 		if (eol - pos >= sizeof line)
 			return fail_at(err, errsz, where, "line longer than %zu characters", sizeof line - 1);
+		if (memchr(text + pos, '\0', eol - pos))
+			return fail_at(err, errsz, where, "a NUL byte in the line; is this a text file?");
 		memcpy(line, text + pos, eol - pos);
 		line[eol - pos] = '\0';
 		pos = eol + 1;
@@ -185,8 +199,7 @@ int material_parse(material_t *m, const char *text, size_t len, const char *file
 		if (!strcmp(key, "name")) {
 			if (seen_name)
 				return fail_at(err, errsz, where, "name: given twice");
-			if (strlen(value) >= sizeof m->name || value[strspn(value, "abcdefghijklmnopqrstuvwxyz"
-					"ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")])
+			if (!is_material_name(value))
 				return fail_at(err, errsz, where, "name: \"%s\" must be 1-63 letters, digits, '_', '-' or '.'", value);
 			strcpy(m->name, value);
 			seen_name = true;
@@ -216,9 +229,9 @@ int material_parse(material_t *m, const char *text, size_t len, const char *file
 			double v;
 			if (seen[k])
 				return fail_at(err, errsz, where, "%s: given twice", key);
-			if (!parse_number(value, &v) || v < sk->lo || v > sk->hi)
-				return fail_at(err, errsz, where, "%s: \"%s\" must be a number in [%g, %g] %s", key, value, sk->lo,
-					    sk->hi, sk->unit);
+			if (!parse_number(value, &v) || ((v < sk->lo || v > sk->hi) && !(sk->zero_ok && v == 0)))
+				return fail_at(err, errsz, where, "%s: \"%s\" must be %sa number in [%g, %g] %s", key, value,
+					    sk->zero_ok ? "0 (not known) or " : "", sk->lo, sk->hi, sk->unit);
 			*(double *)((char *)m + sk->offset) = v;
 			seen[k] = true;
 		}
@@ -241,7 +254,7 @@ int material_find(material_t *m, const char *name_or_path, char *err, size_t err
 	size_t n = strlen(name_or_path);
 	if (strchr(name_or_path, '/') || (n > 9 && !strcmp(name_or_path + n - 9, ".material")))
 		return material_load(m, name_or_path, err, errsz);
-	if (!n || name_or_path[strspn(name_or_path, "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")])
+	if (!is_material_name(name_or_path))
 		return fail_at(err, errsz, "material", "\"%s\" is not a material name (letters, digits, '_', '-', '.') or a path",
 			       name_or_path);
 
@@ -272,6 +285,28 @@ int material_find(material_t *m, const char *name_or_path, char *err, size_t err
 	}
 	return fail_at(err, errsz, "material", "\"%s\" not found in %s (give a path to a .material file, or set "
 		    "PITMILL_MATERIALS to a directory of them)", name_or_path, searched), -ENOENT;
+}
+
+int material_check_plan(const plan_t *plan, char *err, size_t errsz)
+{
+	if (!is_material_name(plan->material))
+		return 0; /* nothing the search path could hold */
+	material_t m;
+	char why[1536];
+	int r = material_find(&m, plan->material, why, sizeof why);
+	if (r == -ENOENT)
+		return 0;
+	if (r < 0)
+		return errmsg(err, errsz, r, "the plan's material \"%s\" cannot be checked: %s", plan->material, why);
+	if (plan->max_depth > m.max_depth + 1e-9)
+		return errmsg(err, errsz, -EDOM, "the plan's material \"%s\" claims max_depth %g mm, but %s allows at most %g mm; "
+				"re-plan from the material, or name another material", plan->material, plan->max_depth, m.path,
+				m.max_depth);
+	if (plan->plunge_feed > m.plunge_feed * (1 + 1e-9))
+		return errmsg(err, errsz, -EDOM, "the plan's material \"%s\" claims plunge_feed %g mm/min, but %s gives "
+			      "%g mm/min; re-plan from the material, or name another material", plan->material,
+			      plan->plunge_feed, m.path, m.plunge_feed);
+	return 0;
 }
 
 double material_albedo_at(const material_t *m, double depth)

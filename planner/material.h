@@ -20,6 +20,23 @@
 #define MATERIAL_MAX_SAMPLES 64
 #define MATERIAL_MAX_SPRITES 16
 
+/* The ranges the format allows. A plan's material block copies these
+ * figures, so plan.c holds it to the same ranges. A spindle speed is 0
+ * (none known: the G-code asks for one) or at least 1 rpm, the least a
+ * controller can be told (`M3 S1`). */
+#define MATERIAL_CELL_AREA_MIN 1e-4
+#define MATERIAL_CELL_AREA_MAX 1e4
+#define MATERIAL_DIAMETER_MIN 1e-3
+#define MATERIAL_DIAMETER_MAX 100
+#define MATERIAL_DEPTH_MIN 1e-3
+#define MATERIAL_DEPTH_MAX 100
+#define MATERIAL_FEED_MIN 1e-3
+#define MATERIAL_FEED_MAX 1e5
+#define MATERIAL_RPM_MIN 1
+#define MATERIAL_RPM_MAX 1e6
+
+struct plan;
+
 typedef struct material {
 	char name[64];
 	char path[1024];            /* the file it was read from ("" when parsed from text) */
@@ -45,6 +62,15 @@ int material_load(material_t *m, const char *path, char *err, size_t errsz);
  * etc/materials next to the running program's source tree (../etc/materials
  * from the binary's directory), then PITMILL_DATADIR/materials. */
 int material_find(material_t *m, const char *name_or_path, char *err, size_t errsz);
+
+/* A plan names its material and carries copies of its figures, which a
+ * hand-edited plan may have changed. When that material is found by name
+ * (material_find), the plan may claim no deeper max_depth and no faster
+ * plunge feed than the file allows: -EDOM with both figures and the file in
+ * err. A material not found by that name is no error (0): the plan's own
+ * figures, held to the format's ranges by plan.c, are then all there is. A
+ * material that is found but cannot be read is an error. */
+int material_check_plan(const struct plan *plan, char *err, size_t errsz);
 
 /* albedo(depth) at the calibration cell, linear between samples (clamped
  * to the table's ends). */

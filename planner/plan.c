@@ -14,6 +14,7 @@
  * field and names the one that is wrong.
  */
 #include "planner/plan.h"
+#include "planner/material.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 
@@ -113,6 +114,21 @@ static int get_number(json_t *obj, const char *where, const char *key, double lo
 	return 0;
 }
 
+/* The same, optional, where 0 means "not given" and anything else must lie
+ * in [lo, hi]. */
+static int get_figure_or_zero(json_t *obj, const char *where, const char *key, double lo, double hi, double *out,
+			      char *err, size_t errsz)
+{
+	double x = 0;
+	int r = get_number(obj, where, key, 0, hi, false, &x, err, errsz);
+	if (r < 0)
+		return r;
+	if (x != 0 && x < lo)
+		return fail(err, errsz, "%s.%s = %g must be 0 (not given) or from %g to %g", where, key, x, lo, hi);
+	*out = x;
+	return 0;
+}
+
 static int get_string(json_t *obj, const char *where, const char *key, char *out, size_t outsz,
 		      bool required, char *err, size_t errsz)
 {
@@ -200,7 +216,7 @@ static int plan_from_root(plan_t *plan, json_t *root, char *err, size_t errsz)
 		return fail(err, errsz, "plan: the top level must be a JSON object");
 	if ((r = get_number(root, "plan", "version", 1, 1e9, true, &version, err, errsz)) < 0)
 		return r;
-	if ((int)version != PLAN_VERSION)
+	if (version != PLAN_VERSION)
 		return fail(err, errsz, "plan: version %g is not supported (this pitmill reads version %d)",
 			    version, PLAN_VERSION);
 	if (!(plate = get_object(root, "plate", err, errsz)) || !(pit = get_object(root, "pit", err, errsz)) ||
@@ -209,13 +225,18 @@ static int plan_from_root(plan_t *plan, json_t *root, char *err, size_t errsz)
 	if ((r = get_number(plate, "plate", "width", 1e-3, 1e5, true, &plan->width, err, errsz)) < 0 ||
 	    (r = get_number(plate, "plate", "height", 1e-3, 1e5, true, &plan->height, err, errsz)) < 0 ||
 	    (r = get_number(plate, "plate", "margin", 0, 1e5, true, &plan->margin, err, errsz)) < 0 ||
-	    (r = get_number(pit, "pit", "diameter", 1e-3, 1e3, true, &plan->diameter, err, errsz)) < 0 ||
+	    (r = get_number(pit, "pit", "diameter", MATERIAL_DIAMETER_MIN, MATERIAL_DIAMETER_MAX, true, &plan->diameter,
+			    err, errsz)) < 0 ||
 	    (r = get_number(pit, "pit", "wall", 0, 1e3, true, &plan->wall, err, errsz)) < 0 ||
 	    (r = get_string(mat, "material", "name", plan->material, sizeof plan->material, true, err, errsz)) < 0 ||
-	    (r = get_number(mat, "material", "cell_area", 1e-9, 1e9, true, &plan->cell_area, err, errsz)) < 0 ||
-	    (r = get_number(mat, "material", "max_depth", 0, 1e3, true, &plan->max_depth, err, errsz)) < 0 ||
-	    (r = get_number(mat, "material", "plunge_feed", 0, 1e5, false, &plan->plunge_feed, err, errsz)) < 0 ||
-	    (r = get_number(mat, "material", "spindle_rpm", 0, 1e6, false, &plan->spindle_rpm, err, errsz)) < 0 ||
+	    (r = get_number(mat, "material", "cell_area", MATERIAL_CELL_AREA_MIN, MATERIAL_CELL_AREA_MAX, true,
+			    &plan->cell_area, err, errsz)) < 0 ||
+	    (r = get_number(mat, "material", "max_depth", MATERIAL_DEPTH_MIN, MATERIAL_DEPTH_MAX, true, &plan->max_depth,
+			    err, errsz)) < 0 ||
+	    (r = get_figure_or_zero(mat, "material", "plunge_feed", MATERIAL_FEED_MIN, MATERIAL_FEED_MAX,
+				    &plan->plunge_feed, err, errsz)) < 0 ||
+	    (r = get_figure_or_zero(mat, "material", "spindle_rpm", MATERIAL_RPM_MIN, MATERIAL_RPM_MAX,
+				    &plan->spindle_rpm, err, errsz)) < 0 ||
 	    (r = get_string(root, "plan", "method", plan->method, sizeof plan->method, true, err, errsz)) < 0 ||
 	    (r = get_string(root, "plan", "order", plan->order, sizeof plan->order, false, err, errsz)) < 0 ||
 	    (r = get_number(root, "plan", "lambda", 0, 1e9, false, &plan->lambda, err, errsz)) < 0 ||

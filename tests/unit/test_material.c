@@ -1,8 +1,10 @@
 /*
- * test_material.c — .material parsing, lookup and the albedo(depth) curve.
+ * test_material.c — .material parsing, lookup, the albedo(depth) curve, and
+ * a plan held to the material file it names.
  */
 #include "common/macro.h"
 #include "planner/material.h"
+#include "planner/plan.h"
 #include "tests/harness.h"
 
 #include <stdlib.h>
@@ -57,6 +59,8 @@ TEST(each_parse_error_names_file_line_and_key)
 		{ "cell_area = 1.0", "cell_area = 0.4", "cell_area: 0.4 mm^2 is smaller than a 0.8 mm pit" },
 		{ "pit_diameter = 0.8", "pit_diameter 0.8", "t.material:5: expected \"key = value\"" },
 		{ "sprite = 1 sprites/one.png", "sprite = 5 x.png", "sprite: depth 5 is deeper than max_depth" },
+		{ "spindle_rpm = 10000", "spindle_rpm = 0.4", "t.material:8: spindle_rpm: \"0.4\" must be 0 (not known) or" },
+		{ "max_depth = 2", "max_depth = 150", "t.material:6: max_depth: \"150\" must be a number in [0.001, 100]" },
 	};
 	for (size_t i = 0; i < ARRAY_SIZE(cases); i++) {
 		char text[2048], err[512] = "";
@@ -110,4 +114,60 @@ TEST(shipped_materials_load_by_name_and_are_marked_estimated)
 	EXPECT(strstr(err, "unobtainium") && strstr(err, dir));
 	EXPECT_INT_EQ(material_find(&m, "/nonexistent/x.material", err, sizeof err), -ENOENT);
 	EXPECT(strstr(err, "/nonexistent/x.material"));
+}
+
+TEST(a_nul_byte_is_refused_naming_its_line)
+{
+	/* "max_depth = 2\0junk": the NUL must not quietly end the line */
+	char text[sizeof good + 8];
+	const char *at = strstr(good, "max_depth = 2\n");
+	ASSERT(at);
+	size_t head = (size_t)(at - good) + strlen("max_depth = 2");
+	memcpy(text, good, head);
+	memcpy(text + head, "\0junk", 5);
+	memcpy(text + head + 5, good + head, sizeof good - head);
+	material_t m;
+	char err[512] = "";
+	EXPECT_INT_EQ(material_parse(&m, text, sizeof good - 1 + 5, "t.material", err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "t.material:6: ") && strstr(err, "NUL"), "error: %s", err);
+}
+
+/* A plan that names a material found in the search path may not claim more
+ * of it than its file: the review's hand-edited plan drilled 35 mm in wood. */
+TEST(a_plan_is_held_to_its_material_file)
+{
+	char path[1024], err[1024] = "";
+	snprintf(path, sizeof path, "%s/test-wood.material", harness_tmpdir());
+	FILE *f = fopen(path, "w");
+	ASSERT(f);
+	fputs(good, f);
+	fclose(f);
+	setenv("PITMILL_MATERIALS", harness_tmpdir(), 1);
+	_cleanup_plan_ plan_t plan;
+	plan_init(&plan);
+	strcpy(plan.material, "test-wood");
+	plan.max_depth = 2;
+	plan.plunge_feed = 100;
+	EXPECT_OK(material_check_plan(&plan, err, sizeof err));
+	plan.max_depth = 35;
+	EXPECT_INT_EQ(material_check_plan(&plan, err, sizeof err), -EDOM);
+	EXPECT_MSG(strstr(err, "max_depth 35") && strstr(err, "at most 2 mm") && strstr(err, path), "error: %s", err);
+	plan.max_depth = 1.5; /* shallower than the material allows: fine */
+	plan.plunge_feed = 400;
+	EXPECT_INT_EQ(material_check_plan(&plan, err, sizeof err), -EDOM);
+	EXPECT_MSG(strstr(err, "plunge_feed 400") && strstr(err, "100 mm/min"), "error: %s", err);
+	plan.plunge_feed = 100;
+	/* a material the search path does not hold: only the plan's figures */
+	strcpy(plan.material, "unobtainium");
+	plan.max_depth = 35;
+	EXPECT_OK(material_check_plan(&plan, err, sizeof err));
+	/* one it holds but cannot read is an error, not a pass */
+	f = fopen(path, "w");
+	ASSERT(f);
+	fputs("name = test-wood\n", f);
+	fclose(f);
+	strcpy(plan.material, "test-wood");
+	plan.max_depth = 2;
+	EXPECT_INT_EQ(material_check_plan(&plan, err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "cannot be checked") && strstr(err, "missing"), "error: %s", err);
 }

@@ -206,3 +206,35 @@ TEST(manufacturable_catches_overlap_two_cells_apart)
 	EXPECT_INT_EQ(plan_check_manufacturable(&p, err, sizeof err), -EDOM);
 	EXPECT(strstr(err, "2.1000 mm apart"));
 }
+
+/* The material block is held to the material format's own ranges, and the
+ * version must be the version, not a number that truncates to it. */
+TEST(plan_json_holds_the_material_block_to_the_material_format)
+{
+#define AREA "\"cell_area\": 0.866, "
+	static const struct { const char *version, *material, *needle; } cases[] = {
+		{ "1", AREA "\"max_depth\": 1000", "material.max_depth = 1000 is outside [0.001, 100]" },
+		{ "1", AREA "\"max_depth\": 2, \"spindle_rpm\": 0.4", "material.spindle_rpm = 0.4 must be 0 (not given) or from 1" },
+		{ "1", AREA "\"max_depth\": 2, \"plunge_feed\": 0.0001", "material.plunge_feed = 0.0001 must be 0 (not given) or from 0.001" },
+		{ "1", "\"cell_area\": 1e-6, \"max_depth\": 2", "material.cell_area = 1e-06 is outside [0.0001, 10000]" },
+		{ "1.9", AREA "\"max_depth\": 2", "version 1.9 is not supported" },
+		{ "1", AREA "\"max_depth\": 2, \"plunge_feed\": 0, \"spindle_rpm\": 0", NULL }, /* 0: not given */
+	};
+#undef AREA
+	for (size_t i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+		char json[1024], err[256] = "";
+		snprintf(json, sizeof json,
+			 "{\"version\": %s, \"plate\": {\"width\": 20, \"height\": 20, \"margin\": 1}, \"pit\": "
+			 "{\"diameter\": 0.8, \"wall\": 0.2}, \"material\": {\"name\": \"wood\", \"table\": [[0, 0.5], "
+			 "[2, 0.257]], %s}, \"method\": \"ccpd\", \"pits\": []}", cases[i].version, cases[i].material);
+		_cleanup_plan_ plan_t p;
+		plan_init(&p);
+		int r = plan_from_json(&p, json, strlen(json), err, sizeof err);
+		if (!cases[i].needle) {
+			EXPECT_MSG(r == 0, "case %zu: %s", i, err);
+			continue;
+		}
+		EXPECT_MSG(r == -EINVAL, "case %zu: expected -EINVAL, got %d", i, r);
+		EXPECT_MSG(strstr(err, cases[i].needle), "case %zu: error \"%s\" does not name \"%s\"", i, err, cases[i].needle);
+	}
+}
