@@ -248,7 +248,6 @@ struct words {
 };
 
 #define W(c) ((c) - 'A')
-#define ESTIMATE_MAX_PECKS 10000
 
 static int parse_line(const char *s, size_t len, int lineno, struct words *w, char *err, size_t errsz)
 {
@@ -466,5 +465,9 @@ int estimate_gcode(const machine_t *m, const char *text, size_t len, const doubl
 		return r;
 	r = estimate_moves(m, start, mo.moves, mo.n, ret);
 	motion_free(&mo);
+	if (r >= 0 && !(ret->total_s >= 0 && ret->total_s <= ESTIMATE_MAX_S))
+		return errmsg(err, errsz, -ERANGE, "the program's time on machine '%s' comes out as %g s, not a time "
+			      "(more than %g s or not a number); are its max_rate and accel settings real?", m->name,
+			      ret->total_s, ESTIMATE_MAX_S);
 	return r;
 }

@@ -64,6 +64,11 @@ double estimate_rapid_time(const machine_t *m, const double delta[3]);
  * An unsupported word or code is an error naming its line. */
 int estimate_parse_gcode(const char *text, size_t len, const double start[3], motion_t *ret,
 			 char *err, size_t errsz);
+/* ...and refuses (-ERANGE) a time that is not one: not finite, negative, or
+ * above ESTIMATE_MAX_S (31 years), which only a profile holding values no
+ * .machine file may hold can produce, and which would print as inf in JSON
+ * or overflow the header's h:m:s. */
+#define ESTIMATE_MAX_S 1e9
 int estimate_gcode(const machine_t *m, const char *text, size_t len, const double start[3],
 		   estimate_t *ret, char *err, size_t errsz);
 
@@ -72,6 +77,9 @@ int estimate_gcode(const machine_t *m, const char *text, size_t len, const doubl
  * level, and so on until `bottom`. Fills levels[] (the last one is bottom)
  * and returns how many, at most `max`. */
 #define PECK_RAPID_BACK_MM 0.254  /* LinuxCNC's G83_RAPID_DELTA, 0.010 inch */
+/* The most pecks one G83 hole may take here (the generator refuses a peck
+ * depth that needs more). */
+#define ESTIMATE_MAX_PECKS 10000
 size_t estimate_peck_levels(double r, double bottom, double peck, double *levels, size_t max);
 
 #endif

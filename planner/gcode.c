@@ -120,6 +120,18 @@ static double as_written(double v)
 	return strtod(mm(v).s, NULL);
 }
 
+/* A feed word: three decimals, so that the slowest feed a material may give
+ * (MATERIAL_FEED_MIN, 0.001 mm/min) still prints as itself, with trailing
+ * zeros after the first decimal dropped ("F150.0", "F0.04"). */
+static struct num feed(double v)
+{
+	struct num n = mm(v);
+	size_t len = strlen(n.s);
+	while (len > 0 && n.s[len - 1] == '0' && n.s[len - 2] != '.')
+		n.s[--len] = 0;
+	return n;
+}
+
 struct writer {
 	char *buf;
 	size_t len, cap;
@@ -250,21 +262,33 @@ static void emit_preamble(struct writer *w, const struct ctx *c)
 	}
 }
 
-/* GRBL: the cycle spelt out, from the safe height when `high` (else from R).
- * Pecks follow LinuxCNC's G83 so that both dialects drill (and are
- * estimated) alike. */
-static void emit_pit_grbl(struct writer *w, const struct ctx *c, double x, double y, double depth, bool high,
-			  bool *feed_set)
+static bool pecked(const gcode_options_t *o, double depth)
+{
+	return o->peck > 0 && depth > o->peck;
+}
+
+/* LinuxCNC's and Mach3's G83 takes no P, so a pit that is both pecked and
+ * dwelt in is spelt out with G0/G1/G4 in those dialects too. */
+static bool spelt_out(const gcode_options_t *o, double depth)
+{
+	return o->dialect == GCODE_GRBL || (pecked(o, depth) && o->dwell > 0);
+}
+
+/* The cycle spelt out (GRBL, which has no canned cycles, and see
+ * spelt_out()), from the safe height when `high` (else from R). Pecks follow
+ * LinuxCNC's G83 so that every dialect drills (and is estimated) alike. */
+static void emit_pit_moves(struct writer *w, const struct ctx *c, double x, double y, double depth, bool high,
+			   bool feed_set)
 {
 	const gcode_options_t *o = c->o;
 	const char *r = mm(o->retract).s;
 	char f[32] = "";
-	if (!*feed_set)
-		snprintf(f, sizeof f, " F%.1f", c->feed);
+	if (!feed_set)
+		snprintf(f, sizeof f, " F%s", feed(c->feed).s);
 	emit(w, "G0 X%s Y%s", mm(x).s, mm(y).s);
 	if (high)
 		emit(w, "G0 Z%s", r);
-	if (o->peck > 0 && depth > o->peck) {
+	if (pecked(o, depth)) {
 		double top = as_written(o->retract), bottom = as_written(-depth), peck = as_written(o->peck);
 		size_t n = estimate_peck_levels(top, bottom, peck, NULL, 0);
 		double *level = malloc(n * sizeof *level);
@@ -282,7 +306,6 @@ static void emit_pit_grbl(struct writer *w, const struct ctx *c, double x, doubl
 		free(level);
 	}
 	emit(w, "G1 Z%s%s", mm(-depth).s, f);
-	*feed_set = true;
 	if (o->dwell > 0)
 		emit(w, "G4 P%s", mm(o->dwell).s);
 	emit(w, "G0 Z%s", mm(o->retract_to_safe ? o->safe_height : o->retract).s);
@@ -294,7 +317,7 @@ static void emit_pit_cycle(struct writer *w, const struct ctx *c, double x, doub
 			   int *cycle)
 {
 	const gcode_options_t *o = c->o;
-	int kind = o->peck > 0 && depth > o->peck ? 83 : o->dwell > 0 ? 82 : 81;
+	int kind = pecked(o, depth) ? 83 : o->dwell > 0 ? 82 : 81;
 	if (kind == *cycle) {
 		emit(w, "X%s Y%s Z%s", mm(x).s, mm(y).s, mm(-depth).s);
 		return;
@@ -304,8 +327,8 @@ static void emit_pit_cycle(struct writer *w, const struct ctx *c, double x, doub
 		snprintf(extra, sizeof extra, " Q%s", mm(o->peck).s);
 	else if (kind == 82)
 		snprintf(extra, sizeof extra, " P%s", mm(o->dwell).s);
-	emit(w, "G%d G%d X%s Y%s Z%s R%s%s F%.1f", o->retract_to_safe ? 98 : 99, kind, mm(x).s, mm(y).s,
-	     mm(-depth).s, mm(o->retract).s, extra, c->feed);
+	emit(w, "G%d G%d X%s Y%s Z%s R%s%s F%s", o->retract_to_safe ? 98 : 99, kind, mm(x).s, mm(y).s,
+	     mm(-depth).s, mm(o->retract).s, extra, feed(c->feed).s);
 	*cycle = kind;
 }
 
@@ -344,10 +367,12 @@ static int generate(const struct ctx *c, const char *estimate, gcode_program_t *
 				high = true;
 				cycle = 0;
 			}
-			if (o->dialect == GCODE_GRBL)
-				emit_pit_grbl(&w, c, x, y, pit->depth, high, &feed_set);
-			else
+			if (spelt_out(o, pit->depth)) {
+				emit_pit_moves(&w, c, x, y, pit->depth, high, feed_set);
+				cycle = 0; /* G0/G1 ended the cycle's modal group */
+			} else
 				emit_pit_cycle(&w, c, x, y, pit->depth, &cycle);
+			feed_set = true; /* the first G1 or cycle line gave F */
 			high = o->retract_to_safe;
 			last[0] = x, last[1] = y;
 			from = last;
@@ -387,6 +412,25 @@ static int check_grbl_lines(const gcode_program_t *p, char *err, size_t errsz)
 	return 0;
 }
 
+/* LinuxCNC refuses a G83 of more pecks than the estimator follows, and a
+ * GRBL program would spell every one out: refuse a peck too small for the
+ * deepest pit before either happens, naming the option. */
+static int check_peck_count(const struct ctx *c)
+{
+	const gcode_options_t *o = c->o;
+	if (!(o->peck > 0))
+		return 0;
+	for (size_t i = o->first_pit; i < c->plan->n_pits; i++) {
+		const pit_t *p = &c->plan->pits[i];
+		double pecks = (o->retract + p->depth) / o->peck;
+		if (p->depth >= GCODE_MIN_DEPTH && pecked(o, p->depth) && pecks > ESTIMATE_MAX_PECKS)
+			return errmsg(c->err, c->errsz, -EINVAL, "--peck %g mm: pit %zu, %g mm deep below an R plane %g mm "
+				    "up, would take %.0f pecks, more than the %d a pit may take; give a larger peck depth",
+				    o->peck, i, p->depth, o->retract, ceil(pecks), ESTIMATE_MAX_PECKS);
+	}
+	return 0;
+}
+
 static int check_options(const struct ctx *c)
 {
 	const gcode_options_t *o = c->o;
@@ -410,21 +454,50 @@ static int check_options(const struct ctx *c)
 	if (!(c->feed > 0))
 		return errmsg(c->err, c->errsz, -EINVAL, "no plunge feed: the plan's material gives none, so pass one "
 			    "(--plunge-feed MM_PER_MIN)");
+	const char *feed_from = o->plunge_feed > 0 ? "the plunge_feed option (--plunge-feed)" :
+				"the plan's material plunge_feed";
+	if (!(strtod(feed(c->feed).s, NULL) > 0))
+		return errmsg(c->err, c->errsz, -EINVAL, "plunge feed %g mm/min (%s) prints as F%s, which never reaches "
+			    "the bottom; give at least 0.001 mm/min", c->feed, feed_from, feed(c->feed).s);
 	if (o->spindle) {
+		const char *rpm_from = o->spindle_rpm > 0 ? "the spindle_rpm option (--spindle-rpm)" :
+				       "the plan's material spindle_rpm";
 		if (!(c->rpm > 0))
 			return errmsg(c->err, c->errsz, -EINVAL, "no spindle speed: the plan's material gives none, so "
 				    "pass one (--spindle-rpm RPM) or --no-spindle");
 		if (c->m->spindle_max > 0 && (c->rpm < c->m->spindle_min || c->rpm > c->m->spindle_max))
-			return errmsg(c->err, c->errsz, -EINVAL, "spindle speed %g rpm is outside machine '%s' range %g..%g rpm",
-				    c->rpm, c->m->name, c->m->spindle_min, c->m->spindle_max);
+			return errmsg(c->err, c->errsz, -EINVAL, "spindle speed %g rpm (%s) is outside machine '%s' range "
+				    "%g..%g rpm", c->rpm, rpm_from, c->m->name, c->m->spindle_min, c->m->spindle_max);
+		/* M3 S is written in whole rpm: S0 would plunge a stopped tool */
+		if (round(c->rpm) < MAX(c->m->spindle_min, 1.0))
+			return errmsg(c->err, c->errsz, -EINVAL, "spindle speed %g rpm (%s) would be commanded as M3 S%.0f, "
+				    "below %g rpm, the least machine '%s' turns at; give a real speed", c->rpm, rpm_from,
+				    round(c->rpm), MAX(c->m->spindle_min, 1.0), c->m->name);
 	}
-	return 0;
+	return check_peck_count(c);
+}
+
+/* The highest the tool goes: the safe height, or — when a peck is shallower
+ * than LinuxCNC's rapid back-off — the first back-off, which comes down to
+ * PECK_RAPID_BACK_MM above a level only `peck` below R, so above R and
+ * perhaps above the safe height too. */
+static double highest_z(const struct ctx *c)
+{
+	const gcode_options_t *o = c->o;
+	double top = o->safe_height;
+	for (size_t i = o->first_pit; i < c->plan->n_pits; i++)
+		if (c->plan->pits[i].depth >= GCODE_MIN_DEPTH && pecked(o, c->plan->pits[i].depth)) {
+			top = MAX(top, as_written(o->retract) - as_written(o->peck) + PECK_RAPID_BACK_MM);
+			break;
+		}
+	return top;
 }
 
 static int check_program_envelope(const struct ctx *c)
 {
 	const gcode_options_t *o = c->o;
-	int r = check_envelope(c, 0, 0, o->safe_height, "the safe height");
+	const double top = highest_z(c);
+	int r = check_envelope(c, 0, 0, top, top > o->safe_height ? "a peck's rapid back-off" : "the safe height");
 	for (size_t i = o->first_pit; i < c->plan->n_pits && r >= 0; i++) {
 		const pit_t *p = &c->plan->pits[i];
 		if (p->depth < GCODE_MIN_DEPTH)
@@ -433,7 +506,7 @@ static int check_program_envelope(const struct ctx *c)
 		char what[48];
 		program_xy(c, p, &x, &y);
 		snprintf(what, sizeof what, "pit %zu", i);
-		r = check_envelope(c, x, y, o->safe_height, what);
+		r = check_envelope(c, x, y, top, what);
 		if (r >= 0)
 			r = check_envelope(c, x, y, -p->depth, what);
 	}

@@ -383,3 +383,150 @@ TEST(gcode_long_hops_rise_to_safe_height_and_cost_their_climb)
 	EXPECT_NEAR(total[GCODE_LINUXCNC], total[GCODE_GRBL], 1e-6);
 	(void)total[GCODE_MACH3]; /* pecks: a different program */
 }
+
+TEST(gcode_never_commands_a_stopped_spindle)
+{
+	/* grbl-default's spindle range starts at 0 rpm: 0.4 rpm would be M3 S0 */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_hex(&plan, 10, 10, 1.3, 1) == 0);
+	machine_t m;
+	machine_init_grbl_default(&m);
+	gcode_options_t o;
+	gcode_options_init(&o);
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	char err[512] = "";
+	plan.spindle_rpm = 0.4;
+	EXPECT_INT_EQ(gcode_generate(&plan, &m, &o, &p, err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "M3 S0") && strstr(err, "material spindle_rpm"), "error: %s", err);
+	EXPECT(!p.text);
+	plan.spindle_rpm = 1; /* the least that is a speed */
+	int r = gcode_generate(&plan, &m, &o, &p, err, sizeof err);
+	EXPECT_MSG(r == 0, "%s", err);
+	ASSERT(r == 0);
+	EXPECT(strstr(p.text, "\nM3 S1\n"));
+	gcode_program_free(&p);
+	/* above the machine's own minimum */
+	m.spindle_min = 1000;
+	m.spindle_max = 10000;
+	o.spindle_rpm = 999.6;
+	EXPECT_INT_EQ(gcode_generate(&plan, &m, &o, &p, err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "--spindle-rpm") && strstr(err, "1000..10000"), "error: %s", err);
+	o.spindle_rpm = 1000.4;
+	ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+	EXPECT(strstr(p.text, "\nM3 S1000\n"));
+}
+
+TEST(gcode_slow_feed_prints_as_itself_in_every_dialect)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_hex(&plan, 8, 8, 1.3, 2) == 0);
+	plan.plunge_feed = 0.04;
+	machine_t m = desktop();
+	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++) {
+		gcode_options_t o;
+		gcode_options_init(&o);
+		o.dialect = (gcode_dialect_t)dialect;
+		_cleanup_gcode_program_ gcode_program_t p = { 0 };
+		char err[512] = "";
+		int r = gcode_generate(&plan, &m, &o, &p, err, sizeof err);
+		EXPECT_MSG(r == 0, "%s: %s", gcode_dialect_to_string(o.dialect), err);
+		if (r)
+			continue;
+		EXPECT(strstr(p.text, " F0.04\n") && !strstr(p.text, "F0.0\n"));
+		/* at 0.04 mm/min the cutting alone is depth + R gap over the feed */
+		EXPECT(isfinite(p.estimate.total_s) && p.estimate.cutting_s > plan.pits[0].depth / (0.04 / 60));
+	}
+	/* the usual feed keeps its usual word */
+	plan.plunge_feed = 150;
+	gcode_options_t o;
+	gcode_options_init(&o);
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	char err[512] = "";
+	ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+	EXPECT(strstr(p.text, " F150.0\n"));
+}
+
+TEST(gcode_refuses_a_peck_too_small_naming_the_option)
+{
+	/* a 99.5 mm pit pecked by 0.01 mm from an R plane 1 mm up: 10050 pecks */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_hex(&plan, 8, 8, 1.3, 3) == 0);
+	plan.max_depth = 100;
+	plan.pits[0].depth = 99.5;
+	machine_t m = desktop();
+	m.travel[2] = m.start[2] = 300;
+	m.plate_at[2] = 150;
+	for (int dialect = GCODE_GRBL; dialect <= GCODE_LINUXCNC; dialect++) {
+		gcode_options_t o;
+		gcode_options_init(&o);
+		o.dialect = (gcode_dialect_t)dialect;
+		o.retract = 1;
+		o.peck = 0.01;
+		_cleanup_gcode_program_ gcode_program_t p = { 0 };
+		char err[512] = "";
+		EXPECT_INT_EQ(gcode_generate(&plan, &m, &o, &p, err, sizeof err), -EINVAL);
+		EXPECT_MSG(strstr(err, "--peck 0.01") && strstr(err, "10050 pecks") && !strstr(err, "line "),
+			   "%s: %s", gcode_dialect_to_string(o.dialect), err);
+		o.peck = 0.011; /* 9137 pecks: drilled */
+		EXPECT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+	}
+}
+
+TEST(gcode_pecked_pits_dwell_in_every_dialect)
+{
+	/* G83 takes no P: linuxcnc and mach3 spell such a pit out, and every
+	 * dialect dwells at the bottom of every pit, the same moves as GRBL */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 20, 20, 9) == 0);
+	machine_t m = desktop();
+	size_t drilled = 0, pecked = 0;
+	for (size_t i = 0; i < plan.n_pits; i++) {
+		drilled += plan.pits[i].depth >= GCODE_MIN_DEPTH;
+		pecked += plan.pits[i].depth > 0.6;
+	}
+	EXPECT(pecked > 10 && pecked < drilled);
+	double total[3];
+	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++) {
+		gcode_options_t o;
+		gcode_options_init(&o);
+		o.dialect = (gcode_dialect_t)dialect;
+		o.peck = 0.6;
+		o.dwell = 0.25;
+		_cleanup_gcode_program_ gcode_program_t p = { 0 };
+		char err[512] = "";
+		ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+		EXPECT_NEAR(p.estimate.dwell_s, drilled * o.dwell + m.spindle_spinup, 1e-9);
+		EXPECT(!strstr(p.text, "G83") && !strstr(p.text, "G82") == (dialect == GCODE_GRBL));
+		total[dialect] = p.estimate.total_s;
+	}
+	EXPECT_NEAR(total[GCODE_LINUXCNC], total[GCODE_GRBL], 1e-6);
+	EXPECT_NEAR(total[GCODE_MACH3], total[GCODE_GRBL], 1e-6);
+}
+
+TEST(gcode_peck_back_off_stays_inside_the_envelope)
+{
+	/* Z may rise 0.5 mm above the surface; a 0.05 mm peck from R 0.3 backs
+	 * off to 0.3 - 0.05 + 0.254 = 0.504 mm */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_hex(&plan, 8, 8, 1.3, 4) == 0);
+	machine_t m = desktop();
+	m.travel[2] = m.start[2] = 40.5;
+	m.plate_at[2] = 40;
+	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++) {
+		gcode_options_t o;
+		gcode_options_init(&o);
+		o.dialect = (gcode_dialect_t)dialect;
+		o.retract = 0.3;
+		o.safe_height = 0.5;
+		_cleanup_gcode_program_ gcode_program_t p = { 0 };
+		char err[512] = "";
+		EXPECT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+		gcode_program_free(&p);
+		o.peck = 0.05;
+		EXPECT_INT_EQ(gcode_generate(&plan, &m, &o, &p, err, sizeof err), -EDOM);
+		EXPECT_MSG(strstr(err, "back-off") && strstr(err, "Z0.504"), "%s: %s", gcode_dialect_to_string(o.dialect),
+			   err);
+		o.peck = 0.06; /* backs off to 0.494: inside */
+		EXPECT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
+	}
+}

@@ -4,10 +4,11 @@
  * its own HOME and working directory per run). Parsing the canonical
  * machine calls it prints, each planned pit must be reached once at its XY
  * and fed to its depth within 0.001 mm (pecks to that depth count once),
- * unplanned depths never fed, no feed below the material's maximum depth, no
- * XY move below the retract plane, every hop between pits longer than the
- * long-move limit made entirely at the safe height or above, and nothing
- * outside the machine envelope.
+ * unplanned depths never fed, a dwell at each when one is asked for (pecked
+ * or not), no feed below the material's maximum depth, no XY move below the
+ * retract plane, every hop between pits longer than the long-move limit made
+ * entirely at the safe height or above, and nothing outside the machine
+ * envelope.
  */
 #include "common/macro.h"
 #include "planner/gcode.h"
@@ -81,6 +82,7 @@ struct check {
 	struct visit *visits;
 	size_t n_visits, cap;
 	size_t long_hops;     /* hops longer than the long-move limit seen */
+	size_t dwells;        /* DWELL calls of the --dwell length */
 	int problems;
 };
 
@@ -123,6 +125,9 @@ static void check_canon(struct check *c, FILE *f)
 		bool feed = false;
 		if (!call && (call = strstr(line, "STRAIGHT_FEED(")))
 			feed = true;
+		const char *dwell = strstr(line, "DWELL(");
+		if (dwell && c->o->dwell > 0 && fabs(strtod(dwell + 6, NULL) - c->o->dwell) < 1e-4)
+			c->dwells++;
 		if (!call) {
 			if (strstr(line, "ARC_FEED") || strstr(line, "STRAIGHT_PROBE"))
 				problem(c, "unexpected motion: %s", line);
@@ -194,6 +199,8 @@ static void check_pits(struct check *c)
 	}
 	if (c->n_visits != drilled)
 		problem(c, "%zu plunges for %zu planned pits", c->n_visits, drilled);
+	if (c->o->dwell > 0 && c->dwells != drilled)
+		problem(c, "%zu dwells of %g s for %zu planned pits", c->dwells, c->o->dwell, drilled);
 }
 
 TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
@@ -227,6 +234,10 @@ TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
 			o.work_offset = 54 + (int)(synth_random(&rng) % 2);
 			static const double long_moves[] = { 0, 2.5, 6 }; /* each dialect gets each */
 			o.long_move = long_moves[(seed + (uint64_t)dialect) % ARRAY_SIZE(long_moves)];
+			if (dialect != GCODE_GRBL && seed == (uint64_t)dialect) { /* G83 takes no P: spelt out */
+				o.peck = 0.35;
+				o.dwell = 0.2;
+			}
 			_cleanup_gcode_program_ gcode_program_t p = { 0 };
 			ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
 
