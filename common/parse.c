@@ -3,26 +3,35 @@
  * number inside the caller's bounds (see parse.h).
  *
  * strtod and strtoull alone accept too much: an empty string is 0, "12abc"
- * is 12, "-1" is a huge unsigned value, and overflow is only told through
- * errno. These wrappers close those holes once. A yes/no switch is here
+ * is 12, "0x10" is 16, "-1" is a huge unsigned value, and overflow is only
+ * told through errno. These wrappers close those holes once. A yes/no switch is here
  * too, so every configuration file spells a boolean the same way.
  */
 #include "common/parse.h"
 
 #include <ctype.h>
+#include <float.h>
 #include <errno.h>
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 #include <strings.h>
 
+/* strtod also reads hexadecimal ("0x10" is 16), which no one writing a
+ * decimal setting means; and it flags a number too small for a double
+ * (1e-320) with ERANGE like an overflow, though it is only a number close to
+ * 0, which the bounds then judge. */
 int parse_real(const char *s, double lo, double hi, double *ret)
 {
 	char *end;
+	if (strpbrk(s, "xX"))
+		return -EINVAL;
 	errno = 0;
 	double v = strtod(s, &end);
 	if (end == s || *end)
 		return -EINVAL;
-	if (errno || !isfinite(v) || v < lo || v > hi)
+	bool underflow = errno == ERANGE && fabs(v) <= DBL_MIN;
+	if ((errno && !underflow) || !isfinite(v) || v < lo || v > hi)
 		return -ERANGE;
 	*ret = v;
 	return 0;

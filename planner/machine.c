@@ -12,8 +12,10 @@
 #include "planner/errmsg.h"
 #include "common/fileio.h"
 #include "common/macro.h"
+#include "common/parse.h"
 
 #include <ctype.h>
+#include <float.h>
 #include <limits.h>
 #include <math.h>
 #include <stdbool.h>
@@ -56,14 +58,21 @@ struct key {
 	bool lo_open;    /* value must be > lo, not >= */
 };
 
+/* The physical floor of a rate and an acceleration. Below them a move takes
+ * longer than anything worth estimating (a 1 mm hop at 1e-3 mm/min is two
+ * years; at 1e-320 mm/s² the time overflows to inf), so such a value is a
+ * typo, not a machine. */
+#define MACHINE_MIN_RATE 1.0   /* mm/min */
+#define MACHINE_MIN_ACCEL 0.1  /* mm/s^2 */
+
 #define K(n, field, c, lo, hi, open) { n, offsetof(machine_t, field), c, lo, hi, open }
 static const struct key keys[] = {
-	K("max_rate_x", max_rate[0], 1, 0, 1e6, true),
-	K("max_rate_y", max_rate[1], 1, 0, 1e6, true),
-	K("max_rate_z", max_rate[2], 1, 0, 1e6, true),
-	K("accel_x", accel[0], 1, 0, 1e6, true),
-	K("accel_y", accel[1], 1, 0, 1e6, true),
-	K("accel_z", accel[2], 1, 0, 1e6, true),
+	K("max_rate_x", max_rate[0], 1, MACHINE_MIN_RATE, 1e6, false),
+	K("max_rate_y", max_rate[1], 1, MACHINE_MIN_RATE, 1e6, false),
+	K("max_rate_z", max_rate[2], 1, MACHINE_MIN_RATE, 1e6, false),
+	K("accel_x", accel[0], 1, MACHINE_MIN_ACCEL, 1e6, false),
+	K("accel_y", accel[1], 1, MACHINE_MIN_ACCEL, 1e6, false),
+	K("accel_z", accel[2], 1, MACHINE_MIN_ACCEL, 1e6, false),
 	K("junction_deviation", junction_deviation, 1, 0, 10, false),
 	K("travel", travel[0], 3, 0, 1e5, true),
 	K("plate_at", plate_at[0], 3, 0, 1e5, false),
@@ -73,6 +82,35 @@ static const struct key keys[] = {
 	K("spindle_spinup", spindle_spinup, 1, 0, 600, false),
 };
 #undef K
+
+static const struct key *find_key(const char *name)
+{
+	for (size_t i = 0; i < ARRAY_SIZE(keys); i++)
+		if (!strcmp(name, keys[i].name))
+			return &keys[i];
+	return NULL;
+}
+
+/* One number of a key's value, decimal (common/parse.h: no hex, nothing
+ * after it), inside the key's range: 0, -EINVAL or -ERANGE. */
+static int parse_value(const struct key *k, const char *text, double *out)
+{
+	double v;
+	int r = parse_real(text, -DBL_MAX, DBL_MAX, &v);
+	if (r < 0)
+		return r;
+	if (v < k->lo || v > k->hi || (k->lo_open && v <= k->lo))
+		return -ERANGE;
+	*out = v;
+	return 0;
+}
+
+/* "what the value must be", for messages: "> 0 and <= 100000" */
+static const char *key_range(const struct key *k, char *buf, size_t sz)
+{
+	snprintf(buf, sz, "%s %g and <= %g", k->lo_open ? ">" : ">=", k->lo, k->hi);
+	return buf;
+}
 
 static char *strip(char *s)
 {
@@ -84,19 +122,21 @@ static char *strip(char *s)
 	return s;
 }
 
+/* k->count numbers separated by spaces or commas. */
 static int parse_numbers(const struct key *k, const char *value, double *out)
 {
 	const char *p = value;
 	for (int i = 0; i < k->count; i++) {
-		char *end;
-		errno = 0;
-		double v = strtod(p, &end);
-		if (end == p || errno || !isfinite(v))
+		char num[64];
+		size_t len = strcspn(p, " \t,");
+		if (!len || len >= sizeof num)
 			return -EINVAL;
-		if (v < k->lo || v > k->hi || (k->lo_open && v <= k->lo))
-			return -ERANGE;
-		out[i] = v;
-		p = end;
+		memcpy(num, p, len);
+		num[len] = 0;
+		int r = parse_value(k, num, &out[i]);
+		if (r < 0)
+			return r;
+		p += len;
 		while (isspace((unsigned char)*p) || *p == ',')
 			p++;
 	}
@@ -114,22 +154,20 @@ static int set_key(machine_t *m, const char *key, const char *value, const char 
 		strcpy(dst, value);
 		return 0;
 	}
-	for (size_t i = 0; i < ARRAY_SIZE(keys); i++) {
-		const struct key *k = &keys[i];
-		if (strcmp(key, k->name))
-			continue;
-		double v[3];
-		int r = parse_numbers(k, value, v);
-		if (r == -ERANGE)
-			return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' out of range (each value %s %g and <= %g)", where,
-				    key, value, k->lo_open ? ">" : ">=", k->lo, k->hi);
-		if (r < 0)
-			return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' is not %d number%s", where, key, value, k->count,
-				    k->count > 1 ? "s" : "");
-		memcpy((char *)m + k->offset, v, (size_t)k->count * sizeof(double));
-		return 0;
-	}
-	return errmsg(err, errsz, -EINVAL, "%s: unknown key '%s' (see docs/machine-format.md)", where, key);
+	const struct key *k = find_key(key);
+	if (!k)
+		return errmsg(err, errsz, -EINVAL, "%s: unknown key '%s' (see docs/machine-format.md)", where, key);
+	double v[3];
+	char range[64];
+	int r = parse_numbers(k, value, v);
+	if (r == -ERANGE)
+		return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' out of range (each value %s)", where, key, value,
+			      key_range(k, range, sizeof range));
+	if (r < 0)
+		return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' is not %d decimal number%s", where, key, value, k->count,
+			      k->count > 1 ? "s" : "");
+	memcpy((char *)m + k->offset, v, (size_t)k->count * sizeof(double));
+	return 0;
 }
 
 /* The envelope must hold the plate corner and the start position, and the
@@ -255,9 +293,22 @@ int machine_load(machine_t *m, const char *name, char *err, size_t errsz)
 	return errmsg(err, errsz, -ENOENT, "no machine profile '%s' in %s (set PITMILL_MACHINES or give a path)", name, dirs);
 }
 
+/* The `$$` settings the planner uses and the profile key each one sets
+ * (`$130`–`$132` are one axis each of `travel`), held to that key's range. */
+static const struct grbl_setting {
+	int id;
+	const char *key;
+	int axis;
+} grbl_settings[] = {
+	{ 11, "junction_deviation", 0 },
+	{ 110, "max_rate_x", 0 }, { 111, "max_rate_y", 0 }, { 112, "max_rate_z", 0 },
+	{ 120, "accel_x", 0 },    { 121, "accel_y", 0 },    { 122, "accel_z", 0 },
+	{ 130, "travel", 0 },     { 131, "travel", 1 },     { 132, "travel", 2 },
+};
+
 /* `$$` lines look like "$110=500.000" (GRBL 1.1 drops the old "(x max rate)"
- * comments, but older firmware prints them, so anything after the number is
- * allowed). Only the settings the planner uses are read. */
+ * comments, but older firmware prints them, so anything after the number and
+ * a space or '(' is allowed). Only the settings the planner uses are read. */
 int machine_apply_grbl_settings(machine_t *m, const char *text, const char *origin, char *err, size_t errsz)
 {
 	int lineno = 0, found = 0;
@@ -273,28 +324,26 @@ int machine_apply_grbl_settings(machine_t *m, const char *text, const char *orig
 		long id = strtol(p + 1, &end, 10);
 		if (end == p + 1 || *end != '=')
 			continue; /* "$N0=..." startup lines and the like */
-		const char *vp = end + 1;
-		errno = 0;
-		double v = strtod(vp, &end);
-		if (end == vp || errno || !isfinite(v))
-			return errmsg(err, errsz, -EINVAL, "%s:%d: $%ld: '%.*s' is not a number", origin, lineno + 1, id,
-				    (int)strcspn(vp, "\r\n"), vp);
-		double *dst = NULL;
-		bool positive = true;
-		if (id == 11)
-			dst = &m->junction_deviation, positive = false;
-		else if (id >= 110 && id <= 112)
-			dst = &m->max_rate[id - 110];
-		else if (id >= 120 && id <= 122)
-			dst = &m->accel[id - 120];
-		else if (id >= 130 && id <= 132)
-			dst = &m->travel[id - 130];
-		if (!dst)
+		const struct grbl_setting *g = NULL;
+		for (size_t i = 0; i < ARRAY_SIZE(grbl_settings) && !g; i++)
+			if (grbl_settings[i].id == id)
+				g = &grbl_settings[i];
+		if (!g)
 			continue;
-		if (v < 0 || (positive && v <= 0))
-			return errmsg(err, errsz, -EINVAL, "%s:%d: $%ld = %g must be %s", origin, lineno + 1, id, v,
-				    positive ? "positive" : "non-negative");
-		*dst = v;
+		const char *vp = end + 1;
+		size_t len = strcspn(vp, " \t\r\n(");
+		char num[64], range[64];
+		snprintf(num, sizeof num, "%.*s", (int)MIN(len, sizeof num - 1), vp);
+		const struct key *k = find_key(g->key);
+		double v;
+		int r = len < sizeof num ? parse_value(k, num, &v) : -EINVAL;
+		if (r == -ERANGE)
+			return errmsg(err, errsz, -EINVAL, "%s:%d: $%ld = %s is out of range for %s (%s)", origin, lineno + 1,
+				      id, num, g->key, key_range(k, range, sizeof range));
+		if (r < 0)
+			return errmsg(err, errsz, -EINVAL, "%s:%d: $%ld: '%.*s' is not a decimal number", origin, lineno + 1,
+				      id, (int)strcspn(vp, "\r\n"), vp);
+		((double *)((char *)m + k->offset))[g->axis] = v;
 		found++;
 	}
 	if (!found)

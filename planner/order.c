@@ -26,6 +26,7 @@
  */
 #include "planner/order.h"
 #include "planner/estimate.h"
+#include "planner/errmsg.h"
 #include "common/macro.h"
 
 #include <jansson.h>
@@ -950,6 +951,10 @@ int order_plan(plan_t *plan, const order_options_t *o, order_report_t *report, c
 		opt.row_pitch = (plan->diameter + plan->wall) * sqrt(3) / 2;
 	order_report_t rep;
 	int r = order_points(xy, n, &opt, perm, &rep);
+	if (r >= 0 && !(isfinite(rep.travel_s) && isfinite(rep.length_mm)))
+		return errmsg(err, errsz, -ERANGE, "ordering %zu pits: the travel time on machine '%s' comes out as %g s, "
+			      "not a time; are its max_rate and accel settings real?", n, o->machine ? o->machine->name : "?",
+			      rep.travel_s);
 	if (r >= 0)
 		r = record_metrics(plan, o->method, &rep);
 	if (r < 0) {

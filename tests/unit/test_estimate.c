@@ -228,3 +228,61 @@ TEST(grbl_settings_dump_overrides_the_profile)
 	r = machine_apply_grbl_settings(&m, "Grbl 1.1h ['$' for help]\n", "dump", err, sizeof err);
 	EXPECT(r == -EINVAL && strstr(err, "no GRBL settings"));
 }
+
+/* The same floor for a rate and an acceleration, and the same ranges,
+ * whether a profile comes from a .machine file or a `$$` dump; numbers are
+ * decimal, and one too small for a double is out of range, not "not a
+ * number". */
+TEST(machine_values_have_physical_bounds_in_files_and_dumps)
+{
+	static const struct { const char *text, *needle; } bad_file[] = {
+		{ "accel_x = 1e-308\n", "t.machine:1: accel_x: '1e-308' out of range (each value >= 0.1" },
+		{ "accel_x = 1e-320\n", "t.machine:1: accel_x: '1e-320' out of range" },
+		{ "max_rate_x = 1e-3\n", "t.machine:1: max_rate_x: '1e-3' out of range (each value >= 1" },
+		{ "max_rate_y = 0x10\n", "t.machine:1: max_rate_y: '0x10' is not 1 decimal number" },
+		{ "travel = 100 0x10 50\n", "t.machine:1: travel: '100 0x10 50' is not 3 decimal numbers" },
+	};
+	machine_t m;
+	char err[512] = "";
+	for (size_t i = 0; i < ARRAY_SIZE(bad_file); i++) {
+		int r = machine_parse(&m, bad_file[i].text, "t.machine", err, sizeof err);
+		EXPECT_MSG(r == -EINVAL && strstr(err, bad_file[i].needle), "file case %zu: r=%d \"%s\" lacks \"%s\"", i, r,
+			   err, bad_file[i].needle);
+	}
+	ASSERT_OK(machine_parse(&m, "max_rate_x = 1\naccel_x = 0.1\n", "t.machine", err, sizeof err));
+	EXPECT_NEAR(m.accel[0], 0.1, 0);
+
+	static const struct { const char *dump, *needle; } bad_dump[] = {
+		{ "$130=1e6\n", "dump:1: $130 = 1e6 is out of range for travel (> 0 and <= 100000)" },
+		{ "$110=0x10\n", "dump:1: $110: '0x10' is not a decimal number" },
+		{ "$120=0.05\n", "dump:1: $120 = 0.05 is out of range for accel_x (>= 0.1" },
+		{ "$111=1e-3\n", "dump:1: $111 = 1e-3 is out of range for max_rate_y (>= 1" },
+		{ "$11=11\n", "dump:1: $11 = 11 is out of range for junction_deviation" },
+	};
+	for (size_t i = 0; i < ARRAY_SIZE(bad_dump); i++) {
+		machine_init_grbl_default(&m);
+		int r = machine_apply_grbl_settings(&m, bad_dump[i].dump, "dump", err, sizeof err);
+		EXPECT_MSG(r == -EINVAL && strstr(err, bad_dump[i].needle), "dump case %zu: r=%d \"%s\" lacks \"%s\"", i, r,
+			   err, bad_dump[i].needle);
+	}
+	/* old firmware's comments after the number are still read */
+	machine_init_grbl_default(&m);
+	ASSERT_OK(machine_apply_grbl_settings(&m, "$110=1500.000 (x max rate, mm/min)\r\n$131=150(y max travel)\n",
+					      "dump", err, sizeof err));
+	EXPECT_NEAR(m.max_rate[0], 1500, 0);
+	EXPECT_NEAR(m.travel[1], 150, 0);
+}
+
+/* A profile built in memory can still hold a value no file may: the time
+ * must then be refused, never printed as inf or a negative time. */
+TEST(estimate_refuses_a_time_that_is_not_a_time)
+{
+	machine_t m = test_machine();
+	m.accel[0] = 1e-320;
+	estimate_t e;
+	char err[256] = "";
+	const char *program = "G0 X10\nG0 X0\n";
+	int r = estimate_gcode(&m, program, strlen(program), (const double[3]){ 0, 0, 0 }, &e, err, sizeof err);
+	EXPECT_INT_EQ(r, -ERANGE);
+	EXPECT_MSG(strstr(err, "not a time") && strstr(err, "max_rate and accel"), "error: %s", err);
+}
