@@ -24,6 +24,15 @@ static machine_t desktop(void)
 	return m;
 }
 
+/* desktop-mill with another Z travel, homed at its top, the surface at plate_z */
+static machine_t desktop_with_z(double travel_z, double plate_z)
+{
+	machine_t m = desktop();
+	m.travel[2] = m.start[2] = travel_z;
+	m.plate_at[2] = plate_z;
+	return m;
+}
+
 static void line_of(const gcode_program_t *p, size_t i, char *buf, size_t sz)
 {
 	size_t len;
@@ -453,9 +462,7 @@ TEST(gcode_refuses_a_peck_too_small_naming_the_option)
 	ASSERT(synth_hex(&plan, 8, 8, 1.3, 3) == 0);
 	plan.max_depth = 100;
 	plan.pits[0].depth = 99.5;
-	machine_t m = desktop();
-	m.travel[2] = m.start[2] = 300;
-	m.plate_at[2] = 150;
+	machine_t m = desktop_with_z(300, 150);
 	for (int dialect = GCODE_GRBL; dialect <= GCODE_LINUXCNC; dialect++) {
 		gcode_options_t o;
 		gcode_options_init(&o);
@@ -509,9 +516,7 @@ TEST(gcode_peck_back_off_stays_inside_the_envelope)
 	 * off to 0.3 - 0.05 + 0.254 = 0.504 mm */
 	_cleanup_plan_ plan_t plan;
 	ASSERT(synth_hex(&plan, 8, 8, 1.3, 4) == 0);
-	machine_t m = desktop();
-	m.travel[2] = m.start[2] = 40.5;
-	m.plate_at[2] = 40;
+	machine_t m = desktop_with_z(40.5, 40);
 	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++) {
 		gcode_options_t o;
 		gcode_options_init(&o);
