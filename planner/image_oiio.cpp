@@ -31,6 +31,7 @@ extern "C" {
 
 #include <algorithm>
 #include <cerrno>
+#include <cinttypes>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -282,6 +283,18 @@ void decode(const image_source_t *src, const image_limits_t *limits, raster_t *o
 	if (raster_alloc(out, ow, oh) < 0)
 		throw std::bad_alloc();
 	std::vector<double> acc(ow, 0.0);
+	/* NaN, infinite or negative values (float formats can hold them) are no
+	 * light the plate can show: refused, counted over the whole image, with
+	 * the first one's place, rather than quietly made black. */
+	uint64_t n_bad = 0;
+	size_t bad_x = 0, bad_y = 0;
+	float bad_v = 0;
+	auto check_value = [&](float v, size_t x, size_t y) {
+		if (v >= 0 && std::isfinite(v))
+			return;
+		if (!n_bad++)
+			bad_x = x, bad_y = y, bad_v = v;
+	};
 	const size_t band = (size_t)std::max<uint64_t>(1, std::min<uint64_t>(h, (1u << 20) / (w * nch) + 1));
 	std::vector<float> buf(band * (size_t)(w * nch));
 
@@ -294,6 +307,10 @@ void decode(const image_source_t *src, const image_limits_t *limits, raster_t *o
 			const float *row = &buf[(y - y0) * (size_t)(w * nch)];
 			for (size_t x = 0; x < w; x++) {
 				const float *px = row + x * nch;
+				for (int c = 0; c < n_colour; c++)
+					check_value(px[colour[c]], x, y);
+				if (alpha >= 0)
+					check_value(px[alpha], x, y);
 				double a = alpha >= 0 && std::isfinite(px[alpha]) ? std::clamp(px[alpha], 0.0f, 1.0f) : 1.0;
 				double unpremul = associated && a > 0 ? 1.0 / a : 1.0;
 				double lum;
@@ -320,6 +337,12 @@ void decode(const image_source_t *src, const image_limits_t *limits, raster_t *o
 	 * complaint; a reproduction of half an image is not what was asked for. */
 	if (d.in->has_error())
 		fail(-EINVAL, d.name + ": corrupt or truncated image data: " + one_line(d.in->geterror()));
+	if (n_bad) {
+		char what[160];
+		snprintf(what, sizeof what, "%" PRIu64 " pixel value%s NaN, infinite or negative; the first is %g at x %zu, "
+			 "y %zu (from the top left)", n_bad, n_bad == 1 ? " is" : "s are", (double)bad_v, bad_x, bad_y);
+		fail(-EINVAL, d.name + ": " + what + ": a picture needs finite values >= 0 (fix or clamp it first)");
+	}
 
 	if (info) {
 		memset(info, 0, sizeof *info);

@@ -257,6 +257,31 @@ TEST(float_pfm_is_linear_and_16_bit_pgm_is_srgb)
 	free(b.p);
 }
 
+TEST(float_pixels_that_are_no_light_are_refused_with_the_first_place)
+{
+	/* 3 x 2 PFM, rows bottom to top: bottom 0.1 0.2 NaN, top 0.4 -1 +inf */
+	bytes_t b = { 0 };
+	const char *hdr = "Pf\n3 2\n-1.0\n";
+	float v[6] = { 0.1f, 0.2f, NAN, 0.4f, -1.0f, INFINITY };
+	put(&b, hdr, strlen(hdr));
+	put(&b, v, sizeof v);
+	raster_t r = { 0 };
+	char err[512] = "";
+	EXPECT_INT_EQ(load_all_ways(&b, NULL, &r, err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "3 pixel values are NaN, infinite or negative; the first is -1 at x 1, y 0"),
+		   "error: %s", err);
+	free(b.p);
+	/* one is enough */
+	b = (bytes_t){ 0 };
+	float one[2] = { 0.5f, NAN };
+	put(&b, "Pf\n2 1\n-1.0\n", strlen("Pf\n2 1\n-1.0\n"));
+	put(&b, one, sizeof one);
+	EXPECT_INT_EQ(load_all_ways(&b, NULL, &r, err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "1 pixel value is NaN, infinite or negative; the first is nan at x 1, y 0"),
+		   "error: %s", err);
+	free(b.p);
+}
+
 TEST(box_reduction_while_reading_averages_linear_values)
 {
 	enum { W = 7, H = 5 };
