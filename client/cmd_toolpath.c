@@ -232,7 +232,7 @@ static int parse_args(const char *command, int argc, char **argv, const struct o
 				return -EINVAL;
 			break;
 		case OPT_SEGMENTS:
-			if (cli_count(command, opt, arg, 3, 1024, "a number of sides", &n) < 0)
+			if (cli_count(command, opt, arg, 3, STL_MAX_SEGMENTS, "a number of sides", &n) < 0)
 				return -EINVAL;
 			p->segments = (int)n;
 			break;

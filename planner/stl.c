@@ -247,13 +247,38 @@ static void vertex(float out[3], ipoint p, double z)
 
 struct hole { uint32_t first; double depth; };
 
+/* Rounding a pit polygon's corners to the micrometre grid moves each by at
+ * most 0.5 µm per axis, which moves a corner's distance from the chord of its
+ * two neighbours by at most 0.5·√2·(1 + ½ + ½) = √2 µm. That distance is
+ * r·(1 − cos(2π/K)) for a regular K-gon of radius r; while it exceeds √2 µm
+ * every corner stays convex, and a convex polygon's edges stay edges of the
+ * triangulation. More sides than that and a corner may fold in, and the
+ * polygon no longer tiles its opening. The largest such K (0 if not even a
+ * triangle fits). */
+static int usable_segments(double diameter_mm)
+{
+	const double r = diameter_mm / 2 * UM_PER_MM;
+	int k = 0;
+	for (int n = 3; n <= STL_MAX_SEGMENTS && r * (1 - cos(2 * M_PI / n)) > M_SQRT2; n++)
+		k = n;
+	return k;
+}
+
 int stl_build(const plan_t *plan, double thickness, int segments, stl_mesh_t *ret, char *err, size_t errsz)
 {
 	char why[512];
 	if (plan_check_manufacturable(plan, why, sizeof why) < 0)
 		return errmsg(err, errsz, -EDOM, "the plan is not manufacturable: %s", why);
-	if (segments < 3 || segments > 1024)
-		return errmsg(err, errsz, -EINVAL, "segments %d: allowed 3..1024", segments);
+	if (segments < 3 || segments > STL_MAX_SEGMENTS)
+		return errmsg(err, errsz, -EINVAL, "segments %d: allowed 3..%d", segments, STL_MAX_SEGMENTS);
+	int usable = usable_segments(plan->diameter);
+	if (usable < 3)
+		return errmsg(err, errsz, -EINVAL, "pits of %g mm are too small to model on the STL's 1 µm grid "
+			      "(not even a triangle stays convex)", plan->diameter);
+	if (segments > usable)
+		return errmsg(err, errsz, -EINVAL, "%d segments are too many for %g mm pits: on the STL's 1 µm grid a "
+			      "polygon of more than %d sides may fold in; give --segments %d or fewer", segments,
+			      plan->diameter, usable, usable);
 	int64_t W = llround(plan->width * UM_PER_MM), H = llround(plan->height * UM_PER_MM);
 	if (W <= 0 || H <= 0 || W > (1ll << 30) || H > (1ll << 30))
 		return errmsg(err, errsz, -EINVAL, "plate %g x %g mm: too large for an STL", plan->width, plan->height);

@@ -26,9 +26,12 @@ typedef struct stl_mesh {
 } stl_mesh_t;
 
 #define STL_DEFAULT_SEGMENTS 24
+#define STL_MAX_SEGMENTS 1024
 
 /* Builds the mesh. -EDOM with a message if the plan is not manufacturable,
- * or thinner than its deepest pit; -EINVAL for bad parameters. */
+ * or thinner than its deepest pit; -EINVAL for bad parameters, among them
+ * more segments than the pit's size allows on the 1 µm grid (74 for a
+ * 0.8 mm pit; the message names the number). */
 int stl_build(const plan_t *plan, double thickness, int segments, stl_mesh_t *ret, char *err, size_t errsz);
 void stl_mesh_free(stl_mesh_t *m);
 /* Binary STL: 80-byte header, count, 50 bytes per triangle. Atomic. */

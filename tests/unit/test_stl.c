@@ -132,6 +132,38 @@ TEST(stl_hex_grid_at_minimum_wall_and_few_segments)
 	}
 }
 
+TEST(stl_segments_limited_by_the_pit_size_on_the_grid)
+{
+	/* a 0.8 mm pit: r (1 - cos(2 pi / K)) > sqrt(2) um up to K = 74 */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 15, 15, 3) == 0);
+	stl_mesh_t m = { 0 };
+	char err[512] = "";
+	for (int k = 75; k <= 96; k += 21) {
+		EXPECT_INT_EQ(stl_build(&plan, 3.0, k, &m, err, sizeof err), -EINVAL);
+		EXPECT_MSG(strstr(err, "--segments 74 or fewer") && !strstr(err, "walls"), "K=%d: %s", k, err);
+	}
+	int r = stl_build(&plan, 3.0, 74, &m, err, sizeof err);
+	EXPECT_MSG(r == 0, "K=74: %s", err);
+	if (r == 0)
+		expect_closed_and_oriented(&m);
+	stl_mesh_free(&m);
+	/* the bound scales with the pit: a 5 mm pit takes many more sides */
+	_cleanup_plan_ plan_t big;
+	synth_plate(&big, 30, 30);
+	big.diameter = 5;
+	size_t cap = 0;
+	for (int i = 0; i < 4; i++)
+		for (int j = 0; j < 4; j++)
+			ASSERT(synth_add(&big, &cap, 5 + 6.5 * i, 5 + 6.5 * j, 1) == 0);
+	r = stl_build(&big, 3.0, 180, &m, err, sizeof err);
+	EXPECT_MSG(r == 0, "5 mm pits, K=180: %s", err);
+	stl_mesh_free(&m);
+	big.diameter = 0.0015; /* 1.5 um across: not even a triangle */
+	EXPECT_INT_EQ(stl_build(&big, 3.0, 3, &m, err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "too small"), "error: %s", err);
+}
+
 TEST(stl_refuses_bad_parameters)
 {
 	_cleanup_plan_ plan_t plan;
