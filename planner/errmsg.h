@@ -15,4 +15,10 @@
 /* Formats into err (if given) and returns r. */
 int errmsg(char *err, size_t errsz, int r, const char *fmt, ...) _printf_(4, 5);
 
+/* A quotation of input for a message: the first `len` bytes of `s` (up to a
+ * NUL) with control bytes, DEL and bytes >= 0x80 written as \xNN, so a
+ * message never carries a terminal escape or a raw byte of a binary file.
+ * Cut to fit `buf`; returns buf. */
+const char *errmsg_quote(char *buf, size_t bufsz, const char *s, size_t len);
+
 #endif

@@ -272,9 +272,10 @@ static int parse_line(const char *s, size_t len, int lineno, struct words *w, ch
 			i++;
 			continue;
 		}
-		char letter = (char)toupper((unsigned char)c);
+		char letter = (char)toupper((unsigned char)c), quoted[8];
 		if (letter < 'A' || letter > 'Z')
-			return errmsg(err, errsz, -EINVAL, "line %d: unexpected '%c'", lineno, c);
+			return errmsg(err, errsz, -EINVAL, "line %d: unexpected '%s'", lineno,
+				      errmsg_quote(quoted, sizeof quoted, &c, 1));
 		if (!strchr("GMNXYZFSPQRT", letter))
 			return errmsg(err, errsz, -EINVAL, "line %d: word '%c' is not supported by the estimator "
 				    "(supported: G M N X Y Z F S P Q R T)", lineno, letter);
@@ -396,6 +397,7 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 			return errmsg(err, errsz, -EINVAL, "line %d: G4 needs P (seconds, >= 0)", lineno);
 		return motion_add(in->mo, MOVE_DWELL, 0, 0, 0, 0, w->v[W('P')]);
 	}
+	const int previous_motion = in->motion;
 	if (motion != -2)
 		in->motion = motion;
 	bool axes = w->has[W('X')] || w->has[W('Y')] || w->has[W('Z')];
@@ -423,6 +425,10 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 		return errmsg(err, errsz, -EINVAL, "line %d: canned cycles in G91 are not supported by the estimator", lineno);
 	if (in->feed <= 0)
 		return errmsg(err, errsz, -EINVAL, "line %d: G%d with no feed rate (F)", lineno, in->motion);
+	/* R carries over only to the further holes of the same cycle, as in rs274ngc */
+	if (!w->has[W('R')] && previous_motion != in->motion)
+		return errmsg(err, errsz, -EINVAL, "line %d: G%d starts a cycle with no R (the retract plane)", lineno,
+			      in->motion);
 	if (in->r < to[2])
 		return errmsg(err, errsz, -EINVAL, "line %d: R %.4f lies below the bottom Z %.4f", lineno, in->r, to[2]);
 	if (in->motion == 83 && (in->q <= 0 || (in->r - to[2]) / in->q > ESTIMATE_MAX_PECKS))

@@ -155,16 +155,18 @@ static int set_key(machine_t *m, const char *key, const char *value, const char 
 		return 0;
 	}
 	const struct key *k = find_key(key);
+	char quoted[160], range[64];
 	if (!k)
-		return errmsg(err, errsz, -EINVAL, "%s: unknown key '%s' (see docs/machine-format.md)", where, key);
+		return errmsg(err, errsz, -EINVAL, "%s: unknown key '%s' (see docs/machine-format.md)", where,
+			      errmsg_quote(quoted, sizeof quoted, key, strlen(key)));
 	double v[3];
-	char range[64];
 	int r = parse_numbers(k, value, v);
+	errmsg_quote(quoted, sizeof quoted, value, strlen(value));
 	if (r == -ERANGE)
-		return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' out of range (each value %s)", where, key, value,
+		return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' out of range (each value %s)", where, key, quoted,
 			      key_range(k, range, sizeof range));
 	if (r < 0)
-		return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' is not %d decimal number%s", where, key, value, k->count,
+		return errmsg(err, errsz, -EINVAL, "%s: %s: '%s' is not %d decimal number%s", where, key, quoted, k->count,
 			      k->count > 1 ? "s" : "");
 	memcpy((char *)m + k->offset, v, (size_t)k->count * sizeof(double));
 	return 0;
@@ -216,8 +218,10 @@ int machine_parse(machine_t *m, const char *text, const char *origin, char *err,
 		char where[PATH_MAX + 32];
 		snprintf(where, sizeof where, "%s:%d", origin, lineno);
 		char *eq = strchr(s, '=');
+		char quoted[160];
 		if (!eq)
-			return errmsg(err, errsz, -EINVAL, "%s: expected 'key = value', got '%s'", where, s);
+			return errmsg(err, errsz, -EINVAL, "%s: expected 'key = value', got '%s'", where,
+				      errmsg_quote(quoted, sizeof quoted, s, strlen(s)));
 		*eq = 0;
 		int r = set_key(m, strip(s), strip(eq + 1), where, err, errsz);
 		if (r < 0)

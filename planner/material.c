@@ -190,8 +190,10 @@ int material_parse(material_t *m, const char *text, size_t len, const char *file
 		if (!*s)
 			continue;
 		char *eq = strchr(s, '=');
+		char quoted[160];
 		if (!eq)
-			return fail_at(err, errsz, where, "expected \"key = value\", got \"%s\"", s);
+			return fail_at(err, errsz, where, "expected \"key = value\", got \"%s\"",
+				       errmsg_quote(quoted, sizeof quoted, s, strlen(s)));
 		*eq = '\0';
 		char *key = trim(s), *value = trim(eq + 1);
 		if (!*value)
@@ -224,7 +226,8 @@ int material_parse(material_t *m, const char *text, size_t len, const char *file
 				k++;
 			if (k == ARRAY_SIZE(scalar_keys))
 				return fail_at(err, errsz, where, "unknown key \"%s\" (known: name, estimated, cell_area, pit_diameter, "
-					    "max_depth, plunge_feed, spindle_rpm, sample, sprite)", key);
+					    "max_depth, plunge_feed, spindle_rpm, sample, sprite)",
+					    errmsg_quote(quoted, sizeof quoted, key, strlen(key)));
 			const struct scalar_key *sk = &scalar_keys[k];
 			double v;
 			if (seen[k])

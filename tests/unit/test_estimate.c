@@ -140,6 +140,15 @@ TEST(estimate_canned_cycles_expand_like_plain_moves)
 	}
 }
 
+TEST(estimate_carries_r_to_further_holes_of_one_cycle)
+{
+	/* as rs274ngc does: R is needed where a cycle starts, not on every hole */
+	machine_t m = test_machine();
+	estimate_t one = run(&m, "G0 Z5\nG99 G81 X1 Y1 Z-1 R1 F60\n");
+	estimate_t two = run(&m, "G0 Z5\nG99 G81 X1 Y1 Z-1 R1 F60\nX1 Y2 Z-1\n");
+	EXPECT(two.cutting_s > one.cutting_s + 1.9); /* the second hole: 2 mm more at 1 mm/s */
+}
+
 TEST(estimate_refuses_unsupported_words_by_line)
 {
 	static const struct { const char *program, *needle; } cases[] = {
@@ -153,6 +162,10 @@ TEST(estimate_refuses_unsupported_words_by_line)
 		{ "G83 X1 Y1 Z-1 R1 F100\n", "Q" },
 		{ "G81 X1 Y1 Z2 R1 F100\n", "below the bottom" },
 		{ "G0 X1 (open comment\n", "unclosed" },
+		{ "G0 Z5\nG81 X1 Y1 Z-1 F100\n", "line 2: G81 starts a cycle with no R" },
+		{ "G99 G81 X1 Y1 Z-1 R1 F100\nG82 X2 Y2 P1\n", "line 2: G82 starts a cycle with no R" },
+		{ "G0 X1 \x01\x02\n", "line 1: unexpected '\\x01'" },
+		{ "G0 X1 \xc3\xa9\n", "line 1: unexpected '\\xc3'" },
 	};
 	for (size_t i = 0; i < ARRAY_SIZE(cases); i++) {
 		machine_t m = test_machine();
@@ -240,6 +253,8 @@ TEST(machine_values_have_physical_bounds_in_files_and_dumps)
 		{ "accel_x = 1e-320\n", "t.machine:1: accel_x: '1e-320' out of range" },
 		{ "max_rate_x = 1e-3\n", "t.machine:1: max_rate_x: '1e-3' out of range (each value >= 1" },
 		{ "max_rate_y = 0x10\n", "t.machine:1: max_rate_y: '0x10' is not 1 decimal number" },
+		{ "max_rate_y = \x1b[2J\n", "t.machine:1: max_rate_y: '\\x1b[2J' is not 1 decimal number" },
+		{ "\x1b[2J\n", "t.machine:1: expected 'key = value', got '\\x1b[2J'" },
 		{ "travel = 100 0x10 50\n", "t.machine:1: travel: '100 0x10 50' is not 3 decimal numbers" },
 	};
 	machine_t m;

@@ -61,6 +61,8 @@ TEST(each_parse_error_names_file_line_and_key)
 		{ "sprite = 1 sprites/one.png", "sprite = 5 x.png", "sprite: depth 5 is deeper than max_depth" },
 		{ "spindle_rpm = 10000", "spindle_rpm = 0.4", "t.material:8: spindle_rpm: \"0.4\" must be 0 (not known) or" },
 		{ "max_depth = 2", "max_depth = 150", "t.material:6: max_depth: \"150\" must be a number in [0.001, 100]" },
+		{ "estimated = true", "\x1b[31m", "t.material:3: expected \"key = value\", got \"\\x1b[31m\"" },
+		{ "estimated = true", "\x01\x02 = 1", "t.material:3: unknown key \"\\x01\\x02\"" },
 	};
 	for (size_t i = 0; i < ARRAY_SIZE(cases); i++) {
 		char text[2048], err[512] = "";

@@ -269,16 +269,34 @@ TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
 
 TEST(rs274_agrees_that_a_broken_program_is_broken)
 {
-	/* the peer is really checking: a G83 without Q must be refused */
+	/* the peer is really checking, and the estimator refuses what it
+	 * refuses: a G83 without Q, a cycle started without R (R carries over
+	 * only to further holes of the same cycle) */
 	if (access(RS274, X_OK) != 0)
 		SKIP(RS274 " (Debian linuxcnc-uspace) is not installed");
-	char dir[512], path[600];
-	snprintf(dir, sizeof dir, "%s/broken", harness_tmpdir());
-	ASSERT(mkdir(dir, 0755) == 0);
-	snprintf(path, sizeof path, "%s/prog.ngc", dir);
-	FILE *f = fopen(path, "w");
-	ASSERT(f);
-	fputs("G21 G90\nG0 Z5\nG99 G83 X1 Y1 Z-1 R0.5 F100\nM30\n", f);
-	fclose(f);
-	EXPECT(run_rs274(dir) == -EINVAL);
+	static const struct { const char *program; bool valid; } cases[] = {
+		{ "G21 G90\nG0 Z5\nG99 G83 X1 Y1 Z-1 R0.5 F100\nM30\n", false },
+		{ "G21 G90\nG0 Z5\nG81 X1 Y1 Z-1 F100\nM30\n", false },
+		{ "G21 G90\nG0 Z5\nG99 G81 X1 Y1 Z-1 R0.5 F100\nG82 X2 Y2 P0.5\nM30\n", false },
+		{ "G21 G90\nG0 Z5\nG99 G81 X1 Y1 Z-1 R0.5 F100\nG0 Z5\nG81 X2 Y2 Z-1\nM30\n", false },
+		{ "G21 G90\nG0 Z5\nG99 G81 X1 Y1 Z-1 R0.5 F100\nX2 Y2\nM30\n", true },
+	};
+	machine_t m;
+	machine_init_grbl_default(&m);
+	for (size_t i = 0; i < ARRAY_SIZE(cases); i++) {
+		char dir[512], path[600], err[256] = "";
+		snprintf(dir, sizeof dir, "%s/case%zu", harness_tmpdir(), i);
+		ASSERT(mkdir(dir, 0755) == 0);
+		snprintf(path, sizeof path, "%s/prog.ngc", dir);
+		FILE *f = fopen(path, "w");
+		ASSERT(f);
+		fputs(cases[i].program, f);
+		fclose(f);
+		int rs = run_rs274(dir);
+		estimate_t e;
+		int est = estimate_gcode(&m, cases[i].program, strlen(cases[i].program), (const double[3]){ 0, 0, 5 }, &e,
+					 err, sizeof err);
+		EXPECT_MSG((rs == 0) == cases[i].valid, "case %zu: rs274 returned %d", i, rs);
+		EXPECT_MSG((est == 0) == cases[i].valid, "case %zu: the estimator returned %d (%s)", i, est, err);
+	}
 }
