@@ -248,7 +248,6 @@ struct words {
 };
 
 #define W(c) ((c) - 'A')
-#define ESTIMATE_MAX_PECKS 10000
 
 static int parse_line(const char *s, size_t len, int lineno, struct words *w, char *err, size_t errsz)
 {
@@ -273,9 +272,10 @@ static int parse_line(const char *s, size_t len, int lineno, struct words *w, ch
 			i++;
 			continue;
 		}
-		char letter = (char)toupper((unsigned char)c);
+		char letter = (char)toupper((unsigned char)c), quoted[8];
 		if (letter < 'A' || letter > 'Z')
-			return errmsg(err, errsz, -EINVAL, "line %d: unexpected '%c'", lineno, c);
+			return errmsg(err, errsz, -EINVAL, "line %d: unexpected '%s'", lineno,
+				      errmsg_quote(quoted, sizeof quoted, &c, 1));
 		if (!strchr("GMNXYZFSPQRT", letter))
 			return errmsg(err, errsz, -EINVAL, "line %d: word '%c' is not supported by the estimator "
 				    "(supported: G M N X Y Z F S P Q R T)", lineno, letter);
@@ -397,6 +397,7 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 			return errmsg(err, errsz, -EINVAL, "line %d: G4 needs P (seconds, >= 0)", lineno);
 		return motion_add(in->mo, MOVE_DWELL, 0, 0, 0, 0, w->v[W('P')]);
 	}
+	const int previous_motion = in->motion;
 	if (motion != -2)
 		in->motion = motion;
 	bool axes = w->has[W('X')] || w->has[W('Y')] || w->has[W('Z')];
@@ -424,6 +425,10 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 		return errmsg(err, errsz, -EINVAL, "line %d: canned cycles in G91 are not supported by the estimator", lineno);
 	if (in->feed <= 0)
 		return errmsg(err, errsz, -EINVAL, "line %d: G%d with no feed rate (F)", lineno, in->motion);
+	/* R carries over only to the further holes of the same cycle, as in rs274ngc */
+	if (!w->has[W('R')] && previous_motion != in->motion)
+		return errmsg(err, errsz, -EINVAL, "line %d: G%d starts a cycle with no R (the retract plane)", lineno,
+			      in->motion);
 	if (in->r < to[2])
 		return errmsg(err, errsz, -EINVAL, "line %d: R %.4f lies below the bottom Z %.4f", lineno, in->r, to[2]);
 	if (in->motion == 83 && (in->q <= 0 || (in->r - to[2]) / in->q > ESTIMATE_MAX_PECKS))
@@ -466,5 +471,9 @@ int estimate_gcode(const machine_t *m, const char *text, size_t len, const doubl
 		return r;
 	r = estimate_moves(m, start, mo.moves, mo.n, ret);
 	motion_free(&mo);
+	if (r >= 0 && !(ret->total_s >= 0 && ret->total_s <= ESTIMATE_MAX_S))
+		return errmsg(err, errsz, -ERANGE, "the program's time on machine '%s' comes out as %g s, not a time "
+			      "(more than %g s or not a number); are its max_rate and accel settings real?", m->name,
+			      ret->total_s, ESTIMATE_MAX_S);
 	return r;
 }

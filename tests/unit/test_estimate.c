@@ -140,6 +140,15 @@ TEST(estimate_canned_cycles_expand_like_plain_moves)
 	}
 }
 
+TEST(estimate_carries_r_to_further_holes_of_one_cycle)
+{
+	/* as rs274ngc does: R is needed where a cycle starts, not on every hole */
+	machine_t m = test_machine();
+	estimate_t one = run(&m, "G0 Z5\nG99 G81 X1 Y1 Z-1 R1 F60\n");
+	estimate_t two = run(&m, "G0 Z5\nG99 G81 X1 Y1 Z-1 R1 F60\nX1 Y2 Z-1\n");
+	EXPECT(two.cutting_s > one.cutting_s + 1.9); /* the second hole: 2 mm more at 1 mm/s */
+}
+
 TEST(estimate_refuses_unsupported_words_by_line)
 {
 	static const struct { const char *program, *needle; } cases[] = {
@@ -153,6 +162,10 @@ TEST(estimate_refuses_unsupported_words_by_line)
 		{ "G83 X1 Y1 Z-1 R1 F100\n", "Q" },
 		{ "G81 X1 Y1 Z2 R1 F100\n", "below the bottom" },
 		{ "G0 X1 (open comment\n", "unclosed" },
+		{ "G0 Z5\nG81 X1 Y1 Z-1 F100\n", "line 2: G81 starts a cycle with no R" },
+		{ "G99 G81 X1 Y1 Z-1 R1 F100\nG82 X2 Y2 P1\n", "line 2: G82 starts a cycle with no R" },
+		{ "G0 X1 \x01\x02\n", "line 1: unexpected '\\x01'" },
+		{ "G0 X1 \xc3\xa9\n", "line 1: unexpected '\\xc3'" },
 	};
 	for (size_t i = 0; i < ARRAY_SIZE(cases); i++) {
 		machine_t m = test_machine();
@@ -227,4 +240,64 @@ TEST(grbl_settings_dump_overrides_the_profile)
 	EXPECT(r == -EINVAL && strstr(err, "$120"));
 	r = machine_apply_grbl_settings(&m, "Grbl 1.1h ['$' for help]\n", "dump", err, sizeof err);
 	EXPECT(r == -EINVAL && strstr(err, "no GRBL settings"));
+}
+
+/* The same floor for a rate and an acceleration, and the same ranges,
+ * whether a profile comes from a .machine file or a `$$` dump; numbers are
+ * decimal, and one too small for a double is out of range, not "not a
+ * number". */
+TEST(machine_values_have_physical_bounds_in_files_and_dumps)
+{
+	static const struct { const char *text, *needle; } bad_file[] = {
+		{ "accel_x = 1e-308\n", "t.machine:1: accel_x: '1e-308' out of range (each value >= 0.1" },
+		{ "accel_x = 1e-320\n", "t.machine:1: accel_x: '1e-320' out of range" },
+		{ "max_rate_x = 1e-3\n", "t.machine:1: max_rate_x: '1e-3' out of range (each value >= 1" },
+		{ "max_rate_y = 0x10\n", "t.machine:1: max_rate_y: '0x10' is not 1 decimal number" },
+		{ "max_rate_y = \x1b[2J\n", "t.machine:1: max_rate_y: '\\x1b[2J' is not 1 decimal number" },
+		{ "\x1b[2J\n", "t.machine:1: expected 'key = value', got '\\x1b[2J'" },
+		{ "travel = 100 0x10 50\n", "t.machine:1: travel: '100 0x10 50' is not 3 decimal numbers" },
+	};
+	machine_t m;
+	char err[512] = "";
+	for (size_t i = 0; i < ARRAY_SIZE(bad_file); i++) {
+		int r = machine_parse(&m, bad_file[i].text, "t.machine", err, sizeof err);
+		EXPECT_MSG(r == -EINVAL && strstr(err, bad_file[i].needle), "file case %zu: r=%d \"%s\" lacks \"%s\"", i, r,
+			   err, bad_file[i].needle);
+	}
+	ASSERT_OK(machine_parse(&m, "max_rate_x = 1\naccel_x = 0.1\n", "t.machine", err, sizeof err));
+	EXPECT_NEAR(m.accel[0], 0.1, 0);
+
+	static const struct { const char *dump, *needle; } bad_dump[] = {
+		{ "$130=1e6\n", "dump:1: $130 = 1e6 is out of range for travel (> 0 and <= 100000)" },
+		{ "$110=0x10\n", "dump:1: $110: '0x10' is not a decimal number" },
+		{ "$120=0.05\n", "dump:1: $120 = 0.05 is out of range for accel_x (>= 0.1" },
+		{ "$111=1e-3\n", "dump:1: $111 = 1e-3 is out of range for max_rate_y (>= 1" },
+		{ "$11=11\n", "dump:1: $11 = 11 is out of range for junction_deviation" },
+	};
+	for (size_t i = 0; i < ARRAY_SIZE(bad_dump); i++) {
+		machine_init_grbl_default(&m);
+		int r = machine_apply_grbl_settings(&m, bad_dump[i].dump, "dump", err, sizeof err);
+		EXPECT_MSG(r == -EINVAL && strstr(err, bad_dump[i].needle), "dump case %zu: r=%d \"%s\" lacks \"%s\"", i, r,
+			   err, bad_dump[i].needle);
+	}
+	/* old firmware's comments after the number are still read */
+	machine_init_grbl_default(&m);
+	ASSERT_OK(machine_apply_grbl_settings(&m, "$110=1500.000 (x max rate, mm/min)\r\n$131=150(y max travel)\n",
+					      "dump", err, sizeof err));
+	EXPECT_NEAR(m.max_rate[0], 1500, 0);
+	EXPECT_NEAR(m.travel[1], 150, 0);
+}
+
+/* A profile built in memory can still hold a value no file may: the time
+ * must then be refused, never printed as inf or a negative time. */
+TEST(estimate_refuses_a_time_that_is_not_a_time)
+{
+	machine_t m = test_machine();
+	m.accel[0] = 1e-320;
+	estimate_t e;
+	char err[256] = "";
+	const char *program = "G0 X10\nG0 X0\n";
+	int r = estimate_gcode(&m, program, strlen(program), (const double[3]){ 0, 0, 0 }, &e, err, sizeof err);
+	EXPECT_INT_EQ(r, -ERANGE);
+	EXPECT_MSG(strstr(err, "not a time") && strstr(err, "max_rate and accel"), "error: %s", err);
 }
