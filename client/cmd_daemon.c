@@ -108,10 +108,8 @@ static int call(const common_opts_t *o, const char *cmd, json_t *args, int fd, j
 	json_t *reply;
 	r = daemon_conn_call(&c, cmd, args, fd, &reply);
 	daemon_conn_close(&c);
-	if (r < 0) {
-		fprintf(stderr, "pitmill: lost the connection to pitmilld: %s\n", strerror(-r));
-		return EXIT_NO_DAEMON;
-	}
+	if (r < 0)
+		return daemon_conn_report_lost(r, cmd);
 	if (!json_is_true(json_object_get(reply, "ok"))) {
 		if (o->json)
 			print_json(reply);
@@ -394,8 +392,7 @@ static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, c
 			continue;
 		if (r < 0) {
 			progress_finish(&bar);
-			fprintf(stderr, "pitmill: lost the connection to pitmilld: %s\n", strerror(-r));
-			return EXIT_NO_DAEMON;
+			return daemon_conn_report_lost(r, "watch");
 		}
 		if (o->json) {
 			print_json(ev);
@@ -443,7 +440,7 @@ int cmd_watch(int argc, char **argv)
 	json_t *reply;
 	r = daemon_conn_call(&c, "watch", NULL, -1, &reply);
 	if (r < 0 || !json_is_true(json_object_get(reply, "ok"))) {
-		r = r < 0 ? EXIT_NO_DAEMON : daemon_conn_report_error(reply);
+		r = r < 0 ? daemon_conn_report_lost(r, "watch") : daemon_conn_report_error(reply);
 		json_decref(reply);
 		daemon_conn_close(&c);
 		return r;
@@ -568,9 +565,8 @@ int cmd_submit(int argc, char **argv)
 	else
 		json_decref(args);
 	if (r < 0) {
-		fprintf(stderr, "pitmill: lost the connection to pitmilld: %s\n", strerror(-r));
 		daemon_conn_close(&c);
-		return EXIT_NO_DAEMON;
+		return daemon_conn_report_lost(r, "submit");
 	}
 	if (!json_is_true(json_object_get(reply, "ok"))) {
 		if (o.json)
@@ -586,6 +582,7 @@ int cmd_submit(int argc, char **argv)
 	else
 		printf("job %lld submitted\n", (long long)id);
 	json_decref(reply);
+	reply = NULL;
 	if (!wait) {
 		daemon_conn_close(&c);
 		return EXIT_OK;
@@ -595,7 +592,7 @@ int cmd_submit(int argc, char **argv)
 	/* The job may have moved on before the reply: ask where it is now; later
 	 * events on this connection come after this answer. */
 	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);
-	r = r < 0 ? EXIT_NO_DAEMON : follow(&c, &o, id, json_object_get(reply, "job"), no_machine);
+	r = r < 0 ? daemon_conn_report_lost(r, "job") : follow(&c, &o, id, json_object_get(reply, "job"), no_machine);
 	json_decref(reply);
 	daemon_conn_close(&c);
 	return r;
@@ -632,8 +629,11 @@ int cmd_preview(int argc, char **argv)
 	const char *b64 = str(reply, "png_base64");
 	_cleanup_free_ void *png = NULL;
 	size_t len, bad;
-	if (base64_decode(b64, strlen(b64), &png, &len, &bad) < 0) {
-		fprintf(stderr, "pitmill: the daemon sent a preview that is not base64\n");
+	static const unsigned char png_signature[8] = { 0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n' };
+	if (base64_decode(b64, strlen(b64), &png, &len, &bad) < 0 || len < sizeof png_signature ||
+	    memcmp(png, png_signature, sizeof png_signature)) {
+		fprintf(stderr, "pitmill: the daemon's reply holds no PNG preview (png_base64 is missing, empty, not "
+			"base64 or not a PNG); nothing written\n");
 		json_decref(reply);
 		return EXIT_FAILED;
 	}

@@ -93,8 +93,13 @@ static int next_message(daemon_conn_t *c, int timeout_ms, json_t **ret)
 	}
 }
 
+/* pitmilld answers from one event loop that never blocks: a reply that
+ * takes this long means a wedged daemon, not a busy one. */
+#define REPLY_TIMEOUT_MS 60000
+
 int daemon_conn_call(daemon_conn_t *c, const char *cmd, json_t *args, int pass_fd, json_t **reply)
 {
+	*reply = NULL;
 	json_int_t id = c->next_id++;
 	_cleanup_free_ char *line = proto_encode_request(id, cmd, args);
 	if (!line)
@@ -104,7 +109,7 @@ int daemon_conn_call(daemon_conn_t *c, const char *cmd, json_t *args, int pass_f
 		return r;
 	for (;;) {
 		json_t *msg;
-		r = next_message(c, -1, &msg);
+		r = next_message(c, REPLY_TIMEOUT_MS, &msg);
 		if (r == -EINTR)
 			continue;
 		if (r < 0)
@@ -132,6 +137,22 @@ int daemon_conn_next_event(daemon_conn_t *c, int timeout_ms, json_t **event)
 		return 0;
 	}
 	return next_message(c, timeout_ms, event);
+}
+
+int daemon_conn_report_lost(int error, const char *cmd)
+{
+	if (error == -ETIMEDOUT) {
+		fprintf(stderr, "pitmill: pitmilld did not answer %s within %d s; it may be wedged (see journalctl -u "
+			"pitmilld)\n", cmd, REPLY_TIMEOUT_MS / 1000);
+		return EXIT_FAILED;
+	}
+	if (error == -EBADMSG) {
+		fprintf(stderr, "pitmill: pitmilld sent a message that is not JSON (in reply to %s); is that really "
+			"pitmilld on the socket?\n", cmd);
+		return EXIT_FAILED;
+	}
+	fprintf(stderr, "pitmill: lost the connection to pitmilld: %s\n", strerror(-error));
+	return EXIT_NO_DAEMON;
 }
 
 int daemon_conn_report_error(const json_t *reply)
