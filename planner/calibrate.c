@@ -16,6 +16,7 @@
  */
 #include "planner/calibrate.h"
 #include "planner/canvas.h"
+#include "planner/gcode.h"
 #include "planner/image.h"
 #include "planner/simulate.h"
 #include "common/fileio.h"
@@ -119,6 +120,13 @@ static int check_parameters(const calib_layout_t *l, char *err, size_t errsz)
 		if (!(l->depths[i] > l->depths[i - 1]) || l->depths[i] > 100)
 			return errmsg(err, errsz, -EINVAL, "depths: must increase and stay within 100 mm (%g after %g)", l->depths[i],
 				    l->depths[i - 1]);
+	/* The program writes Z to 0.001 mm and drills nothing shallower than
+	 * GCODE_MIN_DEPTH: a depth it would round, or leave out, is a row of
+	 * the layout the plate never has. */
+	for (size_t i = 1; i < l->n_depths; i++)
+		if (fabs(l->depths[i] * 1000 - round(l->depths[i] * 1000)) > 1e-6 || l->depths[i] < 2 * GCODE_MIN_DEPTH)
+			return errmsg(err, errsz, -EINVAL, "depths: %g mm is not a whole number of the program's 0.001 mm "
+				      "steps; give depths (and a step) of 0.001 mm or more, in 0.001 mm", l->depths[i]);
 	if (!(l->diameter >= 0.05 && l->diameter <= 20))
 		return errmsg(err, errsz, -EINVAL, "diameter: %g mm; allowed 0.05 to 20 mm", l->diameter);
 	if (!(l->pitch > l->diameter * 1.05 && l->pitch <= 10 * l->diameter))

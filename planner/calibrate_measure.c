@@ -275,14 +275,16 @@ static int solve3(double A[3][3], double b[3], size_t n)
 	return 0;
 }
 
-static int fit_vignette(const calib_layout_t *l, photo_view_t *pv, char *err, size_t errsz)
+/* Calls fn at every point of the bare surface (half a pitch apart, clear of
+ * every pit and fiducial) with its place in the photo; returns how many. */
+static size_t for_each_bare_point(const calib_layout_t *l, const photo_view_t *pv,
+				  void (*fn)(void *userdata, double u, double v), void *userdata)
 {
 	double fid[19 * CALIB_FIDUCIALS][2];
 	size_t n_fid = 0;
 	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
 		n_fid += calib_fiducial_pits(l, f, fid + n_fid);
 	const double step = l->pitch / 2, clear = l->diameter / 2 + 0.4 * l->pitch, edge = l->pitch;
-	double A[3][3] = { { 0 } }, b[3] = { 0 };
 	size_t count = 0;
 	for (double y = edge; y <= l->height - edge; y += step)
 		for (double x = edge; x <= l->width - edge; x += step) {
@@ -290,23 +292,65 @@ static int fit_vignette(const calib_layout_t *l, photo_view_t *pv, char *err, si
 			if (nearest_drilled(l, (const double(*)[2])fid, n_fid, x, y) < clear ||
 			    homography_apply(&pv->H, x, y, &u, &v) < 0)
 				continue;
-			double r2 = radius2(pv, u, v), basis[3] = { 1, r2, r2 * r2 }, L = photo_at(pv->photo, u, v);
-			for (int i = 0; i < 3; i++) {
-				for (int j = 0; j < 3; j++)
-					A[i][j] += basis[i] * basis[j];
-				b[i] += basis[i] * L;
-			}
+			fn(userdata, u, v);
 			count++;
 		}
+	return count;
+}
+
+struct falloff_sums {
+	const photo_view_t *pv;
+	double A[3][3], b[3];
+};
+
+static void add_falloff_sample(void *userdata, double u, double v)
+{
+	struct falloff_sums *s = userdata;
+	double r2 = radius2(s->pv, u, v), basis[3] = { 1, r2, r2 * r2 }, L = photo_at(s->pv->photo, u, v);
+	for (int i = 0; i < 3; i++) {
+		for (int j = 0; j < 3; j++)
+			s->A[i][j] += basis[i] * basis[j];
+		s->b[i] += basis[i] * L;
+	}
+}
+
+struct clip_count {
+	const raster_t *photo;
+	size_t clipped;
+};
+
+static void count_clipped(void *userdata, double u, double v)
+{
+	struct clip_count *c = userdata;
+	c->clipped += photo_at(c->photo, u, v) >= SATURATED_LEVEL;
+}
+
+/* The bare surface is the top of the albedo curve: clipped white there, the
+ * curve would be flattened from its first sample on. */
+static int check_bare_surface_exposure(const calib_layout_t *l, const photo_view_t *pv, char *err, size_t errsz)
+{
+	struct clip_count c = { .photo = pv->photo };
+	size_t n = for_each_bare_point(l, pv, count_clipped, &c);
+	if (n > 0 && (double)c.clipped > SATURATED_FRACTION * (double)n)
+		return errmsg(err, errsz, -ERANGE, "the bare surface is saturated (%zu of %zu samples clipped white); "
+			    "expose less so the brightest thing in the photo stays below white", c.clipped, n);
+	return 0;
+}
+
+static int fit_vignette(const calib_layout_t *l, photo_view_t *pv, char *err, size_t errsz)
+{
+	struct falloff_sums s = { .pv = pv };
+	size_t count = for_each_bare_point(l, pv, add_falloff_sample, &s);
+	double (*A)[3] = s.A, *b = s.b;
 	if (count < 20)
 		return errmsg(err, errsz, -EDOM, "too little bare surface (%zu samples) to see the light by", count);
 	double A2[3][3], b2[3];
-	memcpy(A2, A, sizeof A);
-	memcpy(b2, b, sizeof b);
+	memcpy(A2, s.A, sizeof A2);
+	memcpy(b2, s.b, sizeof b2);
 	/* the r^4 term needs a spread of radii; without one fall back to r^2 alone */
 	if (solve3(A, b, 3) < 0 || !isfinite(b[2])) {
-		memcpy(A, A2, sizeof A);
-		memcpy(b, b2, sizeof b);
+		memcpy(s.A, A2, sizeof A2);
+		memcpy(s.b, b2, sizeof b2);
 		if (solve3(A, b, 2) < 0)
 			return errmsg(err, errsz, -EDOM, "cannot fit the light falloff to the bare surface");
 		b[2] = 0;
@@ -478,6 +522,8 @@ int calib_measure(const calib_layout_t *l, const raster_t *photo, const calib_me
 			    "or two the same)");
 	if ((r = check_inside(l, &pv, err, errsz)) < 0 || (r = refine_homography(l, &pv, &res.residual_mm, err, errsz)) < 0 ||
 	    (r = check_inside(l, &pv, err, errsz)) < 0)
+		return r;
+	if ((r = check_bare_surface_exposure(l, &pv, err, errsz)) < 0)
 		return r;
 	if (o->vignette == CALIB_VIGNETTE_RADIAL && (r = fit_vignette(l, &pv, err, errsz)) < 0)
 		return r;

@@ -36,6 +36,12 @@ static void sprite_name(const char *path, size_t k, char *out, size_t outsz, con
 	*ret_base = slash ? slash + 1 : out;
 }
 
+/* The measured depth sprite k of n shows: spread evenly over 0..usable. */
+static size_t sprite_depth_index(size_t k, size_t n, size_t usable)
+{
+	return n > 1 ? (k * usable + (n - 1) / 2) / (n - 1) : 0;
+}
+
 int calib_write_material(const calib_layout_t *l, const calib_result_t *r, const char *name, const char *path,
 			 material_t *written, char *err, size_t errsz)
 {
@@ -59,31 +65,39 @@ int calib_write_material(const calib_layout_t *l, const calib_result_t *r, const
 	    "max_depth = %g             # the usable range ends here\nplunge_feed = %g\nspindle_rpm = %g\n\n"
 	    "#        depth   albedo    # measured mean, spread\n", name, calib_cell_area(l), l->diameter,
 	    r->usable_depth, l->plunge_feed, l->spindle_rpm);
+	/* %.6g: depths are never rounded together (a 0.0005 mm step is one). */
 	for (size_t d = 0; d < r->n_depths; d++)
-		fprintf(t, "sample = %-7.4f %.5f   # %.5f +- %.5f\n", r->depth[d], CLAMP(r->fit[d], 1e-4, 1.0), r->mean[d],
+		fprintf(t, "sample = %-8.6g %.5f   # %.5f +- %.5f\n", r->depth[d], CLAMP(r->fit[d], 1e-4, 1.0), r->mean[d],
 		    r->stddev[d]);
 	size_t n_sprites = MIN(usable + 1, (size_t)MATERIAL_MAX_SPRITES);
 	if (n_sprites > 0)
 		fprintf(t, "\n");
 	for (size_t k = 0; k < n_sprites; k++) {
-		size_t d = n_sprites > 1 ? (k * usable + (n_sprites - 1) / 2) / (n_sprites - 1) : 0;
 		char file[1100];
 		const char *base;
 		sprite_name(path, k, file, sizeof file, &base);
-		const raster_t *s = &r->sprites[d];
-		int rr = image_write_png(file, s->v, s->width, s->height, 1, err, errsz);
-		if (rr < 0)
-			return rr;
-		fprintf(t, "sprite = %-7.4f %s\n", r->depth[d], base);
+		fprintf(t, "sprite = %-8.6g %s\n", r->depth[sprite_depth_index(k, n_sprites, usable)], base);
 	}
 	if (fclose(TAKE_PTR(t)) != 0)
 		return -ENOMEM;
-	int rr = write_file_atomic(path, body, len, 0644);
+	/* Checked as the planner will read it before anything is written: a
+	 * measurement the material format refuses must not replace a good file
+	 * (or leave sprites behind). */
+	material_t m;
+	int rr = material_parse(&m, body, len, path, err, errsz);
+	if (rr < 0)
+		return rr;
+	for (size_t k = 0; k < n_sprites; k++) {
+		char file[1100];
+		const char *base;
+		sprite_name(path, k, file, sizeof file, &base);
+		const raster_t *s = &r->sprites[sprite_depth_index(k, n_sprites, usable)];
+		if ((rr = image_write_png(file, s->v, s->width, s->height, 1, err, errsz)) < 0)
+			return rr;
+	}
+	rr = write_file_atomic(path, body, len, 0644);
 	if (rr < 0)
 		return errmsg(err, errsz, rr, "%s: cannot write the material: %s", path, strerror(-rr));
-	material_t m;
-	if ((rr = material_load(&m, path, err, errsz)) < 0)
-		return rr;
 	if (written)
 		*written = m;
 	return 0;

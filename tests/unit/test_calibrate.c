@@ -171,6 +171,16 @@ TEST(pattern_options_are_checked)
 	o.depths[0] = 0.5;
 	EXPECT_INT_EQ(calib_layout_make(&o, &l, err, sizeof err), -EINVAL);
 	EXPECT(strstr(err, "first depth must be 0") != NULL);
+	/* depths the program would round to 0.001 mm, or not drill at all */
+	o.depths[0] = 0, o.depths[1] = 0.0004, o.depths[2] = 0.0008;
+	EXPECT_INT_EQ(calib_layout_make(&o, &l, err, sizeof err), -EINVAL);
+	EXPECT_MSG(strstr(err, "0.001 mm") != NULL, "%s", err);
+	o.depths[1] = 1.0005, o.depths[2] = 2;
+	EXPECT_INT_EQ(calib_layout_make(&o, &l, err, sizeof err), -EINVAL);
+	o.depths[1] = 0.001, o.depths[2] = 0.002;
+	calib_layout_free(&l);
+	EXPECT_OK(calib_layout_make(&o, &l, err, sizeof err));
+	calib_layout_free(&l);
 }
 
 TEST(pattern_gcode_drills_the_pattern)
@@ -378,6 +388,28 @@ TEST(measure_refuses_a_saturated_reference)
 	_cleanup_calib_result_ calib_result_t res = { 0 };
 	int r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
 	EXPECT_MSG(r == -ERANGE && strstr(err, "saturated"), "r = %d: %s", r, err);
+}
+
+/* The plate clipped white while the (darker) reference is fine: the top of
+ * the curve would be flat, so the measurement is refused. */
+TEST(measure_refuses_a_saturated_bare_surface)
+{
+	synth_camera_t cam;
+	synth_camera_init(&cam);
+	cam.reference_albedo = 0.2;
+	cam.gain = 2.6; /* bare 0.5 x 2.6 clips; the reference's 0.2 x 2.6 does not */
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	ASSERT_OK(small_layout(&l, 2));
+	char err[512] = "";
+	double corners[CALIB_FIDUCIALS][2];
+	_cleanup_raster_ raster_t photo = { 0 };
+	ASSERT_OK(photograph(&l, synth_truth_smooth, &cam, &photo, corners));
+	calib_measure_options_t o;
+	options_from_camera(&cam, &o);
+	memcpy(o.corners, corners, sizeof corners);
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	int r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -ERANGE && strstr(err, "bare surface is saturated"), "r = %d: %s", r, err);
 }
 
 /* ---------------------------------------------------------------- the command line and rs274 */
