@@ -34,8 +34,16 @@ PKGS := OpenImageIO libmodbus libusb-1.0 libsystemd jansson inih eigen3 libacl
 PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lgmp -lmpfr -lm -lpthread
 
-CPPFLAGS += -I. -D_GNU_SOURCE -DPITMILL_SYSCONFDIR='"$(SYSCONFDIR)/pitmill"' \
-            -DPITMILL_DATADIR='"$(PREFIX)/share/pitmill"'
+# Where the binaries look for pitmill.conf, materials and machines: a header
+# generated here and rewritten only when PREFIX or SYSCONFDIR change, so the
+# dependency files rebuild what uses it, and `make install PREFIX=/usr` after
+# a plain `make` installs binaries that look in /usr, not /usr/local.
+PATHS_H := $(BUILD)/install_paths.h
+$(shell mkdir -p $(BUILD) && printf '#define PITMILL_SYSCONFDIR "%s/pitmill"\n#define PITMILL_DATADIR "%s/share/pitmill"\n' \
+	'$(SYSCONFDIR)' '$(PREFIX)' >$(PATHS_H).new && { cmp -s $(PATHS_H).new $(PATHS_H) || mv $(PATHS_H).new $(PATHS_H); }; \
+	rm -f $(PATHS_H).new)
+
+CPPFLAGS += -I. -I$(BUILD) -D_GNU_SOURCE
 WARN     := -Wall -Wextra -Wno-unused-parameter
 CFLAGS   += -std=c11 $(OPT) -g $(WARN) $(SANFLAGS) -MMD -MP
 CXXFLAGS += -std=c++17 $(OPT) -g $(WARN) $(SANFLAGS) -MMD -MP -frounding-math

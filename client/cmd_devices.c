@@ -29,10 +29,15 @@ static int print_json(const usb_device_info_t *devs, size_t n)
 		char vid[8], pid[8];
 		snprintf(vid, sizeof vid, "%04x", d->vid);
 		snprintf(pid, sizeof pid, "%04x", d->pid);
-		json_array_append_new(list, json_pack("{s:s, s:s, s:s, s:s, s:s, s:s, s:s, s:i, s:i}", "vid", vid,
-						      "pid", pid, "serial", d->serial, "manufacturer", d->manufacturer,
-						      "product", d->product, "tty", d->tty, "path", d->sysname,
-						      "bus", (int)d->bus, "address", (int)d->address));
+		json_t *o = json_pack("{s:s, s:s, s:s, s:s, s:s, s:s, s:s, s:i, s:i}", "vid", vid, "pid", pid, "serial",
+				      d->serial, "manufacturer", d->manufacturer, "product", d->product, "tty", d->tty,
+				      "path", d->sysname, "bus", (int)d->bus, "address", (int)d->address);
+		if (!o) {
+			fprintf(stderr, "pitmill devices: cannot describe %s (%04x:%04x) in JSON\n", d->sysname, d->vid, d->pid);
+			json_decref(list);
+			return EXIT_FAILED;
+		}
+		json_array_append_new(list, o);
 	}
 	char *text = json_dumps(list, JSON_INDENT(2));
 	json_decref(list);

@@ -85,6 +85,41 @@ bool usb_match_device(const usb_match_t *m, const usb_device_info_t *d)
 
 /* ------------------------------------------------------------ sysfs */
 
+/* The length of the valid UTF-8 sequence at s (at most `left` bytes), or 0. */
+static size_t utf8_sequence(const unsigned char *s, size_t left)
+{
+	size_t n = s[0] < 0x80 ? 1 : (s[0] & 0xe0) == 0xc0 ? 2 : (s[0] & 0xf0) == 0xe0 ? 3 : (s[0] & 0xf8) == 0xf0 ? 4 : 0;
+	if (n == 0 || n > left || (n == 2 && s[0] < 0xc2))
+		return 0;
+	for (size_t i = 1; i < n; i++)
+		if ((s[i] & 0xc0) != 0x80)
+			return 0;
+	return n;
+}
+
+/* Copies text into buf as valid UTF-8: a device's strings are its own and
+ * may be anything, yet they go into JSON. A byte that starts no valid
+ * sequence becomes '?', and a character that does not fit is left out
+ * whole, never cut. */
+static void copy_utf8(char *buf, size_t size, const char *text)
+{
+	size_t o = 0;
+	for (const unsigned char *s = (const unsigned char *)text; *s;) {
+		size_t n = utf8_sequence(s, strlen((const char *)s));
+		if (o + MAX(n, (size_t)1) >= size)
+			break;
+		if (n == 0) {
+			buf[o++] = '?';
+			s++;
+		} else {
+			memcpy(buf + o, s, n);
+			o += n;
+			s += n;
+		}
+	}
+	buf[o] = 0;
+}
+
 /* Reads one attribute of a device into buf, newline stripped; "" if absent. */
 static void read_attr(const char *root, const char *sysname, const char *attr, char *buf, size_t size)
 {
@@ -96,7 +131,7 @@ static void read_attr(const char *root, const char *sysname, const char *attr, c
 	if (read_file_full(path, 4096, &text, &len) < 0)
 		return;
 	text[strcspn(text, "\n")] = 0;
-	snprintf(buf, size, "%s", text);
+	copy_utf8(buf, size, text);
 }
 
 static bool is_tty_name(const char *name)

@@ -252,6 +252,31 @@ TEST(usb_pitmill_devices_command)
 	json_decref(list);
 }
 
+/* A device's strings are its own: a long UTF-8 product name (cut to the
+ * field's size) and bytes that are not UTF-8 at all must not drop the
+ * device from the JSON list. */
+TEST(usb_devices_with_odd_strings_are_all_listed)
+{
+	char root[300], product[400] = "", args[512], out[16384];
+	snprintf(root, sizeof root, "%s/odd", harness_tmpdir());
+	for (int i = 0; i < 60; i++)
+		strcat(product, "\xe4\xb8\xb2\xe5\x8f\xa3"); /* 串口 */
+	device(root, "1-2", "1a86", "7523", "ff", NULL, product, 5);
+	dir(root, "bus/usb/devices/1-2:1.0/ttyUSB5");
+	device(root, "1-3", "0403", "6001", "00", "\xff\xfe", "Bad\xc3(", 6);
+	dir(root, "bus/usb/devices/1-3:1.0/ttyUSB6");
+	snprintf(args, sizeof args, "--sysfs %s --json", root);
+	EXPECT_INT_EQ(run_devices(args, out, sizeof out), 0);
+	json_error_t jerr;
+	json_t *list = json_loads(out, 0, &jerr);
+	EXPECT_MSG(json_is_array(list) && json_array_size(list) == 2, "both devices listed:\n%s", out);
+	for (size_t i = 0; i < json_array_size(list); i++) {
+		const char *p = json_string_value(json_object_get(json_array_get(list, i), "product"));
+		EXPECT_MSG(p && (!strncmp(p, "\xe4\xb8\xb2", 3) || !strcmp(p, "Bad?(")), "product %s", p ? p : "(none)");
+	}
+	json_decref(list);
+}
+
 TEST(usb_discovery_without_devices_is_empty)
 {
 	usb_device_info_t *devs = NULL;
