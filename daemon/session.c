@@ -60,6 +60,7 @@
 #include "common/parse.h"
 #include "drivers/mill.h"
 #include "drivers/spindle.h"
+#include "drivers/usb.h"
 
 #include <fcntl.h>
 #include <limits.h>
@@ -106,6 +107,14 @@ struct session {
 	bool spindle_link_lost;     /* COMM_LOST without COMM_RESTORED yet: no job starts */
 
 	bool reconfigure_pending;   /* a reload came while a job was on the machine */
+
+	/* device = usb:VID:PID[:SERIAL]: resolved to its tty at every open; a
+	 * hotplug monitor reconnects the moment it is plugged in again. */
+	bool via_usb;
+	usb_match_t usb;
+	char usb_tty[64];
+	usb_monitor_t *usb_monitor;
+	sd_event_source *usb_io;
 
 	/* [machine] keys that are pitmilld's own, not the driver's */
 	bool auto_resume;
@@ -1015,8 +1024,73 @@ static int adopt_kept_port(session_t *s)
 	return -1;
 }
 
+/* The controller's tty, found again on every open: after a replug the
+ * kernel may give it another ttyUSB number. */
+static int resolve_usb_device(session_t *s)
+{
+	if (!s->via_usb)
+		return 0;
+	char err[256];
+	int r = usb_find_tty(NULL, false, &s->usb, s->usb_tty, sizeof s->usb_tty, err, sizeof err);
+	if (r < 0)
+		return log_warning(r, "machine: %s ([machine] device = %s); retrying", err, s->cfg.device_buf);
+	s->cfg.device = s->usb_tty;
+	return 0;
+}
+
+static void on_usb_event(void *userdata, const usb_event_t *ev)
+{
+	session_t *s = userdata;
+	const usb_device_info_t *d = &ev->device;
+	log_info("machine: USB %04x:%04x %s (%s) %s", d->vid, d->pid, d->product, d->sysname,
+		 ev->kind == USB_EVENT_ARRIVED ? "plugged in" : "unplugged");
+	/* Only while waiting to retry (no port, or one that went away): a port
+	 * still connecting is not opened twice, which would reset the board
+	 * twice. */
+	if (ev->kind == USB_EVENT_ARRIVED && s->enabled && !s->connected &&
+	    (!s->mill || mill_status(s->mill)->state == MILL_OFFLINE)) {
+		sd_event_source_set_time(s->reconnect, now_usec(s));
+		sd_event_source_set_enabled(s->reconnect, SD_EVENT_ONESHOT);
+	}
+}
+
+static int on_usb_io(sd_event_source *src, int fd, uint32_t revents, void *userdata)
+{
+	session_t *s = userdata;
+	usb_monitor_dispatch(s->usb_monitor);
+	return 0;
+}
+
+static void close_usb_monitor(session_t *s)
+{
+	s->usb_io = sd_event_source_disable_unref(s->usb_io);
+	if (s->usb_monitor)
+		usb_monitor_close(s->usb_monitor);
+	s->usb_monitor = NULL;
+}
+
+/* Without hotplug (no USB here, or libusb without it) the reconnect timer
+ * alone finds the controller again. */
+static void open_usb_monitor(session_t *s)
+{
+	if (!s->via_usb || !s->enabled)
+		return;
+	int r = usb_monitor_open(NULL, &s->usb, on_usb_event, s, &s->usb_monitor);
+	if (r >= 0)
+		r = sd_event_add_io(s->d->event, &s->usb_io, usb_monitor_fd(s->usb_monitor), EPOLLIN, on_usb_io, s);
+	if (r < 0) {
+		log_info("machine: no USB hotplug events (%s); the controller is looked for every %llu s", strerror(-r),
+			 (unsigned long long)(RECONNECT_USEC / 1000000));
+		close_usb_monitor(s);
+	}
+}
+
 static int open_mill(session_t *s)
 {
+	if (resolve_usb_device(s) < 0) {
+		schedule_reconnect(s);
+		return -ENODEV;
+	}
 	s->cfg.fd = adopt_kept_port(s);
 	int r = mill_open(&s->cfg, on_mill_event, s, &s->mill);
 	if (s->cfg.fd >= 0 && r < 0)
@@ -1051,6 +1125,8 @@ static int on_reconnect(sd_event_source *src, uint64_t usec, void *userdata)
 struct machine_policy {
 	bool auto_resume;
 	uint64_t homing_timeout_usec;
+	bool via_usb;                /* device = usb:VID:PID[:SERIAL] */
+	usb_match_t usb;
 };
 
 #define HOMING_TIMEOUT_DEFAULT_USEC (120 * 1000000ull)
@@ -1110,6 +1186,15 @@ static int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *e
 		if (!strcmp(p->key, "driver"))
 			*enabled = true;
 	}
+	if (!strncmp(mc->device_buf, "usb:", 4)) {
+		char why[160];
+		if (usb_match_parse(mc->device_buf + 4, &pol->usb, why, sizeof why) < 0) {
+			snprintf(err, errsz, "[machine] device = %s: %s; allowed: a tty path or usb:VID:PID[:SERIAL] "
+				 "(hex, as `pitmill devices` prints them)", mc->device_buf, why);
+			return -EINVAL;
+		}
+		pol->via_usb = true;
+	}
 	if (*enabled && !mc->device && !mc->device_buf[0]) {
 		snprintf(err, errsz, "[machine] driver = %s needs a device", mc->driver);
 		return -EINVAL;
@@ -1144,6 +1229,8 @@ int session_new(daemon_t *d, session_t **ret)
 	}
 	s->auto_resume = pol.auto_resume;
 	s->homing_timeout_usec = pol.homing_timeout_usec;
+	s->via_usb = pol.via_usb;
+	s->usb = pol.usb;
 	r = sd_event_add_time(d->event, &s->timer, CLOCK_MONOTONIC, 0, 0, on_timer, s);
 	if (r >= 0)
 		r = sd_event_source_set_enabled(s->timer, SD_EVENT_OFF);
@@ -1161,9 +1248,10 @@ int session_new(daemon_t *d, session_t **ret)
 	r = open_spindle(s);
 	if (r < 0)
 		return r;
-	if (s->enabled)
+	if (s->enabled) {
+		open_usb_monitor(s);
 		open_mill(s);
-	else
+	} else
 		log_info("machine: none configured ([machine] driver); jobs are planned and wait");
 	return 0;
 }
@@ -1176,6 +1264,7 @@ void session_free(session_t *s)
 	if (s->mill)
 		mill_close(s->mill);
 	close_spindle(s);
+	close_usb_monitor(s);
 	sd_event_source_disable_unref(s->io);
 	sd_event_source_disable_unref(s->timer);
 	sd_event_source_disable_unref(s->kick);
@@ -1217,6 +1306,8 @@ void session_reconfigure(daemon_t *d)
 	}
 	s->cfg = mc;
 	s->enabled = enabled;
+	s->via_usb = pol.via_usb;
+	s->usb = pol.usb;
 	if (s->mill) {
 		fdstore_forget_serial();
 		mill_close(s->mill);
@@ -1224,8 +1315,11 @@ void session_reconfigure(daemon_t *d)
 		s->connected = false;
 		rearm(s);
 	}
-	if (enabled)
+	close_usb_monitor(s);
+	if (enabled) {
+		open_usb_monitor(s);
 		open_mill(s);
+	}
 }
 
 /* ---------------------------------------------------------------- operator commands */
