@@ -57,6 +57,10 @@
  * exempt, and a `G4 P` at the head gets its dwell on top: GRBL answers both
  * only when they are done.
  *
+ * Check mode. `$C`, the program, `$C` again; leaving check mode resets
+ * GRBL, which clears G92 and the modal state, so `$G` and `$#` are read
+ * before and what they said is set again before the first cut.
+ *
  * Resets. A banner nobody asked for means the controller rebooted or was
  * reset: its buffers and planner are gone, so everything in flight is
  * forgotten and RESET is reported. A banner that arrives by itself as the
@@ -92,6 +96,8 @@ enum origin {
 	ORIGIN_CHECK,            /* a program line in check mode */
 	ORIGIN_CHECK_ENTER,      /* $C into check mode */
 	ORIGIN_CHECK_LEAVE,      /* $C out of check mode (GRBL resets after it) */
+	ORIGIN_MODAL,            /* $G before check mode */
+	ORIGIN_RESTORE,          /* G92 / modal words set again after check mode */
 	ORIGIN_INFO,             /* $I */
 	ORIGIN_SETTINGS,         /* $$ */
 	ORIGIN_OFFSETS,          /* $# */
@@ -187,6 +193,13 @@ typedef struct grbl {
 	bool use_counting;
 	double wco[3];
 	bool have_wco;
+	bool report_inches;      /* $13: reports (and `$#`) in inches */
+
+	/* Leaving check mode resets GRBL, which clears G92 and the modal state:
+	 * what they were before `$C`, to be set again before cutting. */
+	char modal_before[40];   /* e.g. "G55G17G20G91G94", from `$G` */
+	double g92[3];           /* the last `$#`'s [G92:] */
+	double wpos_before[3];
 
 	uint64_t next_poll;
 	uint64_t status_sent_at;  /* 0: no reply pending */
@@ -763,6 +776,47 @@ static void status_received(mill_t *m, char *body)
 	}
 }
 
+/* [GC:G0 G54 G17 G21 G90 G94 M5 M9 T0 F0 S0]: the words a reset sets back —
+ * coordinate system, plane, units, distance and feed mode — as one line. */
+static void parse_modal(grbl_t *g, char *words)
+{
+	size_t n = 0;
+	char *save = NULL;
+	g->modal_before[0] = 0;
+	for (char *w = strtok_r(words, " ]", &save); w; w = strtok_r(NULL, " ]", &save)) {
+		int code;
+		if (w[0] != 'G' || strchr(w, '.') || sscanf(w + 1, "%d", &code) != 1)
+			continue;  /* G59.1, G91.1: not set back by a reset, or not ours to touch */
+		if ((code < 54 || code > 59) && (code < 17 || code > 21) && code != 90 && code != 91 && code != 93 &&
+		    code != 94)
+			continue;
+		int r = snprintf(g->modal_before + n, sizeof g->modal_before - n, "G%d", code);
+		if (r > 0 && (size_t)r < sizeof g->modal_before - n)
+			n += (size_t)r;
+	}
+}
+
+/* Leaving check mode reset GRBL: G92 is zero again and the modal state is
+ * the power-on one (G54 G17 G21 G90 G94), so a job set up in G55, in inches
+ * or on a G92 origin would be cut somewhere else. What `$G` and `$#` said
+ * before `$C` is set again ahead of the first program line: G92 by the work
+ * position the machine stood at (it has not moved since; G92 X makes the
+ * current point X), in the coordinate system it was taken in, then the
+ * modal words. */
+static void restore_after_check(mill_t *m)
+{
+	grbl_t *g = G(m);
+	char line[128];
+	if (g->g92[0] || g->g92[1] || g->g92[2]) {
+		const char *cs = strstr(g->modal_before, "G5");
+		snprintf(line, sizeof line, "%.3sG%dG92X%.4fY%.4fZ%.4f", cs ? cs : "", g->report_inches ? 20 : 21,
+			 g->wpos_before[0], g->wpos_before[1], g->wpos_before[2]);
+		queue_command(m, line, ORIGIN_RESTORE);
+	}
+	if (g->modal_before[0])
+		queue_command(m, g->modal_before, ORIGIN_RESTORE);
+}
+
 static void banner_received(mill_t *m, const char *line)
 {
 	grbl_t *g = G(m);
@@ -796,6 +850,7 @@ static void banner_received(mill_t *m, const char *line)
 			mill_emit(m, MILL_EVENT_CHECK_DONE, 0, (int)g->check_errors, text);
 		} else {
 			start_cutting(m);
+			restore_after_check(m);
 			mill_emit(m, MILL_EVENT_CHECK_DONE, 0, 0, text);
 		}
 		send_realtime(m, RT_STATUS);
@@ -819,6 +874,7 @@ static void parse_setting(mill_t *m, const char *line)
 	mill_info_t *in = &m->info;
 	switch (id) {
 	case 10: G(m)->report_mask = (int)v; break;
+	case 13: G(m)->report_inches = v != 0; break;
 	case 11: in->junction_deviation = v; break;
 	case 20: in->soft_limits = v != 0; break;
 	case 22: in->homing_enabled = v != 0; break;
@@ -908,6 +964,16 @@ static void init_answered(mill_t *m, enum origin origin, bool ok)
 	}
 }
 
+/* A line of the job was rejected: hold, and stream no more until resumed. */
+static void pause_cutting(mill_t *m)
+{
+	grbl_t *g = G(m);
+	if (g->job != JOB_CUTTING)
+		return;
+	g->job = JOB_PAUSED;
+	send_realtime(m, RT_HOLD_AND_STATUS);
+}
+
 /* An `ok` (code 0) or `error:N` answers the oldest line in flight. */
 static void answer_received(mill_t *m, int code)
 {
@@ -941,10 +1007,7 @@ static void answer_received(mill_t *m, int code)
 			break;
 		snprintf(text, sizeof text, "line %zu '%s': error:%d: %s", line.index + 1, g->prog[line.index].text,
 			 code, grbl_error_text(code));
-		if (g->job == JOB_CUTTING) {
-			g->job = JOB_PAUSED;
-			send_realtime(m, RT_HOLD_AND_STATUS);
-		}
+		pause_cutting(m);
 		mill_emit(m, MILL_EVENT_LINE_ERROR, line.index, code, text);
 		break;
 	case ORIGIN_CHECK:
@@ -970,6 +1033,15 @@ static void answer_received(mill_t *m, int code)
 			g->job = JOB_CHECKING;
 		break;
 	case ORIGIN_CHECK_LEAVE:
+	case ORIGIN_MODAL:
+		break;
+	case ORIGIN_RESTORE:
+		if (!code)
+			break;
+		snprintf(text, sizeof text, "after check mode, the work offset or modal state could not be set again: "
+			 "error:%d: %s", code, grbl_error_text(code));
+		pause_cutting(m);
+		mill_emit(m, MILL_EVENT_LINE_ERROR, SIZE_MAX, code, text);
 		break;
 	case ORIGIN_OFFSETS:
 		if (g->phase != PHASE_INIT)
@@ -1042,7 +1114,10 @@ static void line_received(mill_t *m, char *line)
 	else if (!strncmp(line, "[G54:", 5)) {
 		parse_triplet(line + 5, m->info.g54);
 		m->info.have_g54 = true;
-	}
+	} else if (!strncmp(line, "[G92:", 5))
+		parse_triplet(line + 5, g->g92);
+	else if (!strncmp(line, "[GC:", 4) && oldest_sent(g) && oldest_sent(g)->origin == ORIGIN_MODAL)
+		parse_modal(g, line + 4);
 	else if (!strncmp(line, "[MSG:", 5)) {
 		line[strcspn(line, "]")] = 0;
 		mill_emit(m, MILL_EVENT_MESSAGE, 0, 0, line + 5);
@@ -1320,6 +1395,11 @@ static int grbl_start(mill_t *m, const char *const *lines, size_t n_lines)
 	if (m->cfg.check_first) {
 		g->job = JOB_CHECK_ENTER;
 		g->next_line = g->acked = 0;
+		/* what the reset on leaving check mode will clear */
+		g->modal_before[0] = 0;
+		memcpy(g->wpos_before, m->status.wpos, sizeof g->wpos_before);
+		send_line(m, "$G", 2, ORIGIN_MODAL, SIZE_MAX, false);
+		send_line(m, "$#", 2, ORIGIN_OFFSETS, SIZE_MAX, false);
 		send_line(m, "$C", 2, ORIGIN_CHECK_ENTER, SIZE_MAX, false);
 	} else
 		start_cutting(m);

@@ -1122,3 +1122,36 @@ TEST(a_report_mask_without_bf_is_set_back_and_progress_stays_behind_the_machine)
 	finish(&r, &s);
 	free_program(&prog);
 }
+
+TEST(check_mode_keeps_the_coordinate_system_and_g92_origin_it_found)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	ASSERT_OK(sim_start(&s, "100", NULL));
+	ASSERT_OK(open_driver(&r, &s, MILL_STREAM_COUNTING, true));
+	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	/* the operator's setup: G55 at machine (-30,-30,0), then a G92 origin 5 mm further */
+	static const char *const setup[] = { "G10 L2 P2 X-30 Y-30 Z0", "G55", "G0 X5 Y5", "G92 X0 Y0", "G91" };
+	for (size_t i = 0; i < ARRAY_SIZE(setup); i++)
+		EXPECT_OK(mill_command(r.m, setup[i]));
+	EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, ARRAY_SIZE(setup), 10));
+	settle_idle(&r, 5);
+	EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+	/* a pit where the tool stands, in incremental mode: nothing here sets G55, G92 or G91 */
+	const char *pit[] = { "G1 Z-0.5 F300", "G0 Z0.5" };
+	EXPECT_OK(mill_start(r.m, pit, 2));
+	EXPECT(run_until(&r, MILL_EVENT_DONE, 1, 10));
+	EXPECT_INT_EQ(r.count[MILL_EVENT_CHECK_DONE], 1);
+	EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+	settle_idle(&r, 5);
+	for (int k = 0; k < 3; k++)  /* back where it started, in the same frame */
+		EXPECT_NEAR(mill_status(r.m)->wpos[k], 0, 1e-3);
+	EXPECT_NEAR(mill_status(r.m)->mpos[0], -25, 1e-3);
+	finish(&r, &s);
+	double pits[2][3];
+	EXPECT_INT_EQ(read_pits(s.pits, pits, 2), 1);
+	EXPECT_NEAR(pits[0][0], 0, 1e-3);  /* work coordinates: in the G55 + G92 frame */
+	EXPECT_NEAR(pits[0][1], 0, 1e-3);
+	EXPECT_NEAR(pits[0][2], -0.5, 1e-3);
+	EXPECT_NEAR(sim_stat(&s, "resets"), 1, 0);  /* the one of leaving check mode */
+}
