@@ -1313,10 +1313,12 @@ static uint64_t grbl_next_deadline(const mill_t *m)
 		d = MIN(d, g->next_poll);
 	if (g->cancel != CANCEL_NONE)
 		d = MIN(d, g->cancel_deadline);
+	if (g->phase != PHASE_READY || g->stall_reported)
+		return d;  /* stalls are only watched for once connected (check_stall) */
 	uint64_t limit = stall_limit_usec(m);
-	if (g->sent_count && !g->stall_reported)
+	if (g->sent_count)
 		d = MIN(d, g->last_rx + limit);
-	if (g->idle_unanswered_since && !g->stall_reported)
+	if (g->idle_unanswered_since)
 		d = MIN(d, g->idle_unanswered_since + limit);
 	return d;
 }

@@ -953,8 +953,17 @@ TEST(an_adopted_port_to_a_held_board_with_buffered_lines_connects)
 	usleep(300000);
 	tcflush(fd, TCIFLUSH);  /* its answers went to the old daemon */
 	ASSERT_OK(open_driver_on(&r, &s, MILL_STREAM_COUNTING, false, fd));
-	/* `$I` waits behind the held program: the connect deadline finds it held */
-	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+	/* `$I` waits behind the held program: the connect deadline finds it held.
+	 * Meanwhile the loop sleeps until that deadline: it turns a few times a
+	 * second, not as fast as it can. */
+	unsigned turns = 0;
+	uint64_t end = mono_usec() + 10000000;
+	while (!r.count[MILL_EVENT_CONNECTED] && mono_usec() < end && turns < 100000) {
+		mill_poll_once(r.m, -1, 100);
+		turns++;
+	}
+	EXPECT_INT_EQ(r.count[MILL_EVENT_CONNECTED], 1);
+	EXPECT_MSG(turns < 300, "%u turns of the poll loop while connecting", turns);
 	EXPECT_INT_EQ(r.count[MILL_EVENT_ALARM], 0);
 	EXPECT_INT_EQ(mill_status(r.m)->state, MILL_IDLE);
 	EXPECT(mill_status(r.m)->mpos[0] > 0);
