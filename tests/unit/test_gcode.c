@@ -2,8 +2,11 @@
  * test_gcode.c — the program generator: GRBL's line rules and word set,
  * refusal of programs leaving the envelope and of unmanufacturable plans,
  * option checks, what the daemon resumes from (first_pit and the map from
- * pits to the lines that complete them), and long hops made at the safe
- * height with their climb in the estimate.
+ * pits to the lines that complete them), long hops made at the safe
+ * height with their climb in the estimate, the words a controller could
+ * misread (M3 S0, F0.0, a peck count LinuxCNC refuses), dwells in pecked
+ * pits, the peck back-off inside the envelope, and an order whose travel
+ * time is not a time.
  */
 #include "common/macro.h"
 #include "planner/gcode.h"
@@ -534,4 +537,22 @@ TEST(gcode_peck_back_off_stays_inside_the_envelope)
 		o.peck = 0.06; /* backs off to 0.494: inside */
 		EXPECT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
 	}
+}
+
+TEST(order_names_a_travel_time_that_is_not_a_time)
+{
+	/* a profile made in memory with an acceleration no file may hold: the
+	 * report's travel time overflows, which must be said, not turned into
+	 * a failure to write the metrics */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_hex(&plan, 10, 10, 1.3, 5) == 0);
+	machine_t m = desktop();
+	m.accel[0] = m.accel[1] = 1e-320;
+	order_options_t o;
+	order_options_init(&o);
+	order_options_for_machine(&o, &m);
+	o.method = ORDER_SERPENTINE;
+	char err[256] = "";
+	EXPECT_INT_EQ(order_plan(&plan, &o, NULL, err, sizeof err), -ERANGE);
+	EXPECT_MSG(strstr(err, "not a time") && strstr(err, "desktop-mill"), "error: %s", err);
 }
