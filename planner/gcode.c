@@ -422,7 +422,7 @@ static int check_peck_count(const struct ctx *c)
 		return 0;
 	for (size_t i = o->first_pit; i < c->plan->n_pits; i++) {
 		const pit_t *p = &c->plan->pits[i];
-		double pecks = (o->retract + p->depth) / o->peck;
+		double pecks = (as_written(o->retract) + as_written(p->depth)) / as_written(o->peck);
 		if (p->depth >= GCODE_MIN_DEPTH && pecked(o, p->depth) && pecks > ESTIMATE_MAX_PECKS)
 			return errmsg(c->err, c->errsz, -EINVAL, "--peck %g mm: pit %zu, %g mm deep below an R plane %g mm "
 				    "up, would take %.0f pecks, more than the %d a pit may take; give a larger peck depth",
@@ -471,8 +471,8 @@ static int check_options(const struct ctx *c)
 		/* M3 S is written in whole rpm: S0 would plunge a stopped tool */
 		if (round(c->rpm) < MAX(c->m->spindle_min, 1.0))
 			return errmsg(c->err, c->errsz, -EINVAL, "spindle speed %g rpm (%s) would be commanded as M3 S%.0f, "
-				    "below %g rpm, the least machine '%s' turns at; give a real speed", c->rpm, rpm_from,
-				    round(c->rpm), MAX(c->m->spindle_min, 1.0), c->m->name);
+				    "below %g rpm (machine '%s' spindle_min, and never less than 1); give a real speed",
+				    c->rpm, rpm_from, round(c->rpm), MAX(c->m->spindle_min, 1.0), c->m->name);
 	}
 	return check_peck_count(c);
 }

@@ -59,8 +59,8 @@ struct key {
 };
 
 /* The physical floor of a rate and an acceleration. Below them a move takes
- * longer than anything worth estimating (a 1 mm hop at 1e-3 mm/min is two
- * years; at 1e-320 mm/s² the time overflows to inf), so such a value is a
+ * longer than anything worth estimating (a 100 mm hop at 1e-3 mm/min takes
+ * 70 days; at 1e-320 mm/s² the time overflows to inf), so such a value is a
  * typo, not a machine. */
 #define MACHINE_MIN_RATE 1.0   /* mm/min */
 #define MACHINE_MIN_ACCEL 0.1  /* mm/s^2 */
