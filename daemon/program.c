@@ -4,6 +4,7 @@
 #include "daemon/program.h"
 #include "daemon/session.h"
 #include "daemon/spool.h"
+#include "planner/material.h"
 #include "common/macro.h"
 
 #include <limits.h>
@@ -63,7 +64,11 @@ int job_program_build(daemon_t *d, job_t *job, size_t first_pit, gcode_program_t
 	r = plan_load(&plan, path, err, errsz);
 	if (r < 0)
 		return r;
+	/* The spool's plan is a file like any other: held to the material it
+	 * names, as the command-line tools hold theirs. */
 	r = plan_check_manufacturable(&plan, err, errsz);
+	if (r >= 0)
+		r = material_check_plan(&plan, err, errsz);
 	if (r < 0)
 		return r;
 	machine_t machine;
