@@ -371,23 +371,30 @@ TEST(measure_refuses_a_photo_of_another_layout)
 	EXPECT_MSG(r == -ENOENT && strstr(err, "fiducials"), "r = %d: %s", r, err);
 }
 
+/* Measures a photo of a small pattern taken by `cam`, from the true corners
+ * (-1000, and err says so, if the photo cannot be made). */
+static int measure_with_camera(const synth_camera_t *cam, char *err, size_t errsz)
+{
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	double corners[CALIB_FIDUCIALS][2];
+	_cleanup_raster_ raster_t photo = { 0 };
+	if (small_layout(&l, 2) < 0 || photograph(&l, synth_truth_smooth, cam, &photo, corners) < 0)
+		return snprintf(err, errsz, "cannot make the photo"), -1000;
+	calib_measure_options_t o;
+	options_from_camera(cam, &o);
+	memcpy(o.corners, corners, sizeof corners);
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	return calib_measure(&l, &photo, &o, &res, err, errsz);
+}
+
 TEST(measure_refuses_a_saturated_reference)
 {
 	synth_camera_t cam;
 	synth_camera_init(&cam);
 	cam.gain = 1.35; /* 0.8 x 1.35 clips */
-	_cleanup_calib_layout_ calib_layout_t l = { 0 };
-	ASSERT_OK(small_layout(&l, 2));
 	char err[512] = "";
-	double corners[CALIB_FIDUCIALS][2];
-	_cleanup_raster_ raster_t photo = { 0 };
-	ASSERT_OK(photograph(&l, synth_truth_smooth, &cam, &photo, corners));
-	calib_measure_options_t o;
-	options_from_camera(&cam, &o);
-	memcpy(o.corners, corners, sizeof corners);
-	_cleanup_calib_result_ calib_result_t res = { 0 };
-	int r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
-	EXPECT_MSG(r == -ERANGE && strstr(err, "saturated"), "r = %d: %s", r, err);
+	int r = measure_with_camera(&cam, err, sizeof err);
+	EXPECT_MSG(r == -ERANGE && strstr(err, "reference patch is saturated"), "r = %d: %s", r, err);
 }
 
 /* The plate clipped white while the (darker) reference is fine: the top of
@@ -398,17 +405,8 @@ TEST(measure_refuses_a_saturated_bare_surface)
 	synth_camera_init(&cam);
 	cam.reference_albedo = 0.2;
 	cam.gain = 2.6; /* bare 0.5 x 2.6 clips; the reference's 0.2 x 2.6 does not */
-	_cleanup_calib_layout_ calib_layout_t l = { 0 };
-	ASSERT_OK(small_layout(&l, 2));
 	char err[512] = "";
-	double corners[CALIB_FIDUCIALS][2];
-	_cleanup_raster_ raster_t photo = { 0 };
-	ASSERT_OK(photograph(&l, synth_truth_smooth, &cam, &photo, corners));
-	calib_measure_options_t o;
-	options_from_camera(&cam, &o);
-	memcpy(o.corners, corners, sizeof corners);
-	_cleanup_calib_result_ calib_result_t res = { 0 };
-	int r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
+	int r = measure_with_camera(&cam, err, sizeof err);
 	EXPECT_MSG(r == -ERANGE && strstr(err, "bare surface is saturated"), "r = %d: %s", r, err);
 }
 
