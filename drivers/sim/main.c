@@ -29,7 +29,9 @@
  * power supply: the master is closed (the host reads EIO) while the board
  * runs on with its position, and after T real seconds a new port appears
  * under --link (a replugged USB adapter gets a new tty),
- * --alarm-at N raises ALARM:1 (hard limit) at line N, --garble-ok-every N
+ * --alarm-at N raises ALARM:1 (hard limit) at line N, --reset-at N resets
+ * the board there (a 0x18 from another program: the port itself is taken
+ * exclusively by the driver), --garble-ok-every N
  * turns every Nth `ok` into `oj`, --stall-at N --stall-for T stops the
  * controller (no reading, no answers, no motion) for T real seconds.
  */
@@ -58,7 +60,7 @@
 struct options {
 	const char *link, *state, *pit_log, *stats, *rt_log;
 	double speed, stall_for, unplug_for;
-	uint64_t drop_after, alarm_at, garble_every, stall_at, unplug_at;
+	uint64_t drop_after, alarm_at, reset_at, garble_every, stall_at, unplug_at;
 	bool reset_on_open, homing;
 };
 
@@ -84,6 +86,7 @@ static void usage(FILE *f)
 		"faults (N counts G-code lines received):\n"
 		"  --drop-after N         close the connection after N lines\n"
 		"  --alarm-at N           raise ALARM:1 (hard limit) at line N\n"
+		"  --reset-at N           reset at line N, as a 0x18 from another program would\n"
 		"  --garble-ok-every N    garble every Nth 'ok'\n"
 		"  --stall-at N --stall-for T   stop answering for T seconds at line N\n"
 		"  --unplug-at N --unplug-for T close the port at line N (the board runs on),\n"
@@ -119,13 +122,14 @@ static int parse_positive(const char *opt, const char *v, double lo, double hi, 
 
 static int parse_options(int argc, char **argv, struct options *o)
 {
-	enum { O_LINK = 256, O_SPEED, O_STATE, O_PITLOG, O_STATS, O_RTLOG, O_DROP, O_ALARM, O_GARBLE,
+	enum { O_LINK = 256, O_SPEED, O_STATE, O_PITLOG, O_STATS, O_RTLOG, O_DROP, O_ALARM, O_RESET_AT, O_GARBLE,
 	       O_STALL_AT, O_STALL_FOR, O_UNPLUG_AT, O_UNPLUG_FOR, O_RESET_OPEN, O_HOMING, O_HELP };
 	static const struct option longopts[] = {
 		{ "link", required_argument, NULL, O_LINK }, { "speed", required_argument, NULL, O_SPEED },
 		{ "state", required_argument, NULL, O_STATE }, { "pit-log", required_argument, NULL, O_PITLOG },
 		{ "stats", required_argument, NULL, O_STATS }, { "rt-log", required_argument, NULL, O_RTLOG },
 		{ "drop-after", required_argument, NULL, O_DROP }, { "alarm-at", required_argument, NULL, O_ALARM },
+		{ "reset-at", required_argument, NULL, O_RESET_AT },
 		{ "garble-ok-every", required_argument, NULL, O_GARBLE },
 		{ "stall-at", required_argument, NULL, O_STALL_AT }, { "stall-for", required_argument, NULL, O_STALL_FOR },
 		{ "unplug-at", required_argument, NULL, O_UNPLUG_AT },
@@ -145,6 +149,7 @@ static int parse_options(int argc, char **argv, struct options *o)
 		case O_RTLOG: o->rt_log = optarg; break;
 		case O_DROP: r = parse_count("--drop-after", optarg, &o->drop_after); break;
 		case O_ALARM: r = parse_count("--alarm-at", optarg, &o->alarm_at); break;
+		case O_RESET_AT: r = parse_count("--reset-at", optarg, &o->reset_at); break;
 		case O_GARBLE: r = parse_count("--garble-ok-every", optarg, &o->garble_every); break;
 		case O_STALL_AT: r = parse_count("--stall-at", optarg, &o->stall_at); break;
 		case O_STALL_FOR: r = parse_positive("--stall-for", optarg, 0.001, 3600, &o->stall_for); break;
@@ -285,6 +290,7 @@ int main(int argc, char **argv)
 	if (o.homing)
 		sim.setting[22] = 1;
 	sim.alarm_at = o.alarm_at;
+	sim.reset_at = o.reset_at;
 	sim.garble_every = o.garble_every;
 	sim.stall_at = o.stall_at;
 	sim.drop_after = o.drop_after;

@@ -374,6 +374,11 @@ void sim_process_input(sim_t *sim)
 			sim->line_pending = true;
 			if (sim->line[0] && sim->line[0] != '$') {
 				sim->gcode_lines++;
+				if (sim->reset_at && sim->gcode_lines == sim->reset_at) {
+					sim->reset_at = 0;
+					sim_reset(sim);  /* drops this line with the rest of the input */
+					return;
+				}
 				if (sim->alarm_at && sim->gcode_lines == sim->alarm_at) {
 					sim->line_pending = false;
 					sim->line_len = 0;

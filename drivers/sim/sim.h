@@ -115,6 +115,7 @@ typedef struct sim {
 
 	/* fault injection (main.c sets, protocol.c acts) */
 	uint64_t alarm_at, garble_every;
+	uint64_t reset_at;       /* at this G-code line the board resets, as a 0x18 from elsewhere would */
 	bool stall_due;          /* the stall-at line was reached: main.c freezes */
 	uint64_t stall_at;
 	uint64_t drop_after;

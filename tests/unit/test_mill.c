@@ -525,29 +525,16 @@ TEST(alarm_stops_the_job)
 	free_program(&prog);
 }
 
-static void reset_hook(struct run *r, const mill_event_t *ev)
-{
-	bool *done = r->data;
-	if (ev->kind != MILL_EVENT_PROGRESS || *done || ev->lines_executed < 30)
-		return;
-	*done = true;
-	/* someone else resets the controller (a second program on the port) */
-	int fd = open(r->sim->tty, O_WRONLY | O_NOCTTY | O_CLOEXEC);
-	EXPECT(fd >= 0);
-	if (fd >= 0) {
-		EXPECT(write(fd, "\x18", 1) == 1);
-		close(fd);
-	}
-}
-
 TEST(reset_mid_job_is_detected)
 {
 	struct program prog;
 	make_program(&prog, 100, 5);
 	struct sim s = { 0 };
-	bool done = false;
-	struct run r = { .hook = reset_hook, .data = &done };
-	if (start_job(&r, &s, &prog, "40", NULL, MILL_STREAM_COUNTING, false)) {
+	struct run r = { 0 };
+	/* someone else resets the controller while it cuts (the driver holds the
+	 * port exclusively, so the simulator does it) */
+	const char *const extra[] = { "--reset-at", "60", NULL };
+	if (start_job(&r, &s, &prog, "40", extra, MILL_STREAM_COUNTING, false)) {
 		EXPECT(run_until(&r, MILL_EVENT_RESET, 1, 30));
 		EXPECT(strstr(r.text[MILL_EVENT_RESET], "in flight") != NULL);
 		run_until(&r, -1, 0, 1.0);
