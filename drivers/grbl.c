@@ -1203,12 +1203,12 @@ static void cancel_timed_out(mill_t *m)
 {
 	grbl_t *g = G(m);
 	static const char *const awaited[] = {
-		[CANCEL_HOLDING] = "a status report after the feed hold",
-		[CANCEL_RESETTING] = "the banner after the soft reset",
-		[CANCEL_CONFIRMING] = "a status report after the soft reset",
+		[CANCEL_HOLDING] = "no status report after the feed hold",
+		[CANCEL_RESETTING] = "no banner after the soft reset",
+		[CANCEL_CONFIRMING] = "no status report after the soft reset",
 	};
 	char text[256];
-	snprintf(text, sizeof text, "cancel: the controller is not answering (no %s within %.1f s); "
+	snprintf(text, sizeof text, "cancel: the controller is not answering (%s within %.1f s); "
 		 "whether the machine stopped is unknown: check it before going on",
 		 awaited[g->cancel], m->cfg.stall_timeout_ms / 1000.0);
 	log_warning(-ETIMEDOUT, "%s: %s", m->device, text);
