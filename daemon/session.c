@@ -107,6 +107,7 @@ struct session {
 	bool spindle_link_lost;     /* COMM_LOST without COMM_RESTORED yet: no job starts */
 
 	bool reconfigure_pending;   /* a reload came while a job was on the machine */
+	unsigned operator_job;      /* a planned job resumed before the machine was ready, or 0 */
 
 	/* device = usb:VID:PID[:SERIAL]: resolved to its tty at every open; a
 	 * hotplug monitor reconnects the moment it is plugged in again. */
@@ -465,9 +466,15 @@ static int on_kick(sd_event_source *src, void *userdata)
 	}
 	if (!machine_ready(s) || d->stopping || queue_on_machine(&d->queue) || s->spindle_link_lost)
 		return 0;
-	if (!d->cfg.autostart || d->queue.paused)
-		return 0;
-	job_t *job = queue_first_in(&d->queue, JOB_PLANNED);
+	/* A job an operator resumed while the machine was not ready goes first,
+	 * autostart or not: the operator asked for it. */
+	job_t *job = s->operator_job ? queue_find(&d->queue, s->operator_job) : NULL;
+	s->operator_job = 0;
+	if (!job || job->state != JOB_PLANNED) {
+		if (!d->cfg.autostart || d->queue.paused)
+			return 0;
+		job = queue_first_in(&d->queue, JOB_PLANNED);
+	}
 	if (!job)
 		return 0;
 	char err[512];
@@ -489,6 +496,8 @@ void session_start_next(daemon_t *d, job_t *job, bool operator)
 			daemon_set_state(d, job, JOB_FAILED, "cannot start: %s", err);
 		return;
 	}
+	if (operator && job && job->state == JOB_PLANNED)
+		s->operator_job = job->id; /* on_kick starts it once the machine is ready */
 	sd_event_source_set_enabled(s->kick, SD_EVENT_ONESHOT);
 }
 
