@@ -464,7 +464,8 @@ static int on_kick(sd_event_source *src, void *userdata)
 		session_reconfigure(d);
 		return 0;
 	}
-	if (!machine_ready(s) || d->stopping || queue_on_machine(&d->queue) || s->spindle_link_lost)
+	char why[256];
+	if (d->stopping || session_can_start(d, why, sizeof why) != 0)
 		return 0;
 	/* A job an operator resumed while the machine was not ready goes first,
 	 * autostart or not: the operator asked for it. */
