@@ -2,7 +2,8 @@
 #
 # Layout drives the build, so adding a file never means editing this one:
 #   common/*.c            -> libcommon.a      shared helpers (cleanup, atomic files, log)
-#   planner/*.c *.cpp     -> libplanner.a     image -> pits -> order -> G-code
+#   planner/**/*.c *.cpp  -> libplanner.a     image -> pits -> order -> G-code (planner/README.md)
+#   planner/cli/main.c    -> pitmill-planner  (other planner/cli/*.c -> libplannercli.a)
 #   protocol/*.c          -> libprotocol.a    wire protocol shared by daemon and client
 #   drivers/*.c           -> libdrivers.a     mill, spindle and USB drivers
 #   drivers/sim/main.c    -> pitmill-sim      (other drivers/sim/*.c -> libsim.a)
@@ -17,6 +18,7 @@
 PREFIX   ?= /usr/local
 DESTDIR  ?=
 SYSCONFDIR ?= /etc
+LIBEXECDIR ?= $(PREFIX)/libexec
 CC       ?= cc
 CXX      ?= c++
 
@@ -31,6 +33,18 @@ OPT      ?= -O2
 endif
 
 PKGS := OpenImageIO libmodbus libusb-1.0 libsystemd jansson inih eigen3 libacl
+
+# A fresh machine: the first `make demo` or `make test` installs the Debian
+# packages before anything asks pkg-config, because the flags below are
+# computed while this file is read. tools/install-deps is quick and silent
+# when everything is there. PITMILL_NO_DEPS=1 skips it (no root, offline).
+ifeq ($(filter clean deps,$(MAKECMDGOALS))$(PITMILL_NO_DEPS),)
+DEPS_STATUS := $(shell tools/install-deps --quiet >&2; echo $$?)
+ifneq ($(DEPS_STATUS),0)
+$(error tools/install-deps failed (status $(DEPS_STATUS)): the packages in tools/debian-packages.txt are needed; \
+	install them, or run make PITMILL_NO_DEPS=1 where they are)
+endif
+endif
 PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
 PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lgmp -lmpfr -lm -lpthread
 
@@ -39,8 +53,8 @@ PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lgmp -lmpfr -lm -l
 # dependency files rebuild what uses it, and `make install PREFIX=/usr` after
 # a plain `make` installs binaries that look in /usr, not /usr/local.
 PATHS_H := $(BUILD)/install_paths.h
-$(shell mkdir -p $(BUILD) && printf '#define PITMILL_SYSCONFDIR "%s/pitmill"\n#define PITMILL_DATADIR "%s/share/pitmill"\n' \
-	'$(SYSCONFDIR)' '$(PREFIX)' >$(PATHS_H).new && { cmp -s $(PATHS_H).new $(PATHS_H) || mv $(PATHS_H).new $(PATHS_H); }; \
+$(shell mkdir -p $(BUILD) && printf '#define PITMILL_SYSCONFDIR "%s/pitmill"\n#define PITMILL_DATADIR "%s/share/pitmill"\n#define PITMILL_LIBEXECDIR "%s/pitmill"\n' \
+	'$(SYSCONFDIR)' '$(PREFIX)' '$(LIBEXECDIR)' >$(PATHS_H).new && { cmp -s $(PATHS_H).new $(PATHS_H) || mv $(PATHS_H).new $(PATHS_H); }; \
 	rm -f $(PATHS_H).new)
 
 CPPFLAGS += -I. -I$(BUILD) -D_GNU_SOURCE
@@ -55,10 +69,13 @@ endif
 
 # ---------------------------------------------------------------- sources
 lib_srcs = $(filter-out $(2),$(wildcard $(1)/*.c) $(wildcard $(1)/*.cpp))
+# planner/ and each of its stage folders, but not its program (planner/cli)
+PLANNER_DIRS := planner $(filter-out planner/cli,$(patsubst %/,%,$(sort $(dir $(wildcard planner/*/*)))))
 obj_of   = $(patsubst %,$(BUILD)/%.o,$(basename $(1)))
 
 COMMON_SRC   := $(call lib_srcs,common)
-PLANNER_SRC  := $(call lib_srcs,planner)
+PLANNER_SRC  := $(foreach d,$(PLANNER_DIRS),$(call lib_srcs,$(d)))
+PLANNERCLI_SRC := $(call lib_srcs,planner/cli,planner/cli/main.c)
 PROTOCOL_SRC := $(call lib_srcs,protocol)
 DRIVERS_SRC  := $(call lib_srcs,drivers)
 SIM_SRC      := $(call lib_srcs,drivers/sim,drivers/sim/main.c)
@@ -69,7 +86,7 @@ LIBNAMES := client daemon sim protocol drivers planner common
 LIBS     := $(foreach l,$(LIBNAMES),$(BUILD)/lib$(l).a)
 LINK_LIBS = -Wl,--start-group $(LIBS) -Wl,--end-group $(PKG_LIBS)
 
-PROGRAMS := $(BUILD)/pitmill $(BUILD)/pitmilld $(BUILD)/pitmill-sim
+PROGRAMS := $(BUILD)/pitmill $(BUILD)/pitmilld $(BUILD)/pitmill-sim $(BUILD)/pitmill-planner
 
 TEST_SRC := $(wildcard tests/unit/test_*.c)
 TESTS    := $(patsubst tests/unit/%.c,$(BUILD)/tests/%,$(TEST_SRC))
@@ -79,7 +96,8 @@ BENCH_SRC := $(wildcard bench/*.c)
 BENCHES   := $(patsubst bench/%.c,$(BUILD)/bench/%,$(BENCH_SRC))
 
 ALL_SRC := $(COMMON_SRC) $(PLANNER_SRC) $(PROTOCOL_SRC) $(DRIVERS_SRC) $(SIM_SRC) \
-           $(DAEMON_SRC) $(CLIENT_SRC) daemon/main.c client/main.c drivers/sim/main.c \
+           $(DAEMON_SRC) $(CLIENT_SRC) $(PLANNERCLI_SRC) daemon/main.c client/main.c drivers/sim/main.c \
+           planner/cli/main.c \
            $(TEST_SRC) tests/harness.c $(BENCH_SRC)
 
 .PHONY: all test bench demo deps install clean check-warnings fuzz
@@ -110,13 +128,18 @@ $(eval $(call static_lib,drivers,$(DRIVERS_SRC)))
 $(eval $(call static_lib,sim,$(SIM_SRC)))
 $(eval $(call static_lib,daemon,$(DAEMON_SRC)))
 $(eval $(call static_lib,client,$(CLIENT_SRC)))
+$(eval $(call static_lib,plannercli,$(PLANNERCLI_SRC)))
 
-# The client's commands are weak references from main.c, which never pull a
-# member out of an archive: libclient.a goes in whole.
+# Every program links what its objects reference and nothing more (static
+# archives, --as-needed): only pitmill-planner pulls in the image decoder and
+# CGAL, and with them OpenImageIO's hundreds of shared libraries.
+# tests/integration/lean_programs checks that the others stay free of them.
 $(BUILD)/pitmill: $(BUILD)/client/main.o $(LIBS)
-	$(CXX) $(LDFLAGS) $< -Wl,--whole-archive $(BUILD)/libclient.a -Wl,--no-whole-archive $(LINK_LIBS) -o $@
+	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
 $(BUILD)/pitmilld: $(BUILD)/daemon/main.o $(LIBS)
 	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
+$(BUILD)/pitmill-planner: $(BUILD)/planner/cli/main.o $(BUILD)/libplannercli.a $(LIBS)
+	$(CXX) $(LDFLAGS) $< $(BUILD)/libplannercli.a $(LINK_LIBS) -o $@
 $(BUILD)/pitmill-sim: $(BUILD)/drivers/sim/main.o $(LIBS)
 	$(CXX) $(LDFLAGS) $< $(LINK_LIBS) -o $@
 
@@ -141,10 +164,11 @@ bench: all
 demo: deps all
 	@tools/demo $(BUILD)
 
-install: $(BUILD)/pitmill $(BUILD)/pitmilld $(BUILD)/pitmill-sim
-	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/sbin
+install: $(PROGRAMS)
+	install -d $(DESTDIR)$(PREFIX)/bin $(DESTDIR)$(PREFIX)/sbin $(DESTDIR)$(LIBEXECDIR)/pitmill
 	install -m 0755 $(BUILD)/pitmill $(BUILD)/pitmill-sim $(DESTDIR)$(PREFIX)/bin/
 	install -m 0755 $(BUILD)/pitmilld $(DESTDIR)$(PREFIX)/sbin/
+	install -m 0755 $(BUILD)/pitmill-planner $(DESTDIR)$(LIBEXECDIR)/pitmill/
 	install -d $(DESTDIR)$(SYSCONFDIR)/pitmill
 	@if [ -f etc/pitmill.conf ]; then install -m 0644 etc/pitmill.conf $(DESTDIR)$(SYSCONFDIR)/pitmill/pitmill.conf.sample; fi
 	install -d $(DESTDIR)$(PREFIX)/share/pitmill/materials $(DESTDIR)$(PREFIX)/share/pitmill/machines

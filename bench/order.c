@@ -17,7 +17,7 @@
  *
  *   build/bench/order [--1m] [--only 10k|100k|1m] [--held-karp] [--budget S]
  */
-#include "planner/order.h"
+#include "planner/order/order.h"
 #include "tests/held_karp.h"
 #include "tests/synth.h"
 

@@ -20,7 +20,7 @@
  * synthetic image is a field of bright discs on a dark ground; E is its
  * eq. 3–4 standard deviation over the pit's disc, computed directly.
  */
-#include "planner/placement.h"
+#include "planner/place/placement.h"
 #include "common/macro.h"
 
 #include <math.h>

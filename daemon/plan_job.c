@@ -1,111 +1,93 @@
 /*
  * plan_job.c — see plan_job.h.
  *
- * In the child: planner_run (image -> plan, with preview and pit-map PNGs),
- * order_plan (the drilling order), plan.json and metrics.json. In the
- * daemon afterwards: the program is generated from the checked plan
- * (program.c), so what reaches the mill never comes from the child.
+ * In the child: `pitmill-planner job` (image -> plan with preview and
+ * pit-map PNGs, the drilling order for the daemon's machine, plan.json and
+ * metrics.json). In the daemon afterwards: the program is generated from
+ * the checked plan (program.c), so what reaches the mill never comes from
+ * the child.
  */
 #include "daemon/plan_job.h"
 #include "daemon/program.h"
 #include "daemon/spool.h"
 #include "common/fileio.h"
 #include "common/macro.h"
-#include "planner/order.h"
-#include "planner/planner.h"
+#include "common/planner_program.h"
 
+#include <stdarg.h>
 #include <string.h>
+#include <unistd.h>
+
+/* One argument, formatted into the context: 0 or -E2BIG. */
+_printf_(2, 3) static int add_arg(plan_job_ctx_t *ctx, const char *fmt, ...)
+{
+	if (ctx->argc >= PLAN_JOB_MAX_ARGS)
+		return -E2BIG;
+	va_list ap;
+	va_start(ap, fmt);
+	int n = vsnprintf(ctx->text + ctx->used, sizeof ctx->text - ctx->used, fmt, ap);
+	va_end(ap);
+	if (n < 0 || (size_t)n >= sizeof ctx->text - ctx->used)
+		return -E2BIG;
+	ctx->argv[ctx->argc++] = ctx->text + ctx->used;
+	ctx->argv[ctx->argc] = NULL;
+	ctx->used += (size_t)n + 1;
+	return 0;
+}
+
+static int add_option(plan_job_ctx_t *ctx, const char *dir, const char *option, const char *file)
+{
+	int r = add_arg(ctx, "%s", option);
+	return r < 0 ? r : add_arg(ctx, "%s/%s", dir, file);
+}
+
+/* The planner descriptor the child reports on: worker.c gives it fd 3. */
+#define PLAN_JOB_REPORT_FD "3"
 
 int plan_job_prepare(daemon_t *d, const job_t *job, plan_job_ctx_t *ctx, char *err, size_t errsz)
 {
-	*ctx = (plan_job_ctx_t){ .params = job->params };
-	if (spool_path(d->cfg.spool_dir, job->id, NULL, ctx->dir, sizeof ctx->dir) < 0) {
+	*ctx = (plan_job_ctx_t){ .argc = 0 };
+	int r = planner_program_path(ctx->planner, sizeof ctx->planner);
+	if (r < 0) {
+		snprintf(err, errsz, "pitmill-planner is not installed: looked for %s", ctx->planner);
+		return r;
+	}
+	char dir[PATH_MAX];
+	if (spool_path(d->cfg.spool_dir, job->id, NULL, dir, sizeof dir) < 0) {
 		snprintf(err, errsz, "the spool path is too long");
 		return -EINVAL;
 	}
-	return daemon_machine_profile(&d->cfg, &ctx->machine, err, errsz) < 0 ? -EINVAL : 0;
+	const job_params_t *p = &job->params;
+	r = add_arg(ctx, "%s", PLANNER_PROGRAM_NAME);
+	r = r < 0 ? r : add_arg(ctx, "job");
+	r = r < 0 ? r : add_arg(ctx, "--report-fd=" PLAN_JOB_REPORT_FD);
+	r = r < 0 ? r : add_arg(ctx, "--material=%s", p->material);
+	r = r < 0 ? r : add_arg(ctx, "--size=%.17gx%.17g", p->width, p->height);
+	r = r < 0 || !p->pits ? r : add_arg(ctx, "--pits=%u", p->pits);
+	r = r < 0 ? r : add_arg(ctx, "--lambda=%.17g", p->lambda);
+	r = r < 0 || !p->method[0] ? r : add_arg(ctx, "--method=%s", p->method);
+	r = r < 0 ? r : add_arg(ctx, "--seed=%llu", (unsigned long long)p->seed);
+	const char *profile = daemon_machine_profile_name(&d->cfg);
+	r = r < 0 || !profile ? r : add_arg(ctx, "--machine=%s", profile);
+	r = r < 0 ? r : add_option(ctx, dir, "--preview", SPOOL_PREVIEW);
+	r = r < 0 ? r : add_option(ctx, dir, "--pitmap", SPOOL_PITMAP_PNG);
+	r = r < 0 ? r : add_option(ctx, dir, "--metrics", SPOOL_METRICS);
+	r = r < 0 ? r : add_option(ctx, dir, "-o", SPOOL_PLAN);
+	r = r < 0 ? r : add_arg(ctx, "%s/%s", dir, SPOOL_IMAGE);
+	if (r < 0)
+		snprintf(err, errsz, "the planner's command line is too long (spool path or [machine] profile)");
+	return r;
 }
 
-/* Overall fraction of the planning from the planner's stages; placement
- * is most of the work. */
-static void on_progress(void *ud, const char *stage, unsigned step, unsigned total, double capacity_error)
-{
-	static const struct { const char *stage; double from, to; } stages[] = {
-		{ "load", 0.00, 0.05 },  { "tone", 0.05, 0.08 },    { "errmap", 0.08, 0.12 },
-		{ "place", 0.12, 0.85 }, { "depth", 0.85, 0.88 },   { "metrics", 0.88, 0.90 },
-		{ "preview", 0.90, 0.93 },
-	};
-	int fd = *(int *)ud;
-	for (size_t i = 0; i < ARRAY_SIZE(stages); i++)
-		if (!strcmp(stage, stages[i].stage)) {
-			double within = total ? (double)step / total : 0;
-			worker_report_progress(fd, stage, stages[i].from + within * (stages[i].to - stages[i].from));
-			return;
-		}
-}
-
-static int child_path(const plan_job_ctx_t *ctx, const char *name, char *buf, size_t bufsz)
-{
-	return (size_t)snprintf(buf, bufsz, "%s/%s", ctx->dir, name) >= bufsz ? -ENAMETOOLONG : 0;
-}
-
+/* In the forked child: nothing but exec, which is all that is safe after a
+ * fork in a process with threads. */
 int plan_job_run(void *userdata, int report_fd, char *err, size_t errsz)
 {
-	const plan_job_ctx_t *ctx = userdata;
-	char image[PATH_MAX], preview[PATH_MAX], pitmap[PATH_MAX], plan_path[PATH_MAX], metrics[PATH_MAX];
-	if (child_path(ctx, SPOOL_IMAGE, image, sizeof image) < 0 ||
-	    child_path(ctx, SPOOL_PREVIEW, preview, sizeof preview) < 0 ||
-	    child_path(ctx, SPOOL_PITMAP_PNG, pitmap, sizeof pitmap) < 0 ||
-	    child_path(ctx, SPOOL_PLAN, plan_path, sizeof plan_path) < 0 ||
-	    child_path(ctx, SPOOL_METRICS, metrics, sizeof metrics) < 0)
-		return -ENAMETOOLONG;
-
-	planner_options_t o;
-	planner_options_init(&o);
-	o.material = ctx->params.material;
-	o.width = ctx->params.width;
-	o.height = ctx->params.height;
-	o.n_pits = ctx->params.pits;
-	o.lambda = ctx->params.lambda;
-	o.seed = ctx->params.seed;
-	if (place_method_from_name(ctx->params.method, &o.method) < 0) {
-		snprintf(err, errsz, "unknown placement method \"%s\"", ctx->params.method);
-		return -EINVAL;
-	}
-	o.preview_path = preview;
-	o.pitmap_path = pitmap;
-	image_source_t src = { .path = image, .fd = -1, .name = "the submitted image" };
-	planner_progress_t progress = { .fn = on_progress, .ud = &report_fd };
-	_cleanup_plan_ plan_t plan;
-	plan_init(&plan);
-	int r = planner_run(&o, &src, &progress, &plan, err, errsz);
-	if (r < 0)
-		return r;
-
-	worker_report_progress(report_fd, "order", 0.93);
-	order_options_t oo;
-	order_options_init(&oo);
-	oo.method = ORDER_TSP;
-	oo.machine = &ctx->machine;
-	oo.seed = ctx->params.seed;
-	order_report_t rep;
-	r = order_plan(&plan, &oo, &rep, err, errsz);
-	if (r < 0)
-		return r;
-	worker_report_progress(report_fd, "save", 0.98);
-	r = plan_save(&plan, plan_path);
-	if (r < 0) {
-		snprintf(err, errsz, "cannot write %s: %s", plan_path, strerror(-r));
-		return r;
-	}
-	json_t *m = json_pack("{s:o*,s:{s:f,s:f,s:f,s:f}}", "planner",
-			      plan.metrics_json ? json_loads(plan.metrics_json, 0, NULL) : NULL, "order", "length_mm",
-			      rep.length_mm, "bound_mm", rep.bound_mm, "ratio", rep.ratio, "travel_s", rep.travel_s);
-	_cleanup_free_ char *text = m ? json_dumps(m, JSON_INDENT(2) | JSON_SORT_KEYS) : NULL;
-	json_decref(m);
-	if (!text)
-		return -ENOMEM;
-	return write_file_atomic(metrics, text, strlen(text), 0640);
+	plan_job_ctx_t *ctx = userdata;
+	execv(ctx->planner, ctx->argv);
+	int r = negative_errno();
+	snprintf(err, errsz, "cannot run %s: %s", ctx->planner, strerror(-r));
+	return r;
 }
 
 /* The daemon's part: the program from the checked plan, its pit map, and

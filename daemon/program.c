@@ -10,13 +10,19 @@
 #include <limits.h>
 #include <string.h>
 
-int daemon_machine_profile(const daemon_config_t *cfg, machine_t *ret, char *err, size_t errsz)
+const char *daemon_machine_profile_name(const daemon_config_t *cfg)
 {
-	machine_init_grbl_default(ret);
 	for (size_t i = 0; i < cfg->machine.n; i++)
 		if (!strcmp(cfg->machine.pairs[i].key, "profile"))
-			return machine_load(ret, cfg->machine.pairs[i].value, err, errsz);
-	return 0;
+			return cfg->machine.pairs[i].value;
+	return NULL;
+}
+
+int daemon_machine_profile(const daemon_config_t *cfg, machine_t *ret, char *err, size_t errsz)
+{
+	const char *name = daemon_machine_profile_name(cfg);
+	machine_init_grbl_default(ret);
+	return name ? machine_load(ret, name, err, errsz) : 0;
 }
 
 int daemon_gcode_key(gcode_options_t *o, const char *key, const char *value, char *msg, size_t msgsz)

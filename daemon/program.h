@@ -13,7 +13,7 @@
 #define PITMILL_DAEMON_PROGRAM_H
 
 #include "daemon/daemon.h"
-#include "planner/gcode.h"
+#include "planner/output/gcode.h"
 
 /* Builds the job's program from pit `first_pit` on; fills the job's pit
  * count. -EDOM when the plan is not manufacturable. */
@@ -26,7 +26,9 @@ int daemon_gcode_options(const daemon_config_t *cfg, gcode_options_t *o, char *e
 /* One such key into o: 0, -ENOENT for a key that is not one, -EINVAL with
  * "KEY = ..." in msg. */
 int daemon_gcode_key(gcode_options_t *o, const char *key, const char *value, char *msg, size_t msgsz);
-/* The [machine] profile (default: GRBL's defaults). */
+/* [machine] profile = NAME|FILE, or NULL (GRBL's defaults). */
+const char *daemon_machine_profile_name(const daemon_config_t *cfg);
+/* That profile, loaded (default: GRBL's defaults). */
 int daemon_machine_profile(const daemon_config_t *cfg, machine_t *ret, char *err, size_t errsz);
 
 #endif

@@ -19,9 +19,9 @@
  *    depth 0.
  */
 #include "planner/planner.h"
-#include "planner/coverage.h"
-#include "planner/errmap.h"
-#include "planner/simulate.h"
+#include "planner/place/coverage.h"
+#include "planner/image/errmap.h"
+#include "planner/depth/simulate.h"
 #include "common/macro.h"
 
 #include <math.h>

@@ -20,14 +20,14 @@
 #ifndef PITMILL_PLANNER_PLANNER_H
 #define PITMILL_PLANNER_PLANNER_H
 
-#include "planner/depth.h"
-#include "planner/fit.h"
-#include "planner/image.h"
+#include "planner/depth/depth.h"
+#include "planner/image/fit.h"
+#include "planner/image/image.h"
 #include "planner/material.h"
-#include "planner/metrics.h"
-#include "planner/placement.h"
+#include "planner/depth/metrics.h"
+#include "planner/place/placement.h"
 #include "planner/plan.h"
-#include "planner/tone.h"
+#include "planner/image/tone.h"
 
 typedef struct planner_options {
 	const char *material;      /* a name (material search path) or a path; default "wood" */

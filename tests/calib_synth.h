@@ -13,9 +13,9 @@
 #define PITMILL_TESTS_CALIB_SYNTH_H
 
 #include "common/macro.h"
-#include "planner/calibrate.h"
-#include "planner/image.h"
-#include "planner/simulate.h"
+#include "planner/calibrate/calibrate.h"
+#include "planner/image/image.h"
+#include "planner/depth/simulate.h"
 
 #include <math.h>
 #include <stdint.h>

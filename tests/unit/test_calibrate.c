@@ -8,11 +8,11 @@
  * writes must load and invert back to the depths.
  */
 #include "common/macro.h"
-#include "planner/calibrate.h"
-#include "planner/gcode.h"
-#include "planner/image.h"
+#include "planner/calibrate/calibrate.h"
+#include "planner/output/gcode.h"
+#include "planner/image/image.h"
 #include "planner/machine.h"
-#include "planner/simulate.h"
+#include "planner/depth/simulate.h"
 #include "tests/calib_synth.h"
 #include "tests/harness.h"
 

@@ -6,9 +6,9 @@
  * boundaries that fall inside pixels, so coverage has real fractions.
  */
 #include "common/macro.h"
-#include "planner/blur.h"
-#include "planner/coverage.h"
-#include "planner/depth.h"
+#include "planner/image/blur.h"
+#include "planner/place/coverage.h"
+#include "planner/depth/depth.h"
 #include "tests/harness.h"
 
 #include <math.h>

@@ -5,7 +5,7 @@
  * cycles, its refusals, and machine profiles and GRBL `$$` dumps.
  */
 #include "common/macro.h"
-#include "planner/estimate.h"
+#include "planner/output/estimate.h"
 #include "planner/machine.h"
 #include "tests/harness.h"
 

@@ -9,9 +9,9 @@
  * time is not a time.
  */
 #include "common/macro.h"
-#include "planner/gcode.h"
+#include "planner/output/gcode.h"
 #include "planner/machine.h"
-#include "planner/order.h"
+#include "planner/order/order.h"
 #include "tests/harness.h"
 #include "tests/synth.h"
 

@@ -9,7 +9,7 @@
  * memory) and the process must stay small throughout.
  */
 #include "common/macro.h"
-#include "planner/image.h"
+#include "planner/image/image.h"
 #include "tests/harness.h"
 
 #include <fcntl.h>

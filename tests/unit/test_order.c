@@ -7,7 +7,7 @@
  */
 #include "common/macro.h"
 #include "planner/machine.h"
-#include "planner/order.h"
+#include "planner/order/order.h"
 #include "tests/harness.h"
 #include "tests/held_karp.h"
 #include "tests/synth.h"

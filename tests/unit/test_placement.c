@@ -7,8 +7,8 @@
  * The error map is built here: a vertical step edge in a binary image, E
  * computed by eq. 3–4 (the standard deviation of the image over a disc).
  */
-#include "planner/placement.h"
-#include "planner/placement_internal.h"
+#include "planner/place/placement.h"
+#include "planner/place/placement_internal.h"
 #include "common/macro.h"
 #include "tests/harness.h"
 

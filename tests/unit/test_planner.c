@@ -3,9 +3,9 @@
  * stages compare uses: the same pits with cell-mean and fit depths.
  */
 #include "common/macro.h"
-#include "planner/image.h"
+#include "planner/image/image.h"
 #include "planner/planner.h"
-#include "planner/simulate.h"
+#include "planner/depth/simulate.h"
 #include "tests/harness.h"
 
 #include <stdlib.h>

@@ -4,7 +4,7 @@
  * power distance, hidden sites get empty cells, and the adjacency is
  * symmetric with the shared edge's length.
  */
-#include "planner/power.h"
+#include "planner/place/power.h"
 #include "tests/harness.h"
 
 #include <stdint.h>

@@ -11,7 +11,7 @@
  * envelope.
  */
 #include "common/macro.h"
-#include "planner/gcode.h"
+#include "planner/output/gcode.h"
 #include "planner/machine.h"
 #include "tests/harness.h"
 #include "tests/synth.h"

@@ -5,7 +5,7 @@
  */
 #include "common/fileio.h"
 #include "common/macro.h"
-#include "planner/stl.h"
+#include "planner/output/stl.h"
 #include "tests/harness.h"
 #include "tests/synth.h"
 

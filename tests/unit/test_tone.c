@@ -3,9 +3,9 @@
  * eq. 3-4 against brute force, and laying an image onto the plate.
  */
 #include "common/macro.h"
-#include "planner/errmap.h"
-#include "planner/fit.h"
-#include "planner/tone.h"
+#include "planner/image/errmap.h"
+#include "planner/image/fit.h"
+#include "planner/image/tone.h"
 #include "tests/harness.h"
 
 #include <math.h>
