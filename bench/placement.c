@@ -20,7 +20,9 @@
  * synthetic image is a field of bright discs on a dark ground; E is its
  * eq. 3–4 standard deviation over the pit's disc, computed directly.
  */
+#include "planner/place/pattern.h"
 #include "planner/place/placement.h"
+#include "planner/planner.h"
 #include "common/macro.h"
 
 #include <math.h>
@@ -138,22 +140,140 @@ static int run_case(size_t n, place_method_t method, double lambda, unsigned ste
 	return 0;
 }
 
+/* ψ6 and the border band of a placement: pits two pitches inside are the
+ * interior. */
+static int order_of(const place_result_t *r, const planner_target_t *t, pattern_order_t *o)
+{
+	return pattern_bond_order(r->x, r->y, r->n, t->x0, t->y0, t->x1, t->y1, 2 * t->pitch, o);
+}
+
+static void print_spectrum(const place_result_t *r, const planner_target_t *t)
+{
+	pattern_spectrum_t sp;
+	if (pattern_spectrum(r->x, r->y, r->n, t->x0, t->y0, t->x1, t->y1, 60, 0.05, &sp) < 0)
+		return;
+	printf("  spectrum (|f| in 1/h: ring mean P), largest single P at |f| >= 0.5: %.1f at %.2f\n ", sp.peak,
+	       sp.peak_f);
+	for (size_t k = 1; k < sp.bins; k += 2)
+		printf(" %.2f:%.2f", ((double)k + 0.5) * sp.bin_width, (sp.power[k] + sp.power[k + 1 < sp.bins ? k + 1 : k]) / 2);
+	printf("\n");
+}
+
+/* One photo, planned as `pitmill plan` would (130 x 130 mm wood, 5 mm
+ * margin, n pits), placed with λ (in units of the image's mean E). Only the
+ * placement is on the clock. */
+static int run_photo(const char *image, size_t n, place_method_t method, double lambda, unsigned steps, bool spectrum)
+{
+	planner_options_t o;
+	planner_options_init(&o);
+	o.material = "etc/materials/wood.material";
+	o.n_pits = n;
+	o.method = method;
+	o.lambda = lambda;
+	o.seed = 3;
+	o.iterations = steps;
+	char err[1024];
+	image_source_t src = { .path = image, .fd = -1 };
+	planner_target_t t;
+	if (planner_prepare(&o, &src, NULL, &t, err, sizeof err) < 0)
+		return fprintf(stderr, "bench/placement: %s: %s\n", image, err), 1;
+	place_result_t r = { 0 };
+	const double t0 = now(), c0 = cpu_seconds();
+	int rc = planner_place(&o, &t, NULL, &r, err, sizeof err);
+	const double wall = now() - t0, cpu = cpu_seconds() - c0;
+	if (rc < 0)
+		return fprintf(stderr, "bench/placement: %s\n", err), 1;
+	pattern_order_t ord;
+	if (order_of(&r, &t, &ord) < 0)
+		return fprintf(stderr, "bench/placement: no interior pits\n"), 1;
+	double mean_e = 0;
+	for (size_t i = 0; i < r.n; i++)
+		mean_e += raster_sample(&t.errmap, r.x[i], r.y[i]) / (double)r.n;
+	const char *base = strrchr(image, '/') ? strrchr(image, '/') + 1 : image;
+	printf("%-14s %-5s %6zu %4g %7.2f %7.2f %5u %9.1e %6.3f %6.3f %6.3f %6.3f %9.5f", base, place_method_name(method), r.n,
+	       lambda, wall, cpu, r.iterations_run, r.capacity_error, r.min_spacing_norm, ord.local, ord.global,
+	       ord.nn_border / ord.nn_interior, mean_e);
+	if (spectrum) {
+		printf("\n");
+		print_spectrum(&r, &t);
+	}
+	fflush(stdout);
+	place_result_free(&r);
+	planner_target_free(&t);
+	return 0;
+}
+
+/* Every photo at λ = 0 and λ, each case in its own process; the last
+ * column is mean E at the pits over its λ = 0 value. */
+static int photos(char **images, size_t n_images, size_t n, place_method_t method, double lambda, unsigned steps,
+		  bool spectrum)
+{
+	printf("image          method     N    λ  wall_s   cpu_s iters  capacity    δ_X  ψ6loc  ψ6glo  band   mean_E  ÷λ0\n");
+	for (size_t i = 0; i < n_images; i++)
+		for (int l = 0; l < 2; l++) {
+			fflush(stdout);
+			int fd[2];
+			if (pipe(fd) < 0)
+				return perror("pipe"), 1;
+			pid_t pid = fork();
+			if (pid < 0)
+				return perror("fork"), 1;
+			if (pid == 0) {
+				close(fd[0]);
+				dup2(fd[1], STDOUT_FILENO);
+				_exit(run_photo(images[i], n, method, l ? lambda : 0, steps, spectrum));
+			}
+			close(fd[1]);
+			char line[8192] = "";
+			ssize_t got = 0, k;
+			while (got < (ssize_t)sizeof line - 1 && (k = read(fd[0], line + got, sizeof line - 1 - (size_t)got)) > 0)
+				got += k;
+			close(fd[0]);
+			line[got] = 0;
+			int status;
+			if (waitpid(pid, &status, 0) < 0 || !WIFEXITED(status) || WEXITSTATUS(status))
+				return fprintf(stderr, "case failed\n"), 1;
+			static double e0;
+			const char *last = strrchr(line, ' ');
+			const double e = spectrum ? 0 : (last ? strtod(last, NULL) : 0);
+			if (!l)
+				e0 = e;
+			printf("%s", line);
+			if (!spectrum)
+				printf(" %5.2f\n", e0 > 0 ? e / e0 : 0);
+		}
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
 	size_t sizes[8] = { 10000, 100000 }, n_sizes = 2;
 	int only_method = -1;
 	double only_lambda = -1;
 	unsigned steps = 0;
-	for (int opt; (opt = getopt(argc, argv, "m:l:i:")) != -1;) {
+	bool photo = false, spectrum = false;
+	for (int opt; (opt = getopt(argc, argv, "m:l:i:ps")) != -1;) {
 		place_method_t m;
-		if (opt == 'm' && place_method_from_name(optarg, &m) == 0 && m != PLACE_HEX)
+		if (opt == 'p' || opt == 's')
+			photo = true, spectrum |= opt == 's';
+		else if (opt == 'm' && place_method_from_name(optarg, &m) == 0 && m != PLACE_HEX)
 			only_method = m == PLACE_PAPER;
 		else if (opt == 'l' && (only_lambda = strtod(optarg, NULL)) >= 0)
 			continue;
 		else if (opt == 'i' && (steps = (unsigned)strtoul(optarg, NULL, 10)) > 0)
 			continue;
 		else
-			return fprintf(stderr, "usage: %s [-m ccpd|paper] [-l LAMBDA] [-i STEPS] [N ...]\n", argv[0]), 2;
+			return fprintf(stderr, "usage: %s [-m ccpd|paper] [-l LAMBDA] [-i STEPS] [N ...]\n"
+					       "       %s -p|-s [-m ccpd|paper] [-l LAMBDA] N IMAGE ...\n", argv[0], argv[0]), 2;
+	}
+	if (photo) {
+		planner_options_t o;
+		planner_options_init(&o);
+		if (argc - optind < 2)
+			return fprintf(stderr, "%s -p: give a pit count and at least one image\n", argv[0]), 2;
+		return photos(argv + optind + 1, (size_t)(argc - optind - 1), strtoul(argv[optind], NULL, 10),
+			      only_method == 1 ? PLACE_PAPER : PLACE_CCPD, only_lambda >= 0 ? only_lambda : o.lambda, steps,
+			      spectrum);
 	}
 	if (optind < argc) {
 		n_sizes = 0;

@@ -153,16 +153,66 @@ static uint64_t splitmix64(uint64_t *state)
 
 static double uniform(uint64_t *state) { return (double)(splitmix64(state) >> 11) * 0x1.0p-53; }
 
+/* Dart throwing: uniform candidates in the centre box, each kept when no
+ * kept point lies within `radius` (a grid of cells radius/√2 wide holds at
+ * most one point each, so a 5x5 block of cells is every point that can be
+ * that close). Stops at n points or after `trials` candidates; returns how
+ * many it has, the ones already in x, y counted. */
+static size_t dart_throw(size_t have, size_t n, const place_domain_t *d, double radius, size_t trials,
+			 uint64_t *state, double *x, double *y, size_t *cells)
+{
+	const double W = d->cx1 - d->cx0, H = d->cy1 - d->cy0, cell = radius / sqrt(2.0);
+	const size_t gx = (size_t)(W / cell) + 1, gy = (size_t)(H / cell) + 1;
+	for (size_t c = 0; c < gx * gy; c++)
+		cells[c] = SIZE_MAX;
+	for (size_t i = 0; i < have; i++)
+		cells[MIN((size_t)((y[i] - d->cy0) / cell), gy - 1) * gx + MIN((size_t)((x[i] - d->cx0) / cell), gx - 1)] = i;
+	for (size_t t = 0; t < trials && have < n; t++) {
+		const double px = d->cx0 + W * uniform(state), py = d->cy0 + H * uniform(state);
+		const size_t ci = MIN((size_t)((px - d->cx0) / cell), gx - 1), cj = MIN((size_t)((py - d->cy0) / cell), gy - 1);
+		bool free_spot = cells[cj * gx + ci] == SIZE_MAX;
+		for (size_t j = cj > 2 ? cj - 2 : 0; free_spot && j <= MIN(cj + 2, gy - 1); j++)
+			for (size_t i = ci > 2 ? ci - 2 : 0; free_spot && i <= MIN(ci + 2, gx - 1); i++) {
+				const size_t k = cells[j * gx + i];
+				free_spot = k == SIZE_MAX || hypot(x[k] - px, y[k] - py) >= radius;
+			}
+		if (free_spot) {
+			x[have] = px;
+			y[have] = py;
+			cells[cj * gx + ci] = have++;
+		}
+	}
+	return have;
+}
+
 int place_initial_layout(size_t n, const place_domain_t *d, uint64_t seed, double *x, double *y)
 {
-	hex_grid_of(n, d, x, y);
-	/* jitter by up to ±0.35 of the mean spacing: enough that the seed
-	 * decides the pattern, little enough that Lloyd needs few steps */
-	const double amp = 0.35 * place_hex_spacing(n, place_domain_area(d));
+	/* Dart throwing at 0.7 of the hex spacing: a saturated set at that
+	 * radius holds about 1.2 n points, so n are reached in a few trials a
+	 * point, and the start has no lattice for the Lloyd steps to relax
+	 * back into (a jittered hex grid did: ψ6 0.99 after 40 steps). When a
+	 * box too small or narrow for that density runs out of trials, the
+	 * radius shrinks and the throwing goes on from the points it has. */
+	const double box = MAX((d->cx1 - d->cx0) * (d->cy1 - d->cy0), 1e-12);
+	double radius = 0.7 * place_hex_spacing(n, box);
 	uint64_t state = seed;
-	for (size_t i = 0; i < n; i++) {
-		x[i] += amp * (2 * uniform(&state) - 1);
-		y[i] += amp * (2 * uniform(&state) - 1);
+	size_t have = 0;
+	while (have < n) {
+		const double cell = radius / sqrt(2.0);
+		const double cells = ((d->cx1 - d->cx0) / cell + 1) * ((d->cy1 - d->cy0) / cell + 1);
+		if (cells > 64.0 * (double)n + 64) { /* a radius this small no longer needs a grid to be fast */
+			radius = 0;
+			for (; have < n; have++) {
+				x[have] = d->cx0 + (d->cx1 - d->cx0) * uniform(&state);
+				y[have] = d->cy0 + (d->cy1 - d->cy0) * uniform(&state);
+			}
+			break;
+		}
+		_cleanup_free_ size_t *grid = malloc((size_t)cells * sizeof *grid);
+		if (!grid)
+			return -ENOMEM;
+		have = dart_throw(have, n, d, radius, 30 * n + 100, &state, x, y, grid);
+		radius *= 0.9;
 	}
 	int r = spacing_relax(x, y, n, d, 4, NULL);
 	return r < 0 ? r : 0;

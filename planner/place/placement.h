@@ -44,7 +44,7 @@ typedef struct place_params {
 	double pitch;                  /* mm, used when n_pits == 0: the count of a hex grid of this pitch */
 	double lambda;                 /* weight of the image term exp(-lambda E); 0 = image independent */
 	unsigned iterations;           /* Lloyd steps; 0 = the method's default */
-	uint64_t seed;                 /* initial jitter; same seed, same result */
+	uint64_t seed;                 /* the random start; same seed, same result */
 	unsigned threads;              /* worker threads; 0 = one per online CPU */
 	const raster_t *error_map;     /* E over the plate (planner/raster.h), NULL = no image term */
 	void (*progress)(void *ud, unsigned iteration, unsigned total, double capacity_error);

@@ -23,7 +23,12 @@
  * Lloyd step the full step is also kept when it lowers the residual at
  * all: measured at 10k pits, λ = 4, a full step short of the factor was
  * followed by halved steps that lowered the residual less, at a diagram
- * build each (50 builds for 40 steps; with the rule, 43).
+ * build each (50 builds for 40 steps; with the rule, 43). For the same
+ * reason a Lloyd step halves at most twice and otherwise leaves the
+ * weights for the next step: from the irregular start at λ = 4 (in units
+ * of mean E) the deeper line searches took 53 builds for 10 steps, the
+ * cut one 35, for the same δ_X and mean E at the pits to 0.03 of its
+ * λ = 0 value.
  *
  * Inside a Lloyd step the sites move right after, so the step's systems
  * are solved only to a 5 % residual, by Jacobi-preconditioned conjugate
@@ -195,7 +200,7 @@ int capacity_solve(const double *x, const double *y, double *w, size_t n, const 
 			return r;
 		const double norm = residual_norm(pd, target);
 		bool accepted = false;
-		for (double t = 1; t >= 1.0 / 1024 && !accepted; t /= 2) {
+		for (double t = 1; t >= (inexact > 0 ? 0.25 : 1.0 / 1024) && !accepted; t /= 2) {
 			for (size_t i = 0; i < n; i++)
 				trial[i] = w[i] + t * delta[i];
 			_cleanup_power_diagram_ power_diagram_t next = { 0 };

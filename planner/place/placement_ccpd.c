@@ -29,6 +29,20 @@
  * requested steps, or once no site moves by 1e-4 of the pitch; place_pits()
  * then solves the areas of the final sites to 1e-10.
  *
+ * Irregularity. Lloyd's iteration drifts towards the hexagonal lattice,
+ * the minimum of its energy; started from a jittered lattice it relaxes
+ * straight back into it (ψ6 0.99 over a 10k-pit plate, pattern.h). Here it
+ * starts from dart throwing (place_initial_layout()), which has no lattice
+ * to return to, and runs only CCPD_DEFAULT_ITERATIONS steps: the equal-area
+ * constraint holds the set in one of the many irregular local minima of
+ * the capacity-constrained energy (Balzer's CCVT, de Goes et al.'s BNOT),
+ * but each further step still grows hexagonal grains a little. Measured on
+ * photos at 10k pits, λ = 0: 10 steps ψ6 local 0.55, 16 steps 0.60, 40
+ * steps 0.70 (global 0.01-0.04 throughout); δ_X is 0.776 from 10 steps on,
+ * and mean E at the pits stops falling after 10 at λ = 4. The border band
+ * gets the same treatment as the interior, so it looks the same: its
+ * nearest-neighbour distance is within 1 % of the interior's at λ = 0.
+ *
  * Moving sites and solving weights together in one build per step (the
  * Newton step computed before the move, applied after it) was tried: the
  * areas then drift 20-60 % off and the loop does not settle.
@@ -44,13 +58,17 @@
 #include <string.h>
 #include <unistd.h>
 
-#define CCPD_DEFAULT_ITERATIONS 40
+#define CCPD_DEFAULT_ITERATIONS 12
 /* the areas each Lloyd step works with: equal to 2 % */
 #define STEP_TOLERANCE 2e-2
 /* and the relative residual its Newton systems are solved to */
 #define STEP_SOLVE 0.05
 /* projection sweeps after each centroid move (they stop once clean) */
 #define STEP_SWEEPS 50
+/* the least centre distance the steps keep, in hex spacings, when it is
+ * more than diameter + wall: a large λ crowds pits against both sides of
+ * an edge, and this keeps them a well-spaced set (δ_X) there too */
+#define STEP_SPREAD 0.77
 
 unsigned place_threads(const place_params_t *p)
 {
@@ -141,6 +159,8 @@ int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t 
 	const unsigned total = p->iterations ? p->iterations : CCPD_DEFAULT_ITERATIONS;
 	const double area = place_domain_area(d);
 	const double settle = 1e-4 * place_hex_spacing(n, area);
+	place_domain_t spread = *d;
+	spread.spacing = MAX(d->spacing, STEP_SPREAD * place_hex_spacing(n, area));
 	double *x = out->x, *y = out->y, *w = out->w;
 
 	_cleanup_raster_ raster_t rho = { 0 };
@@ -171,7 +191,7 @@ int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t 
 			return r;
 		const double cap = capacity_error(&pd, area);
 		place_parallel(n, place_threads(p), centroid_range, &job);
-		r = spacing_relax(cx, cy, n, d, STEP_SWEEPS, NULL);
+		r = spacing_relax(cx, cy, n, &spread, STEP_SWEEPS, NULL);
 		if (r < 0)
 			return r;
 		double moved = 0;

@@ -68,8 +68,9 @@ int place_build_nonempty(const double *x, const double *y, double *w, size_t n, 
  * marks every point it moved. */
 int spacing_relax(double *x, double *y, size_t n, const place_domain_t *d, unsigned max_sweeps, bool *moved);
 
-/* The starting layout of the iterative methods: a hexagonal grid of
- * exactly n points, jittered by a seeded generator. */
+/* The starting layout of the iterative methods: exactly n points by dart
+ * throwing (an irregular, well-spaced set, no lattice), from a seeded
+ * generator, then projected onto the spacing. */
 int place_initial_layout(size_t n, const place_domain_t *d, uint64_t seed, double *x, double *y);
 
 /* Lloyd loops. They fill out->x, y, w, n (allocated by the caller for n

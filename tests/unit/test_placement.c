@@ -7,6 +7,7 @@
  * The error map is built here: a vertical step edge in a binary image, E
  * computed by eq. 3–4 (the standard deviation of the image over a disc).
  */
+#include "planner/place/pattern.h"
 #include "planner/place/placement.h"
 #include "planner/place/placement_internal.h"
 #include "common/macro.h"
@@ -391,4 +392,81 @@ TEST(placement_rejects_bad_parameters_by_name)
 	char err[256] = "";
 	EXPECT_INT_EQ(place_pits(&p, &r, err, sizeof err), -EINVAL);
 	EXPECT(strstr(err, "non-finite"));
+}
+
+/* The measures themselves: a hexagonal lattice is all order (ψ6 1, a Bragg
+ * peak of the order of the pit count), dart throwing has none. */
+TEST(placement_pattern_measures_tell_a_lattice_from_noise)
+{
+	enum { SIDE = 50 };
+	const double h = 1.0, v = h * sqrt(3.0) / 2;
+	const size_t cols = SIDE, rows = (size_t)(SIDE / v);
+	_cleanup_free_ double *x = malloc(cols * rows * sizeof *x), *y = malloc(cols * rows * sizeof *y);
+	ASSERT(x && y);
+	size_t n = 0;
+	for (size_t r = 0; r < rows; r++)
+		for (size_t c = 0; c < cols; c++, n++) {
+			x[n] = 0.25 + (double)c * h + (r % 2 ? h / 2 : 0);
+			y[n] = 0.5 + (double)r * v;
+		}
+	pattern_order_t o;
+	ASSERT_OK(pattern_bond_order(x, y, n, 0, 0, SIDE, SIDE, 3, &o));
+	EXPECT_NEAR(o.local, 1, 1e-9);
+	EXPECT_NEAR(o.global, 1, 1e-9);
+	EXPECT_NEAR(o.nn_interior, h, 1e-9);
+	pattern_spectrum_t sp;
+	ASSERT_OK(pattern_spectrum(x, y, n, 0, 0, SIDE, SIDE, 40, 0.05, &sp));
+	EXPECT_MSG(sp.peak > 200, "lattice peak %g", sp.peak);
+	EXPECT_NEAR(sp.peak_f, 2 / sqrt(3.0), 0.06);
+	/* uniform random points: no order, a flat spectrum near 1 */
+	uint64_t s = 7;
+	for (size_t i = 0; i < n; i++) {
+		s = s * 6364136223846793005ULL + 1442695040888963407ULL;
+		x[i] = SIDE * (double)(s >> 11) * 0x1.0p-53;
+		s = s * 6364136223846793005ULL + 1442695040888963407ULL;
+		y[i] = SIDE * (double)(s >> 11) * 0x1.0p-53;
+	}
+	ASSERT_OK(pattern_bond_order(x, y, n, 0, 0, SIDE, SIDE, 3, &o));
+	EXPECT_MSG(o.local < 0.5 && o.global < 0.05, "random: ψ6 local %g global %g", o.local, o.global);
+	ASSERT_OK(pattern_spectrum(x, y, n, 0, 0, SIDE, SIDE, 40, 0.05, &sp));
+	EXPECT_MSG(sp.peak < 40, "random peak %g", sp.peak);
+	EXPECT_NEAR(sp.power[30], 1, 0.3);
+}
+
+/* ccpd is irregular as the paper means it: no lattice inside (ψ6), no
+ * lattice peak in the spectrum, blue noise (low power at low frequency),
+ * a border band spaced like the interior; and it keeps equal areas and
+ * δ_X, at λ = 0 and with an image. Started from a jittered hex grid it
+ * relaxed into the lattice (ψ6 local 0.99, global 0.99). */
+TEST(placement_ccpd_is_irregular_everywhere)
+{
+	_cleanup_raster_ raster_t e;
+	step_edge_error_map(&e);
+	for (int weighted = 0; weighted < 2; weighted++) {
+		place_params_t p;
+		base_params(&p, 900);
+		p.seed = 3;
+		if (weighted) {
+			p.lambda = 4 / 0.2; /* E here is up to 0.5, its mean ≈ 0.2 */
+			p.error_map = &e;
+		}
+		_cleanup_place_result_ place_result_t r;
+		char err[256];
+		ASSERT_OK(place_pits(&p, &r, err, sizeof err));
+		EXPECT_LE(r.capacity_error, 1e-6);
+		EXPECT_MSG(r.min_spacing_norm >= 0.75, "δ_X %g", r.min_spacing_norm);
+		const double h = place_hex_spacing(r.n, 38.0 * 28.0);
+		pattern_order_t o;
+		ASSERT_OK(pattern_bond_order(r.x, r.y, r.n, 1, 1, PLATE_W - 1, PLATE_H - 1, 2 * h, &o));
+		EXPECT_MSG(o.local <= 0.8 && o.global <= 0.1, "λ %g: ψ6 local %g global %g", p.lambda, o.local,
+			   o.global);
+		EXPECT_MSG(fabs(o.nn_border / o.nn_interior - 1) < 0.06, "λ %g: border band nearest neighbour %g, "
+			   "interior %g", p.lambda, o.nn_border, o.nn_interior);
+		pattern_spectrum_t sp;
+		ASSERT_OK(pattern_spectrum(r.x, r.y, r.n, 1, 1, PLATE_W - 1, PLATE_H - 1, 40, 0.05, &sp));
+		EXPECT_MSG(sp.peak < 40, "λ %g: spectrum peak %g at %g", p.lambda, sp.peak, sp.peak_f);
+		if (!weighted) /* blue noise: a quiet low-frequency band, unlike white noise's 1 */
+			EXPECT_MSG(sp.power[6] < 0.3, "power at 0.3/h: %g", sp.power[6]);
+		expect_manufacturable(&p, &r);
+	}
 }
