@@ -131,6 +131,7 @@ int planner_prepare(const planner_options_t *opt, const image_source_t *src, con
 		planner_target_free(t);
 		return fail(err, errsz, r, "error map failed: %s", strerror(-r));
 	}
+	t->error_scale = errmap_scale(&t->errmap);
 	return 0;
 }
 
@@ -157,7 +158,7 @@ int planner_place(const planner_options_t *opt, const planner_target_t *t, const
 	p.wall = opt->wall;
 	p.n_pits = opt->pitch > 0 && !opt->n_pits ? 0 : t->n_nominal;
 	p.pitch = opt->pitch;
-	p.lambda = opt->lambda;
+	p.lambda = t->error_scale > 0 ? opt->lambda / t->error_scale : 0; /* λ counts in units of mean E */
 	p.iterations = opt->iterations;
 	p.seed = opt->seed;
 	p.error_map = &t->errmap;

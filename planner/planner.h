@@ -72,6 +72,7 @@ typedef struct planner_target {
 	image_info_t image;
 	raster_t target;            /* tone-mapped, over the working rectangle */
 	raster_t errmap;            /* E over the same raster */
+	double error_scale;         /* errmap_scale(): λ's unit of E; 0 for a flat image */
 } planner_target_t;
 
 void planner_target_free(planner_target_t *t);

@@ -71,3 +71,13 @@ int errmap_compute(const raster_t *image, double radius_mm, raster_t *out)
 		}
 	return 0;
 }
+
+double errmap_scale(const raster_t *e)
+{
+	const size_t n = e->width * e->height;
+	double sum = 0;
+	for (size_t k = 0; k < n; k++)
+		sum += e->v[k];
+	/* below a millionth of an albedo unit E is rounding noise of a flat image */
+	return n && sum / (double)n > 1e-6 ? sum / (double)n : 0;
+}

@@ -19,4 +19,12 @@
  * Returns 0, -EINVAL (radius not positive and finite) or -ENOMEM. */
 int errmap_compute(const raster_t *image, double radius_mm, raster_t *out);
 
+/* The unit λ is counted in: the mean of E over the map. Placement weights
+ * by exp(-λ E / errmap_scale(E)), so that λ means the same on a
+ * low-contrast photo and a high-contrast one, after any tone map and at any
+ * raster resolution (E is an albedo difference: its raw size follows the
+ * material's albedo range and the image's contrast, not how much of the
+ * image is edge). 0 for a flat map, where there is nothing to avoid. */
+double errmap_scale(const raster_t *e);
+
 #endif

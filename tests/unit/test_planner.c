@@ -3,6 +3,7 @@
  * stages compare uses: the same pits with cell-mean and fit depths.
  */
 #include "common/macro.h"
+#include "planner/image/errmap.h"
 #include "planner/image/image.h"
 #include "planner/planner.h"
 #include "planner/depth/simulate.h"
@@ -247,4 +248,49 @@ TEST(preview_composites_the_materials_own_sprites)
 	ASSERT_OK(material_parse(&m, text, strlen(text), file, err, sizeof err));
 	EXPECT(simulate_preview(&plan, &m, 0.05, &img, err, sizeof err) < 0);
 	EXPECT(strstr(err, "missing.png"));
+}
+
+static double mean_error_at(const raster_t *e, const place_result_t *r)
+{
+	double s = 0;
+	for (size_t i = 0; i < r->n; i++)
+		s += raster_sample(e, r->x[i], r->y[i]);
+	return s / (double)r->n;
+}
+
+/* λ counts in units of the image's mean E: the same λ on an E three times
+ * as large (a higher-contrast tone map, another material's range) places
+ * the very same pits, and the default λ visibly moves them off the edges.
+ * With raw E (≈ 0.02 here) exp(-4 E) was flat and λ did next to nothing. */
+TEST(planner_lambda_counts_in_units_of_mean_error)
+{
+	const char *image = make_image();
+	ASSERT(image);
+	planner_options_t o;
+	small_options(&o);
+	planner_options_t defaults;
+	planner_options_init(&defaults);
+	o.lambda = defaults.lambda;
+	char err[1024] = "";
+	image_source_t src = { .path = image, .fd = -1 };
+	planner_target_t t;
+	ASSERT_OK(planner_prepare(&o, &src, NULL, &t, err, sizeof err));
+	ASSERT(t.error_scale > 0);
+	EXPECT_NEAR(t.error_scale, errmap_scale(&t.errmap), 0);
+	_cleanup_place_result_ place_result_t a = { 0 }, b = { 0 }, flat = { 0 };
+	ASSERT_OK(planner_place(&o, &t, NULL, &a, err, sizeof err));
+	for (size_t k = 0; k < t.errmap.width * t.errmap.height; k++)
+		t.errmap.v[k] *= 3;
+	t.error_scale = errmap_scale(&t.errmap);
+	ASSERT_OK(planner_place(&o, &t, NULL, &b, err, sizeof err));
+	ASSERT(a.n == b.n);
+	size_t same = 0;
+	for (size_t i = 0; i < a.n; i++)
+		same += fabs(a.x[i] - b.x[i]) < 1e-6 && fabs(a.y[i] - b.y[i]) < 1e-6;
+	EXPECT_INT_EQ(same, a.n);
+	o.lambda = 0;
+	ASSERT_OK(planner_place(&o, &t, NULL, &flat, err, sizeof err));
+	const double e_default = mean_error_at(&t.errmap, &a), e_zero = mean_error_at(&t.errmap, &flat);
+	EXPECT_MSG(e_default <= 0.75 * e_zero, "mean E at pits %g at the default λ, %g at λ = 0", e_default, e_zero);
+	planner_target_free(&t);
 }
