@@ -410,6 +410,9 @@ static int run_plan(plan_cli_t *c, const image_source_t *src)
 			c->opt.depth == DEPTH_FIT ? "fit" : "cell-mean", json_number_value(json_object_get(m, "rmse_eye_0.5")),
 			(long long)json_integer_value(json_object_get(m, "clamped")));
 		json_decref(m);
+		if (c->opt.n_pits && plan.n_pits != c->opt.n_pits && c->opt.method == PLACE_HEX)
+			fprintf(stderr, "%s: %zu pits, not the %zu asked for: the hex grid lays whole rows\n", c->output,
+				plan.n_pits, c->opt.n_pits);
 	}
 	return EXIT_OK;
 }

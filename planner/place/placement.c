@@ -8,9 +8,12 @@
  * the method, and then finishes the same way for all three:
  *   1. spacing repair (placement_spacing.c): relax what still conflicts,
  *      drop what cannot be freed;
- *   2. the final power diagram of exactly the returned sites: Voronoi for
- *      hex, the paper's own weights for paper, and for ccpd the weights
- *      re-solved by Newton (placement_capacity.c) to equal areas;
+ *   2. the final power diagram of exactly the returned sites: the paper's
+ *      own weights for paper, and for ccpd and hex the weights solved by
+ *      Newton (placement_capacity.c) to equal areas. A hex grid's interior
+ *      cells stay its regular hexagons (equal weights); only the cells
+ *      along the border change, which the grid alone leaves up to 1.5 x
+ *      the mean area, so that the baseline is compared on the same terms;
  *   3. plan_check_manufacturable() on the result, the invariant every
  *      consumer of a plan re-checks.
  * The iterative methods live in placement_ccpd.c and placement_paper.c.
@@ -128,10 +131,14 @@ static size_t hex_pitch_grid(const place_domain_t *d, double h, size_t max, doub
 	return hex_layout(d, h, hex_layout(d, h, true, 0, NULL, NULL) > 0, max, x, y);
 }
 
-/* Exactly n points of the largest-pitch hex grid that holds n. */
-static void hex_grid_of(size_t n, const place_domain_t *d, double *x, double *y)
+/* The `hex` baseline for a requested count: a lattice of whole rows, all
+ * of the same length, whose pitch is chosen so that its count comes
+ * nearest n (a partial last row would leave a band of cells up to 1.9 x
+ * the mean area along one edge, holding every clamped pit, and make the
+ * baseline look worse than it is). Writes the pitch; returns the count. */
+static size_t hex_whole_rows(size_t n, const place_domain_t *d, bool *ret_tiling, double *ret_pitch)
 {
-	bool tiling = hex_layout(d, d->spacing, true, 0, NULL, NULL) >= n;
+	const bool tiling = hex_layout(d, d->spacing, true, 0, NULL, NULL) >= n;
 	double lo = d->spacing, hi = 2 * place_hex_spacing(n, place_domain_area(d)) + d->spacing;
 	for (int it = 0; it < 60; it++) {
 		double mid = (lo + hi) / 2;
@@ -140,7 +147,12 @@ static void hex_grid_of(size_t n, const place_domain_t *d, double *x, double *y)
 		else
 			hi = mid;
 	}
-	hex_layout(d, lo, tiling, n, x, y);
+	/* lo holds at least n, hi fewer: the nearer of the two counts */
+	const size_t above = hex_layout(d, lo, tiling, 0, NULL, NULL), below = hex_layout(d, hi, tiling, 0, NULL, NULL);
+	const bool fewer = below > 0 && n - below < above - n;
+	*ret_tiling = tiling;
+	*ret_pitch = fewer ? hi : lo;
+	return fewer ? below : above;
 }
 
 static uint64_t splitmix64(uint64_t *state)
@@ -306,7 +318,7 @@ static int finish(const place_params_t *p, const place_domain_t *d, place_result
 	out->dropped += removed;
 	if (p->method == PLACE_HEX)
 		memset(out->w, 0, out->n * sizeof *out->w);
-	if (p->method == PLACE_CCPD) {
+	if (p->method != PLACE_PAPER) { /* the paper's method keeps its own weights */
 		r = place_build_nonempty(out->x, out->y, out->w, out->n, d, NULL, &out->cells);
 		if (r >= 0)
 			r = capacity_solve(out->x, out->y, out->w, out->n, d, 1e-10, 0, 50, &out->cells, NULL);
@@ -361,8 +373,12 @@ int place_pits(const place_params_t *p, place_result_t *out, char *err, size_t e
 	};
 	const size_t fit = place_hex_capacity(d.cx0, d.cy0, d.cx1, d.cy1, d.spacing);
 	size_t n = p->n_pits;
+	bool hex_tiling = false;
+	double hex_pitch = p->pitch;
 	if (n == 0)
 		n = hex_pitch_grid(&d, p->pitch, 0, NULL, NULL);
+	else if (p->method == PLACE_HEX)
+		n = hex_whole_rows(n, &d, &hex_tiling, &hex_pitch);
 	if (n > fit)
 		return errmsg(err, errsz, -ENOSPC,
 			      "%zu pits do not fit: at most %zu pits of diameter %g mm with a %g mm wall fit in the "
@@ -386,7 +402,7 @@ int place_pits(const place_params_t *p, place_result_t *out, char *err, size_t e
 		if (p->n_pits == 0) /* the grid of exactly the pitch asked for */
 			hex_pitch_grid(&d, p->pitch, n, out->x, out->y);
 		else
-			hex_grid_of(n, &d, out->x, out->y);
+			hex_layout(&d, hex_pitch, hex_tiling, n, out->x, out->y);
 		break;
 	case PLACE_PAPER:
 		r = place_paper(p, &d, out);

@@ -1,8 +1,11 @@
 /*
  * placement.h — where the pits go: one interface, three methods.
  *
- *   hex    the hexagonal grid, the paper's baseline; cells are the grid's
- *          Voronoi cells (all weights 0).
+ *   hex    the hexagonal grid, the paper's baseline: for a requested count,
+ *          whole rows of equal length at the pitch whose count comes
+ *          nearest (the result's n says how many); cells are equal-area
+ *          power cells of the grid (regular hexagons inside, the border
+ *          cells adjusted to the same area).
  *   paper  the paper's Lloyd-type algorithm exactly as its MOVE pseudo-code
  *          states (§5.4): a triangle-fan centroid weighted by exp(-λE) and
  *          the ±dA² weight rule. Kept for comparison; its areas never

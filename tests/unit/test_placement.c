@@ -470,3 +470,37 @@ TEST(placement_ccpd_is_irregular_everywhere)
 		expect_manufacturable(&p, &r);
 	}
 }
+
+/* The hex baseline for a count: whole rows of one length (no partial row
+ * along an edge), a count within a row of the request, equal areas. The
+ * old grid laid full rows and a partial last one, whose cells were up to
+ * 1.9 x the mean. */
+TEST(placement_hex_for_a_count_lays_whole_rows_of_equal_cells)
+{
+	const size_t asked[] = { 700, 5000 };
+	for (size_t c = 0; c < ARRAY_SIZE(asked); c++) {
+		place_params_t p;
+		base_params(&p, asked[c]);
+		p.method = PLACE_HEX;
+		if (asked[c] > 1000)
+			p.width = p.height = 95;
+		_cleanup_place_result_ place_result_t r;
+		char err[256];
+		ASSERT_OK(place_pits(&p, &r, err, sizeof err));
+		size_t rows = 0, per_row = 0, shortest = SIZE_MAX, longest = 0;
+		for (size_t i = 0; i <= r.n; i++) {
+			if (i == r.n || (i > 0 && fabs(r.y[i] - r.y[i - 1]) > 1e-9)) {
+				rows++;
+				shortest = MIN(shortest, per_row);
+				longest = MAX(longest, per_row);
+				per_row = 0;
+			}
+			per_row++;
+		}
+		EXPECT_MSG(shortest == longest, "n %zu: rows of %zu to %zu pits", asked[c], shortest, longest);
+		EXPECT_MSG((double)labs((long)r.n - (long)asked[c]) <= (double)longest / 2 + 1, "asked %zu, got %zu in %zu rows",
+			   asked[c], r.n, rows);
+		EXPECT_LE(r.capacity_error, 1e-6);
+		expect_manufacturable(&p, &r);
+	}
+}
