@@ -123,6 +123,7 @@ int planner_prepare(const planner_options_t *opt, const image_source_t *src, con
 	report(progress, "tone", 0, 1, 0);
 	if ((r = tone_map(&img, opt->tone, t->albedo_lo, t->albedo_hi)) < 0)
 		return fail(err, errsz, r, "tone mapping failed: %s", strerror(-r));
+	t->range_used = tone_range_used(&img, t->albedo_lo, t->albedo_hi);
 	if ((r = fit_image(&img, opt->fit, t->x0, t->y0, t->x1, t->y1, t->albedo_hi, t->pitch / 8, t->pitch / 4,
 			   WORKING_MAX_PIXELS, &t->target)) < 0)
 		return fail(err, errsz, r, "fitting the image onto the plate failed: %s", strerror(-r));
@@ -245,6 +246,8 @@ static int measure(const planner_target_t *t, const place_result_t *pl, const co
 	m->capacity_error = metrics_capacity_error(pl->area, pl->n, (t->x1 - t->x0) * (t->y1 - t->y0));
 	m->delta_x = pl->min_spacing_norm;
 	m->mean_error_at_pits = metrics_mean_at(&t->errmap, pl->x, pl->y, pl->n);
+	m->error_scale = t->error_scale;
+	m->albedo_range_used = t->range_used;
 	m->fit_start_error = fit->start_error;
 	m->fit_end_error = fit->end_error;
 	m->fit_iterations = fit->iterations;

@@ -73,6 +73,7 @@ typedef struct planner_target {
 	raster_t target;            /* tone-mapped, over the working rectangle */
 	raster_t errmap;            /* E over the same raster */
 	double error_scale;         /* errmap_scale(): λ's unit of E; 0 for a flat image */
+	double range_used;          /* tone_range_used() of the tone-mapped image, before the plate fit pads it */
 } planner_target_t;
 
 void planner_target_free(planner_target_t *t);

@@ -409,10 +409,14 @@ static int run_plan(plan_cli_t *c, const image_source_t *src)
 			c->tty ? "\r\033[K" : "", c->output, plan.n_pits, plan.method, plan.lambda,
 			c->opt.depth == DEPTH_FIT ? "fit" : "cell-mean", json_number_value(json_object_get(m, "rmse_eye_0.5")),
 			(long long)json_integer_value(json_object_get(m, "clamped")));
-		json_decref(m);
+		const double used = json_number_value(json_object_get(m, "albedo_range_used"));
+		if (used < 0.5)
+			fprintf(stderr, "warning: %s uses %.0f %% of the %s albedo range (less than half): expect a flat, "
+				"low-contrast plate\n", c->image, 100 * used, plan.material);
 		if (c->opt.n_pits && plan.n_pits != c->opt.n_pits && c->opt.method == PLACE_HEX)
 			fprintf(stderr, "%s: %zu pits, not the %zu asked for: the hex grid lays whole rows\n", c->output,
 				plan.n_pits, c->opt.n_pits);
+		json_decref(m);
 	}
 	return EXIT_OK;
 }

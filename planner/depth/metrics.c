@@ -92,11 +92,12 @@ double metrics_mean_at(const raster_t *E, const double *x, const double *y, size
 
 int metrics_to_json(const metrics_t *m, char **json)
 {
-	json_t *o = json_pack("{sIsIsfsfsfsfsfsfsfsfsfsfsfsi}", "pits", (json_int_t)m->pits, "clamped",
+	json_t *o = json_pack("{sIsIsfsfsfsfsfsfsfsfsfsfsfsfsfsi}", "pits", (json_int_t)m->pits, "clamped",
 			      (json_int_t)m->clamped, "pitch", m->pitch, "rmse", m->rmse, "rmse_eye_0.5", m->rmse_eye_half,
 			      "rmse_eye_1", m->rmse_eye_one, "ssim_eye_0.5", m->ssim_eye_half, "ssim_eye_1", m->ssim_eye_one,
 			      "capacity_error", m->capacity_error, "delta_x", m->delta_x, "mean_error_at_pits",
-			      m->mean_error_at_pits, "fit_start_error", m->fit_start_error, "fit_end_error", m->fit_end_error,
+			      m->mean_error_at_pits, "error_scale", m->error_scale, "albedo_range_used",
+			      m->albedo_range_used, "fit_start_error", m->fit_start_error, "fit_end_error", m->fit_end_error,
 			      "fit_iterations", m->fit_iterations);
 	if (!o)
 		return -ENOMEM;

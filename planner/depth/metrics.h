@@ -12,6 +12,9 @@
  *   capacity_error    max |A_i N / A - 1| over the cells
  *   delta_x           the normalised minimum spacing δ_X (from placement)
  *   mean_error_at_pits  mean E(x, y) at the pit centres (lower: pits off edges)
+ *   error_scale       the image's mean E, the unit λ counts in
+ *   albedo_range_used the part of the material's albedo range the
+ *                     tone-mapped image spans (1st-99th percentile)
  *   clamped           pits whose albedo was out of reach and were clamped
  * `pitch` is sqrt(working area / N), the side of a square of one cell's area.
  */
@@ -26,7 +29,7 @@ typedef struct metrics {
 	size_t pits, clamped;
 	double pitch;
 	double rmse, rmse_eye_half, rmse_eye_one, ssim_eye_half, ssim_eye_one;
-	double capacity_error, delta_x, mean_error_at_pits;
+	double capacity_error, delta_x, mean_error_at_pits, error_scale, albedo_range_used;
 	double fit_start_error, fit_end_error;  /* the depth fit's own objective (RMS), 0 if not fitted */
 	int fit_iterations;
 } metrics_t;

@@ -26,6 +26,7 @@
 #include "common/macro.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <string.h>
 
 static int cmp_float(const void *a, const void *b)
@@ -51,16 +52,24 @@ double tone_quantile(const float *v, size_t n, double q)
 	return i + 1 < m ? s[i] * (1 - f) + s[i + 1] * f : s[m - 1];
 }
 
-static void tone_linear(raster_t *img, double a_min, double a_max)
+static void value_range(const raster_t *img, float *ret_lo, float *ret_hi)
 {
-	const size_t n = img->width * img->height;
 	float lo = img->v[0], hi = img->v[0];
-	for (size_t i = 1; i < n; i++) {
+	for (size_t i = 1; i < img->width * img->height; i++) {
 		lo = MIN(lo, img->v[i]);
 		hi = MAX(hi, img->v[i]);
 	}
+	*ret_lo = lo;
+	*ret_hi = hi;
+}
+
+static void tone_linear(raster_t *img, double a_min, double a_max)
+{
+	const size_t n = img->width * img->height;
+	float lo, hi;
+	value_range(img, &lo, &hi);
 	for (size_t i = 0; i < n; i++) {
-		double t = hi > lo ? (img->v[i] - lo) / (double)(hi - lo) : 0.5;
+		double t = (img->v[i] - lo) / (double)(hi - lo); /* hi > lo: tone_flat() took the rest */
 		img->v[i] = (float)CLAMP(a_min + t * (a_max - a_min), a_min, a_max);
 	}
 }
@@ -146,10 +155,37 @@ static int tone_local(raster_t *img, double a_min, double a_max)
 	return 0;
 }
 
+/* A flat image shows its own tone (tone.h); true when it was one. Below
+ * 1e-5 of linear luminance apart, two values are the same 8-bit or 16-bit
+ * code's rounding, not contrast. */
+static bool tone_flat(raster_t *img, double a_min, double a_max)
+{
+	const size_t n = img->width * img->height;
+	float lo, hi;
+	value_range(img, &lo, &hi);
+	if (hi - lo >= 1e-5f)
+		return false;
+	const double y = CLAMP(((double)lo + hi) / 2, 0.0, 1.0);
+	for (size_t i = 0; i < n; i++)
+		img->v[i] = (float)(a_min + y * (a_max - a_min));
+	return true;
+}
+
+double tone_range_used(const raster_t *image, double a_min, double a_max)
+{
+	const size_t n = image->width * image->height;
+	if (!n || !(a_max > a_min))
+		return 0;
+	const double span = tone_quantile(image->v, n, 0.99) - tone_quantile(image->v, n, 0.01);
+	return CLAMP(span / (a_max - a_min), 0.0, 1.0);
+}
+
 int tone_map(raster_t *image, tone_operator_t op, double a_min, double a_max)
 {
 	if (!(a_min > 0) || !(a_max <= 1) || !(a_min < a_max) || !image->v)
 		return -EINVAL;
+	if (tone_flat(image, a_min, a_max))
+		return 0;
 	if (op == TONE_LOCAL)
 		return tone_local(image, a_min, a_max);
 	tone_linear(image, a_min, a_max);

@@ -151,3 +151,28 @@ TEST(fit_contain_cover_stretch_place_the_image)
 	raster_free(&out);
 	raster_free(&img);
 }
+
+/* A flat image shows its own tone under both operators: white leaves the
+ * plate bare (a_max), black is the deepest (a_min), grey in between; and
+ * the range it uses is none. Both used to give every pixel the middle of
+ * the range, so white and black made the same plate. */
+TEST(flat_images_keep_their_own_tone)
+{
+	static const struct { float y; double expect; } cases[] = { { 1, 0.5 }, { 0, 0.25 }, { 0.5f, 0.375 } };
+	for (int op = 0; op < 2; op++)
+		for (size_t c = 0; c < ARRAY_SIZE(cases); c++) {
+			_cleanup_raster_ raster_t r = { 0 };
+			ASSERT_OK(raster_alloc(&r, c == 2 ? 1 : 20, c == 2 ? 1 : 10)); /* and a 1 x 1 image */
+			for (size_t i = 0; i < r.width * r.height; i++)
+				r.v[i] = cases[c].y;
+			ASSERT_OK(tone_map(&r, op ? TONE_LOCAL : TONE_LINEAR, 0.25, 0.5));
+			for (size_t i = 0; i < r.width * r.height; i++)
+				EXPECT_NEAR(r.v[i], cases[c].expect, 1e-6);
+			EXPECT_NEAR(tone_range_used(&r, 0.25, 0.5), 0, 1e-9);
+		}
+	/* a full-range image uses (nearly) all of it */
+	_cleanup_raster_ raster_t h = { 0 };
+	hdr_scene(&h, 64, 32);
+	ASSERT_OK(tone_map(&h, TONE_LINEAR, 0.25, 0.5));
+	EXPECT(tone_range_used(&h, 0.25, 0.5) > 0.9);
+}
