@@ -239,7 +239,7 @@ static int measure(const planner_target_t *t, const place_result_t *pl, const co
 	coverage_predict(cov, albedo, t->albedo_hi, P);
 	memset(m, 0, sizeof *m);
 	int r = metrics_images(&t->target, P, t->pitch, t->albedo_hi - t->albedo_lo, m);
-	if (r < 0)
+	if (r < 0 || (r = metrics_regions(&t->target, P, &t->errmap, t->error_scale, t->pitch, m)) < 0)
 		return r;
 	m->pits = pl->n;
 	m->clamped = clamped;

@@ -455,14 +455,16 @@ static void print_table(const compare_row_t *rows, size_t n, const planner_targe
 {
 	printf("%zu pits planned on %.4g x %.4g mm (pitch %.3f mm, albedo %.3f-%.3f)\n\n", t->n_nominal,
 	       t->x1 - t->x0, t->y1 - t->y0, t->pitch, t->albedo_lo, t->albedo_hi);
-	printf("%-6s %-9s %6s %8s %8s %8s %8s %8s %9s %7s %8s %7s\n", "method", "depth", "pits", "rmse", "eye0.5",
-	       "eye1", "ssim0.5", "ssim1", "cap.err", "deltaX", "E@pits", "clamped");
+	printf("%-6s %-9s %6s %8s %8s %8s %8s %8s %8s %8s %9s %7s %8s %7s %7s\n", "method", "depth", "pits", "rmse",
+	       "eye0.5", "interior", "border", "eye1", "ssim0.5", "ssim1", "cap.err", "deltaX", "E@pits", "pattern",
+	       "clamped");
 	for (size_t i = 0; i < n; i++) {
 		const metrics_t *m = &rows[i].m;
-		printf("%-6s %-9s %6zu %8.5f %8.5f %8.5f %8.4f %8.4f %9.2e %7.3f %8.5f %7zu\n",
+		printf("%-6s %-9s %6zu %8.5f %8.5f %8.5f %8.5f %8.5f %8.4f %8.4f %9.2e %7.3f %8.5f %7.1f %7zu\n",
 		       place_method_name(rows[i].method), rows[i].depth == DEPTH_FIT ? "fit" : "cell-mean", m->pits, m->rmse,
-		       m->rmse_eye_half, m->rmse_eye_one, m->ssim_eye_half, m->ssim_eye_one, m->capacity_error, m->delta_x,
-		       m->mean_error_at_pits, m->clamped);
+		       m->rmse_eye_half, m->rmse_eye_interior, m->rmse_eye_border, m->rmse_eye_one, m->ssim_eye_half,
+		       m->ssim_eye_one, m->capacity_error, m->delta_x, m->mean_error_at_pits, m->pattern_visibility,
+		       m->clamped);
 	}
 }
 

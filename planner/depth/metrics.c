@@ -7,6 +7,13 @@
  * 1.5 pitches (the window is in pitches, not pixels, so the number does
  * not depend on the raster's resolution), C1 = (0.01 L)^2, C2 = (0.03 L)^2
  * with L the target's albedo range, and the map averaged over the raster.
+ *
+ * The pattern visibility is a discrete Fourier transform of the masked
+ * residual, separable (rows, then columns), at the raster's own frequency
+ * bins up to 1.5 cycles a pitch only: a full FFT would compute every
+ * frequency up to the pixel Nyquist, of which the pit pattern occupies a
+ * small square. The residual is first box-reduced to pixels of about a
+ * quarter pitch, which still resolves 1.5 cycles a pitch (2 at Nyquist).
  */
 #include "planner/depth/metrics.h"
 #include "planner/image/blur.h"
@@ -14,6 +21,7 @@
 
 #include <jansson.h>
 #include <math.h>
+#include <stdbool.h>
 #include <string.h>
 
 static double rmse(const float *a, const float *b, size_t n)
@@ -74,6 +82,127 @@ int metrics_images(const raster_t *target, const float *prediction, double pitch
 	return 0;
 }
 
+/* RMS of a - b over the pixels inside (interior) or outside (border) a
+ * band of `band` mm along the raster's edges. */
+static double rmse_region(const raster_t *g, const float *a, const float *b, double band, bool interior)
+{
+	const double bi = band / g->sx, bj = band / g->sy;
+	double s = 0;
+	size_t n = 0;
+	for (size_t j = 0; j < g->height; j++)
+		for (size_t i = 0; i < g->width; i++) {
+			const double ci = (double)i + 0.5, cj = (double)j + 0.5;
+			const bool inside = ci >= bi && ci <= (double)g->width - bi && cj >= bj && cj <= (double)g->height - bj;
+			if (inside != interior)
+				continue;
+			const size_t k = j * g->width + i;
+			s += ((double)a[k] - b[k]) * ((double)a[k] - b[k]);
+			n++;
+		}
+	return n ? sqrt(s / (double)n) : 0;
+}
+
+static int pattern_visibility(const raster_t *target, const float *prediction, const raster_t *E, double error_scale,
+			      double pitch, double *out)
+{
+	const size_t factor = (size_t)MAX(1.0, floor(pitch / 4 / MAX(target->sx, target->sy)));
+	const size_t w = target->width / factor, h = target->height / factor;
+	*out = 0;
+	if (w < 4 || h < 4)
+		return 0;
+	_cleanup_free_ double *r = calloc(w * h, sizeof *r);
+	if (!r)
+		return -ENOMEM;
+	double sum = 0;
+	size_t flat = 0;
+	for (size_t j = 0; j < h * factor; j++)
+		for (size_t i = 0; i < w * factor; i++) {
+			const size_t k = j * target->width + i;
+			if (error_scale > 0 && E->v[k] >= 0.5 * error_scale)
+				continue;
+			const double d = (double)prediction[k] - target->v[k];
+			r[(j / factor) * w + i / factor] += d / (double)(factor * factor);
+			sum += d;
+			flat++;
+		}
+	if (flat < 16)
+		return 0;
+	/* no DC: the mean residual of the flat pixels is a tone offset, not a pattern */
+	const double mean = sum / (double)flat;
+	for (size_t j = 0; j < h * factor; j++)
+		for (size_t i = 0; i < w * factor; i++) {
+			const size_t k = j * target->width + i;
+			if (!(error_scale > 0 && E->v[k] >= 0.5 * error_scale))
+				r[(j / factor) * w + i / factor] -= mean / (double)(factor * factor);
+		}
+	const double sx = target->sx * (double)factor, sy = target->sy * (double)factor;
+	const long kx_max = (long)MIN((double)(w / 2), ceil(1.5 * (double)w * sx / pitch));
+	const long ky_max = (long)MIN((double)(h / 2), ceil(1.5 * (double)h * sy / pitch));
+	const size_t nkx = (size_t)(2 * kx_max + 1);
+	_cleanup_free_ double *cw = malloc(w * sizeof *cw), *sw = malloc(w * sizeof *sw);
+	_cleanup_free_ double *ch = malloc(h * sizeof *ch), *sh = malloc(h * sizeof *sh);
+	_cleanup_free_ double *rr = calloc(h * nkx, sizeof *rr), *ri = calloc(h * nkx, sizeof *ri);
+	if (!cw || !sw || !ch || !sh || !rr || !ri)
+		return -ENOMEM;
+	for (size_t i = 0; i < w; i++) {
+		cw[i] = cos(2 * M_PI * (double)i / (double)w);
+		sw[i] = -sin(2 * M_PI * (double)i / (double)w);
+	}
+	for (size_t j = 0; j < h; j++) {
+		ch[j] = cos(2 * M_PI * (double)j / (double)h);
+		sh[j] = -sin(2 * M_PI * (double)j / (double)h);
+	}
+	for (size_t j = 0; j < h; j++) /* rows: R_j(kx) = sum_i r e^{-2πi kx i / w} */
+		for (long kx = -kx_max; kx <= kx_max; kx++) {
+			const size_t step = (size_t)((kx % (long)w + (long)w) % (long)w);
+			double a = 0, b = 0;
+			size_t phase = 0;
+			for (size_t i = 0; i < w; i++, phase = (phase + step) % w) {
+				a += r[j * w + i] * cw[phase];
+				b += r[j * w + i] * sw[phase];
+			}
+			rr[j * nkx + (size_t)(kx + kx_max)] = a;
+			ri[j * nkx + (size_t)(kx + kx_max)] = b;
+		}
+	double peak = 0, total = 0;
+	size_t count = 0;
+	for (long ky = 0; ky <= ky_max; ky++) /* columns, half plane: the spectrum of a real image is symmetric */
+		for (size_t c = 0; c < nkx; c++) {
+			const double fx = ((double)c - (double)kx_max) / ((double)w * sx), fy = (double)ky / ((double)h * sy);
+			const double f = hypot(fx, fy) * pitch;
+			if (f < 0.3 || f > 1.5)
+				continue;
+			double a = 0, b = 0;
+			size_t phase = 0;
+			for (size_t j = 0; j < h; j++, phase = (phase + (size_t)ky) % h) {
+				a += rr[j * nkx + c] * ch[phase] - ri[j * nkx + c] * sh[phase];
+				b += rr[j * nkx + c] * sh[phase] + ri[j * nkx + c] * ch[phase];
+			}
+			const double p = a * a + b * b;
+			peak = MAX(peak, p);
+			total += p;
+			count++;
+		}
+	*out = count && total > 0 ? peak / (total / (double)count) : 0;
+	return 0;
+}
+
+int metrics_regions(const raster_t *target, const float *prediction, const raster_t *E, double error_scale,
+		    double pitch, metrics_t *m)
+{
+	const size_t n = target->width * target->height;
+	_cleanup_free_ float *gt = malloc(n * sizeof *gt), *gp = malloc(n * sizeof *gp);
+	if (!gt || !gp)
+		return -ENOMEM;
+	int r;
+	if ((r = blur_gaussian(target, target->v, gt, 0.5 * pitch)) < 0 ||
+	    (r = blur_gaussian(target, prediction, gp, 0.5 * pitch)) < 0)
+		return r;
+	m->rmse_eye_interior = rmse_region(target, gt, gp, 2 * pitch, true);
+	m->rmse_eye_border = rmse_region(target, gt, gp, 2 * pitch, false);
+	return pattern_visibility(target, prediction, E, error_scale, pitch, &m->pattern_visibility);
+}
+
 double metrics_capacity_error(const double *areas, size_t n, double total_area)
 {
 	double worst = 0;
@@ -92,12 +221,13 @@ double metrics_mean_at(const raster_t *E, const double *x, const double *y, size
 
 int metrics_to_json(const metrics_t *m, char **json)
 {
-	json_t *o = json_pack("{sIsIsfsfsfsfsfsfsfsfsfsfsfsfsfsi}", "pits", (json_int_t)m->pits, "clamped",
+	json_t *o = json_pack("{sIsIsfsfsfsfsfsfsfsfsfsfsfsfsfsfsfsfsi}", "pits", (json_int_t)m->pits, "clamped",
 			      (json_int_t)m->clamped, "pitch", m->pitch, "rmse", m->rmse, "rmse_eye_0.5", m->rmse_eye_half,
 			      "rmse_eye_1", m->rmse_eye_one, "ssim_eye_0.5", m->ssim_eye_half, "ssim_eye_1", m->ssim_eye_one,
 			      "capacity_error", m->capacity_error, "delta_x", m->delta_x, "mean_error_at_pits",
 			      m->mean_error_at_pits, "error_scale", m->error_scale, "albedo_range_used",
-			      m->albedo_range_used, "fit_start_error", m->fit_start_error, "fit_end_error", m->fit_end_error,
+			      m->albedo_range_used, "rmse_eye_interior", m->rmse_eye_interior, "rmse_eye_border",
+			      m->rmse_eye_border, "pattern_visibility", m->pattern_visibility, "fit_start_error", m->fit_start_error, "fit_end_error", m->fit_end_error,
 			      "fit_iterations", m->fit_iterations);
 	if (!o)
 		return -ENOMEM;

@@ -16,6 +16,16 @@
  *   albedo_range_used the part of the material's albedo range the
  *                     tone-mapped image spans (1st-99th percentile)
  *   clamped           pits whose albedo was out of reach and were clamped
+ * and where the error is (metrics_regions()):
+ *   rmse_eye_interior, rmse_eye_border  rmse_eye_half over the pixels at
+ *                     least 2 pitches inside the working rectangle, and over
+ *                     the band within 2 pitches of its edge
+ *   pattern_visibility  how much a repeating pattern stands out of the
+ *                     residual P - target in the image's flat regions (E
+ *                     below half its mean): the largest value of its power
+ *                     spectrum at 0.3-1.5 cycles a pitch over the mean there.
+ *                     Noise gives ~10 (the largest of a few thousand
+ *                     exponential samples); a lattice's residual ~100s
  * `pitch` is sqrt(working area / N), the side of a square of one cell's area.
  */
 #ifndef PITMILL_PLANNER_METRICS_H
@@ -30,6 +40,7 @@ typedef struct metrics {
 	double pitch;
 	double rmse, rmse_eye_half, rmse_eye_one, ssim_eye_half, ssim_eye_one;
 	double capacity_error, delta_x, mean_error_at_pits, error_scale, albedo_range_used;
+	double rmse_eye_interior, rmse_eye_border, pattern_visibility;
 	double fit_start_error, fit_end_error;  /* the depth fit's own objective (RMS), 0 if not fitted */
 	int fit_iterations;
 } metrics_t;
@@ -37,6 +48,10 @@ typedef struct metrics {
 /* The image measures: `prediction` has target's geometry; `albedo_range`
  * is a_max - a_min of the target (SSIM's dynamic range). */
 int metrics_images(const raster_t *target, const float *prediction, double pitch, double albedo_range, metrics_t *m);
+/* The region measures above; E is the error map on the target's raster and
+ * error_scale its mean (0: the whole image counts as flat). */
+int metrics_regions(const raster_t *target, const float *prediction, const raster_t *E, double error_scale,
+		    double pitch, metrics_t *m);
 /* max |A_i N / A - 1| for n cell areas summing to `total_area`. */
 double metrics_capacity_error(const double *areas, size_t n, double total_area);
 /* The mean of E sampled (bilinearly) at the n points. */

@@ -9,6 +9,7 @@
 #include "planner/image/blur.h"
 #include "planner/place/coverage.h"
 #include "planner/depth/depth.h"
+#include "planner/depth/metrics.h"
 #include "tests/harness.h"
 
 #include <math.h>
@@ -266,4 +267,49 @@ TEST(fit_lowers_the_eye_filtered_error_and_stays_in_range)
 	coverage_free(&cov);
 	raster_free(&t);
 	power_diagram_free(&pd);
+}
+
+/* Where the error is, and whether it repeats: a residual that is a
+ * lattice's (a cosine grating at one cycle a pitch) stands out of its
+ * spectrum, noise does not; an error only along the edge shows in the
+ * border figure and not in the interior one. */
+TEST(metrics_regions_tell_a_pattern_from_noise_and_the_border_from_the_interior)
+{
+	const size_t w = 240, h = 200;
+	const double px = 0.1, pitch = 1.0;
+	raster_t target = { 0 }, E = { 0 };
+	ASSERT_OK(raster_alloc(&target, w, h));
+	ASSERT_OK(raster_alloc(&E, w, h));
+	target.sx = target.sy = E.sx = E.sy = px;
+	target.y1 = E.y1 = (double)h * px;
+	_cleanup_free_ float *pred = malloc(w * h * sizeof *pred);
+	ASSERT(pred);
+	uint64_t s = 11;
+	for (int kind = 0; kind < 3; kind++) {
+		for (size_t j = 0; j < h; j++)
+			for (size_t i = 0; i < w; i++) {
+				const size_t k = j * w + i;
+				const double x = ((double)i + 0.5) * px, y = ((double)j + 0.5) * px;
+				target.v[k] = 0.4f;
+				E.v[k] = 0;
+				s = s * 6364136223846793005ULL + 1442695040888963407ULL;
+				const double noise = (double)(s >> 11) * 0x1.0p-53 - 0.5;
+				const bool edge = x < 1 || y < 1 || x > (double)w * px - 1 || y > (double)h * px - 1;
+				const double d = kind == 0 ? 0.01 * cos(2 * M_PI * (x + 0.3 * y) / pitch) :
+						 kind == 1 ? 0.01 * noise : edge ? 0.01 : 0;
+				pred[k] = (float)(0.4 + d);
+			}
+		metrics_t m = { 0 };
+		ASSERT_OK(metrics_regions(&target, pred, &E, 0, pitch, &m));
+		if (kind == 0)
+			EXPECT_MSG(m.pattern_visibility > 100, "grating: %g", m.pattern_visibility);
+		else if (kind == 1)
+			EXPECT_MSG(m.pattern_visibility < 30, "noise: %g", m.pattern_visibility);
+		else {
+			EXPECT_MSG(m.rmse_eye_border > 0.002, "border %g", m.rmse_eye_border);
+			EXPECT_MSG(m.rmse_eye_interior < 1e-4, "interior %g", m.rmse_eye_interior);
+		}
+	}
+	raster_free(&target);
+	raster_free(&E);
 }
