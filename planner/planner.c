@@ -227,8 +227,8 @@ static int fill_plan(const planner_options_t *opt, const planner_target_t *t, co
 	return 0;
 }
 
-static int measure(const planner_target_t *t, const place_result_t *pl, const coverage_t *cov, const plan_t *plan,
-		   size_t clamped, const depth_fit_report_t *fit, metrics_t *m)
+static int measure(const planner_options_t *opt, const planner_target_t *t, const place_result_t *pl,
+		   const coverage_t *cov, const plan_t *plan, size_t clamped, const depth_fit_report_t *fit, metrics_t *m)
 {
 	_cleanup_free_ double *albedo = malloc((pl->n ? pl->n : 1) * sizeof *albedo);
 	_cleanup_free_ float *P = malloc(cov->n_pixels * sizeof *P);
@@ -239,7 +239,8 @@ static int measure(const planner_target_t *t, const place_result_t *pl, const co
 	coverage_predict(cov, albedo, t->albedo_hi, P);
 	memset(m, 0, sizeof *m);
 	int r = metrics_images(&t->target, P, t->pitch, t->albedo_hi - t->albedo_lo, m);
-	if (r < 0 || (r = metrics_regions(&t->target, P, &t->errmap, t->error_scale, t->pitch, m)) < 0)
+	if (r < 0 || (opt->pattern_metrics &&
+		      (r = metrics_pattern_visibility(&t->target, P, &t->errmap, t->error_scale, t->pitch, m)) < 0))
 		return r;
 	m->pits = pl->n;
 	m->clamped = clamped;
@@ -279,7 +280,7 @@ int planner_finish(const planner_options_t *opt, const planner_target_t *t, cons
 		return fail(err, errsz, r, "choosing depths failed: %s", strerror(-r));
 	}
 	report(progress, "metrics", 0, 1, 0);
-	r = measure(t, pl, &cov, out, clamped, &fit, &m);
+	r = measure(opt, t, pl, &cov, out, clamped, &fit, &m);
 	coverage_free(&cov);
 	if (r < 0 || (r = metrics_to_json(&m, &out->metrics_json)) < 0) {
 		plan_free(out);

@@ -45,6 +45,7 @@ typedef struct planner_options {
 	tone_operator_t tone;      /* default local */
 	depth_method_t depth;      /* default fit */
 	double view_sigma;         /* the eye, in pitches; default 0.5 */
+	bool pattern_metrics;      /* also measure pattern_visibility (metrics.h; `compare` does) */
 	uint64_t max_pixels;       /* image cap (width x height x channels); 0: IMAGE_DEFAULT_MAX_PIXELS */
 	const char *preview_path;  /* PNG of the simulated plate, or NULL */
 	const char *pitmap_path;   /* PNG of the pits shaded by depth, or NULL */

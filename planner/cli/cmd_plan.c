@@ -495,6 +495,7 @@ int cmd_compare(int argc, char **argv)
 	planner_progress_t progress = { on_progress, &c };
 	char err[1024] = "";
 	planner_target_t t;
+	c.opt.pattern_metrics = true;
 	if ((r = planner_prepare(&c.opt, &src, &progress, &t, err, sizeof err)) < 0) {
 		fprintf(stderr, "pitmill compare: %s\n", err[0] ? err : strerror(-r));
 		return EXIT_FAILED;

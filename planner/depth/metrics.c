@@ -60,28 +60,6 @@ static int ssim(const raster_t *g, const float *x, const float *y, double window
 	return 0;
 }
 
-int metrics_images(const raster_t *target, const float *prediction, double pitch, double albedo_range, metrics_t *m)
-{
-	const size_t n = target->width * target->height;
-	_cleanup_free_ float *gt = malloc(n * sizeof *gt), *gp = malloc(n * sizeof *gp);
-	if (!gt || !gp)
-		return -ENOMEM;
-	m->pitch = pitch;
-	m->rmse = rmse(target->v, prediction, n);
-	const double sigmas[2] = { 0.5 * pitch, 1.0 * pitch };
-	double *rm[2] = { &m->rmse_eye_half, &m->rmse_eye_one }, *ss[2] = { &m->ssim_eye_half, &m->ssim_eye_one };
-	for (int k = 0; k < 2; k++) {
-		int r;
-		if ((r = blur_gaussian(target, target->v, gt, sigmas[k])) < 0 ||
-		    (r = blur_gaussian(target, prediction, gp, sigmas[k])) < 0)
-			return r;
-		*rm[k] = rmse(gt, gp, n);
-		if ((r = ssim(target, gp, gt, 1.5 * pitch, albedo_range, ss[k])) < 0)
-			return r;
-	}
-	return 0;
-}
-
 /* RMS of a - b over the pixels inside (interior) or outside (border) a
  * band of `band` mm along the raster's edges. */
 static double rmse_region(const raster_t *g, const float *a, const float *b, double band, bool interior)
@@ -157,7 +135,7 @@ static int pattern_visibility(const raster_t *target, const float *prediction, c
 			const size_t step = (size_t)((kx % (long)w + (long)w) % (long)w);
 			double a = 0, b = 0;
 			size_t phase = 0;
-			for (size_t i = 0; i < w; i++, phase = (phase + step) % w) {
+			for (size_t i = 0; i < w; i++, phase = phase + step >= w ? phase + step - w : phase + step) {
 				a += r[j * w + i] * cw[phase];
 				b += r[j * w + i] * sw[phase];
 			}
@@ -174,7 +152,7 @@ static int pattern_visibility(const raster_t *target, const float *prediction, c
 				continue;
 			double a = 0, b = 0;
 			size_t phase = 0;
-			for (size_t j = 0; j < h; j++, phase = (phase + (size_t)ky) % h) {
+			for (size_t j = 0; j < h; j++, phase = phase + (size_t)ky >= h ? phase + (size_t)ky - h : phase + (size_t)ky) {
 				a += rr[j * nkx + c] * ch[phase] - ri[j * nkx + c] * sh[phase];
 				b += rr[j * nkx + c] * sh[phase] + ri[j * nkx + c] * ch[phase];
 			}
@@ -187,19 +165,35 @@ static int pattern_visibility(const raster_t *target, const float *prediction, c
 	return 0;
 }
 
-int metrics_regions(const raster_t *target, const float *prediction, const raster_t *E, double error_scale,
-		    double pitch, metrics_t *m)
+int metrics_images(const raster_t *target, const float *prediction, double pitch, double albedo_range, metrics_t *m)
 {
 	const size_t n = target->width * target->height;
 	_cleanup_free_ float *gt = malloc(n * sizeof *gt), *gp = malloc(n * sizeof *gp);
 	if (!gt || !gp)
 		return -ENOMEM;
-	int r;
-	if ((r = blur_gaussian(target, target->v, gt, 0.5 * pitch)) < 0 ||
-	    (r = blur_gaussian(target, prediction, gp, 0.5 * pitch)) < 0)
-		return r;
-	m->rmse_eye_interior = rmse_region(target, gt, gp, 2 * pitch, true);
-	m->rmse_eye_border = rmse_region(target, gt, gp, 2 * pitch, false);
+	m->pitch = pitch;
+	m->rmse = rmse(target->v, prediction, n);
+	const double sigmas[2] = { 0.5 * pitch, 1.0 * pitch };
+	double *rm[2] = { &m->rmse_eye_half, &m->rmse_eye_one }, *ss[2] = { &m->ssim_eye_half, &m->ssim_eye_one };
+	for (int k = 0; k < 2; k++) {
+		int r;
+		if ((r = blur_gaussian(target, target->v, gt, sigmas[k])) < 0 ||
+		    (r = blur_gaussian(target, prediction, gp, sigmas[k])) < 0)
+			return r;
+		*rm[k] = rmse(gt, gp, n);
+		if (k == 0) {
+			m->rmse_eye_interior = rmse_region(target, gt, gp, 2 * pitch, true);
+			m->rmse_eye_border = rmse_region(target, gt, gp, 2 * pitch, false);
+		}
+		if ((r = ssim(target, gp, gt, 1.5 * pitch, albedo_range, ss[k])) < 0)
+			return r;
+	}
+	return 0;
+}
+
+int metrics_pattern_visibility(const raster_t *target, const float *prediction, const raster_t *E, double error_scale,
+				double pitch, metrics_t *m)
+{
 	return pattern_visibility(target, prediction, E, error_scale, pitch, &m->pattern_visibility);
 }
 

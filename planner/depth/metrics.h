@@ -16,11 +16,11 @@
  *   albedo_range_used the part of the material's albedo range the
  *                     tone-mapped image spans (1st-99th percentile)
  *   clamped           pits whose albedo was out of reach and were clamped
- * and where the error is (metrics_regions()):
+ * and where the error is:
  *   rmse_eye_interior, rmse_eye_border  rmse_eye_half over the pixels at
  *                     least 2 pitches inside the working rectangle, and over
  *                     the band within 2 pitches of its edge
- *   pattern_visibility  how much a repeating pattern stands out of the
+ *   pattern_visibility (metrics_pattern_visibility(), which `compare` asks for)  how much a repeating pattern stands out of the
  *                     residual P - target in the image's flat regions (E
  *                     below half its mean): the largest value of its power
  *                     spectrum at 0.3-1.5 cycles a pitch over the mean there.
@@ -48,10 +48,11 @@ typedef struct metrics {
 /* The image measures: `prediction` has target's geometry; `albedo_range`
  * is a_max - a_min of the target (SSIM's dynamic range). */
 int metrics_images(const raster_t *target, const float *prediction, double pitch, double albedo_range, metrics_t *m);
-/* The region measures above; E is the error map on the target's raster and
- * error_scale its mean (0: the whole image counts as flat). */
-int metrics_regions(const raster_t *target, const float *prediction, const raster_t *E, double error_scale,
-		    double pitch, metrics_t *m);
+/* pattern_visibility; E is the error map on the target's raster and
+ * error_scale its mean (0: the whole image counts as flat). About 0.1 s at
+ * 10k pits, so `plan` leaves it at 0. */
+int metrics_pattern_visibility(const raster_t *target, const float *prediction, const raster_t *E, double error_scale,
+			       double pitch, metrics_t *m);
 /* max |A_i N / A - 1| for n cell areas summing to `total_area`. */
 double metrics_capacity_error(const double *areas, size_t n, double total_area);
 /* The mean of E sampled (bilinearly) at the n points. */

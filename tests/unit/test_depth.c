@@ -300,7 +300,8 @@ TEST(metrics_regions_tell_a_pattern_from_noise_and_the_border_from_the_interior)
 				pred[k] = (float)(0.4 + d);
 			}
 		metrics_t m = { 0 };
-		ASSERT_OK(metrics_regions(&target, pred, &E, 0, pitch, &m));
+		ASSERT_OK(metrics_images(&target, pred, pitch, 0.1, &m));
+		ASSERT_OK(metrics_pattern_visibility(&target, pred, &E, 0, pitch, &m));
 		if (kind == 0)
 			EXPECT_MSG(m.pattern_visibility > 100, "grating: %g", m.pattern_visibility);
 		else if (kind == 1)
