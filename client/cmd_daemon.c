@@ -11,6 +11,7 @@
 #include "client/commands.h"
 #include "client/daemon_conn.h"
 #include "client/progress.h"
+#include "common/cli_options.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 #include "common/parse.h"
@@ -29,7 +30,7 @@ typedef struct common_opts {
 	bool json;
 } common_opts_t;
 
-enum { OPT_SOCKET = 0x100, OPT_JSON, OPT_WAIT, OPT_NAME, OPT_INLINE, OPT_PARAM };
+enum { OPT_SOCKET = 0x100, OPT_JSON, OPT_WAIT, OPT_NAME, OPT_INLINE, OPT_PARAM, OPT_PLAN /* + plan_option_id_t */ };
 
 #define COMMON_OPTIONS                                                  \
 	{ "socket", required_argument, NULL, OPT_SOCKET },              \
@@ -457,11 +458,38 @@ int cmd_watch(int argc, char **argv)
 
 static const char submit_usage[] =
 	"IMAGE [--name NAME] [--material M] [--size WxH] [--pits N] [--lambda L] [--method hex|paper|ccpd] [--seed S] "
-	"[--inline] [--wait]";
+	"[plan options] [--inline] [--wait]";
+
+static void print_submit_help(void)
+{
+	printf("usage: pitmill submit %s\n\nplan options, as for `pitmill plan` (the daemon plans with them):\n",
+	       submit_usage);
+	for (size_t i = 0; i < PLAN_OPT__COUNT; i++)
+		printf("  --%-16s %s\n", plan_option_specs[i].name, plan_option_specs[i].help);
+}
+
+/* One of `pitmill plan`'s options into the submit's "options" object, typed
+ * as the protocol wants it (numbers as numbers, words as strings). */
+static int add_plan_option(json_t *args, plan_option_id_t id, const char *text)
+{
+	const plan_option_spec_t *spec = &plan_option_specs[id];
+	char why[256];
+	double v;
+	if (plan_option_parse(spec, text, &v, why, sizeof why) < 0)
+		return cli_error("submit", EXIT_USAGE, "--%s: %s", spec->name, why), -EINVAL;
+	json_t *options = json_object_get(args, "options");
+	if (!options)
+		json_object_set_new(args, "options", options = json_object());
+	json_object_set_new(options, spec->json_name,
+			    spec->kind == PLAN_OPT_WORD    ? json_string(text)
+			    : spec->kind == PLAN_OPT_WHOLE ? json_integer((json_int_t)v)
+							   : json_real(v));
+	return 0;
+}
 
 int cmd_submit(int argc, char **argv)
 {
-	static const struct option options[] = {
+	static const struct option base_options[] = {
 		COMMON_OPTIONS,
 		{ "wait", no_argument, NULL, OPT_WAIT },
 		{ "name", required_argument, NULL, OPT_NAME },
@@ -472,14 +500,26 @@ int cmd_submit(int argc, char **argv)
 		{ "lambda", required_argument, NULL, OPT_PARAM },
 		{ "method", required_argument, NULL, OPT_PARAM },
 		{ "seed", required_argument, NULL, OPT_PARAM },
-		{ 0 },
 	};
+	/* the base options, then every shared plan option, then the end */
+	struct option options[ARRAY_SIZE(base_options) + PLAN_OPT__COUNT + 1] = { { 0 } };
+	memcpy(options, base_options, sizeof base_options);
+	for (size_t i = 0; i < PLAN_OPT__COUNT; i++)
+		options[ARRAY_SIZE(base_options) + i] =
+			(struct option){ plan_option_specs[i].name, required_argument, NULL, OPT_PLAN + (int)i };
 	common_opts_t o = { 0 };
 	bool wait = false, inline_image = false, no_machine = false;
 	json_t *args = json_object();
 	optind = 1;
 	int idx;
 	for (int c; (c = getopt_long(argc, argv, "h", options, &idx)) != -1;) {
+		if (c >= OPT_PLAN && c < OPT_PLAN + PLAN_OPT__COUNT) {
+			if (add_plan_option(args, (plan_option_id_t)(c - OPT_PLAN), optarg) < 0) {
+				json_decref(args);
+				return EXIT_USAGE;
+			}
+			continue;
+		}
 		switch (c) {
 		case OPT_SOCKET: o.socket = optarg; break;
 		case OPT_JSON: o.json = true; break;
@@ -501,7 +541,7 @@ int cmd_submit(int argc, char **argv)
 			break;
 		}
 		case 'h':
-			printf("usage: pitmill submit %s\n", submit_usage);
+			print_submit_help();
 			json_decref(args);
 			return EXIT_OK;
 		default:

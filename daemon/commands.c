@@ -160,7 +160,7 @@ static uint64_t now_realtime(void)
 static int cmd_submit(command_ctx_t *ctx)
 {
 	static const char *const known[] = { "name", "image_fd", "image_base64", "material", "size", "pits",
-					     "lambda", "method", "seed", NULL };
+					     "lambda", "method", "seed", "options", NULL };
 	daemon_t *d = ctx->d;
 	int r = only_members(ctx, known);
 	if (r < 0)

@@ -133,13 +133,17 @@ static void start_planning(daemon_t *d)
 	worker_limits_t limits = { .address_space = d->cfg.planner_address_space,
 				   .cpu_seconds = d->cfg.planner_cpu_seconds,
 				   .timeout_usec = d->cfg.planner_timeout_usec };
-	plan_job_ctx_t ctx;
+	/* large (its paths and arguments): static, as only one job plans at a time */
+	static plan_job_ctx_t ctx;
 	char err[512];
 	int r = plan_job_prepare(d, job, &ctx, err, sizeof err);
-	if (r >= 0)
-		r = worker_start(d->event, &limits, plan_job_run, &ctx, on_plan_progress, on_plan_done, d, &d->worker);
 	if (r < 0) {
-		daemon_set_state(d, job, JOB_FAILED, "cannot start planning: %s", r == -EINVAL ? err : strerror(-r));
+		daemon_set_state(d, job, JOB_FAILED, "cannot start planning: %s", err);
+		return;
+	}
+	r = worker_start(d->event, &limits, plan_job_run, &ctx, on_plan_progress, on_plan_done, d, &d->worker);
+	if (r < 0) {
+		daemon_set_state(d, job, JOB_FAILED, "cannot start planning: %s", strerror(-r));
 		return;
 	}
 	d->planning_job = job;

@@ -151,7 +151,8 @@ int params_from_json(job_params_t *p, const json_t *obj, char *err, size_t errsz
 		if (r < 0)
 			return -EINVAL;
 	}
-	return 0;
+	json_t *options = json_object_get(obj, "options");
+	return options ? plan_options_from_json(&p->options, options, err, errsz) : 0;
 }
 
 json_t *params_to_json(const job_params_t *p)
@@ -160,7 +161,7 @@ json_t *params_to_json(const job_params_t *p)
 	snprintf(size, sizeof size, "%gx%g", p->width, p->height);
 	char seed[32];
 	snprintf(seed, sizeof seed, "%llu", (unsigned long long)p->seed);
-	return json_pack("{s:s,s:s,s:f,s:f,s:i,s:f,s:s,s:s}", "material", p->material, "size", size, "width",
+	return json_pack("{s:s,s:s,s:f,s:f,s:i,s:f,s:s,s:s,s:o}", "material", p->material, "size", size, "width",
 			 p->width, "height", p->height, "pits", (json_int_t)p->pits, "lambda", p->lambda, "method",
-			 p->method, "seed", seed);
+			 p->method, "seed", seed, "options", plan_options_to_json(&p->options));
 }

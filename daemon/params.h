@@ -9,6 +9,8 @@
 #ifndef PITMILL_DAEMON_PARAMS_H
 #define PITMILL_DAEMON_PARAMS_H
 
+#include "planner/plan_options.h"
+
 #include <jansson.h>
 #include <stdbool.h>
 #include <stddef.h>
@@ -23,13 +25,15 @@ typedef struct job_params {
 	double lambda;          /* edge avoidance strength (paper eq. 4) */
 	char method[16];        /* placement: hex | paper | ccpd */
 	uint64_t seed;
+	plan_options_t options; /* the rest of `pitmill plan`'s options (planner/plan_options.h) */
 } job_params_t;
 
 void params_defaults(job_params_t *p);
 /* Sets one parameter from text ("size" takes "WxH" in mm). */
 int params_set(job_params_t *p, const char *key, const char *value, char *err, size_t errsz);
 /* Overrides from a JSON object's members of the same names (a submit request
- * or params.json); members it does not know are left to the caller. */
+ * or params.json), and its "options" object; members it does not know are
+ * left to the caller. */
 int params_from_json(job_params_t *p, const json_t *obj, char *err, size_t errsz);
 json_t *params_to_json(const job_params_t *p);
 

@@ -67,6 +67,14 @@ int plan_job_prepare(daemon_t *d, const job_t *job, plan_job_ctx_t *ctx, char *e
 	r = r < 0 ? r : add_arg(ctx, "--lambda=%.17g", p->lambda);
 	r = r < 0 || !p->method[0] ? r : add_arg(ctx, "--method=%s", p->method);
 	r = r < 0 ? r : add_arg(ctx, "--seed=%llu", (unsigned long long)p->seed);
+	for (size_t i = 0; i < PLAN_OPT__COUNT && r >= 0; i++) {
+		const plan_option_spec_t *o = &plan_option_specs[i];
+		char value[64];
+		if (!(p->options.set & (1u << o->id)))
+			continue;
+		plan_option_format(o, p->options.value[o->id], value, sizeof value);
+		r = add_arg(ctx, "--%s=%s", o->name, value);
+	}
 	const char *profile = daemon_machine_profile_name(&d->cfg);
 	r = r < 0 || !profile ? r : add_arg(ctx, "--machine=%s", profile);
 	r = r < 0 ? r : add_option(ctx, dir, "--preview", SPOOL_PREVIEW);

@@ -25,6 +25,7 @@
 #include "common/parse.h"
 #include "planner/machine.h"
 #include "planner/order/order.h"
+#include "planner/plan_options.h"
 #include "planner/planner.h"
 
 #include <jansson.h>
@@ -58,12 +59,7 @@ typedef struct plan_cli {
 	{                                                                   \
 		return cli_real(c->command, opt, v, lo, hi, what, &c->opt.field); \
 	}
-REAL_OPTION(opt_diameter, diameter, 0.01, 50, "a pit diameter in mm")
-REAL_OPTION(opt_wall, wall, 0, 50, "a wall thickness in mm")
-REAL_OPTION(opt_margin, margin, 0, 1e4, "a margin in mm")
-REAL_OPTION(opt_pitch, pitch, 0.01, 1e3, "a pitch in mm")
 REAL_OPTION(opt_lambda, lambda, 0, 1e4, "a lambda")
-REAL_OPTION(opt_view_sigma, view_sigma, 0.01, 100, "an eye sigma in pitches")
 #undef REAL_OPTION
 
 #define COUNT_OPTION(fn, store, lo, hi, what)                             \
@@ -76,7 +72,6 @@ REAL_OPTION(opt_view_sigma, view_sigma, 0.01, 100, "an eye sigma in pitches")
 		return r;                                                   \
 	}
 COUNT_OPTION(opt_pits, c->opt.n_pits = (size_t)n, 1, 10000000, "a pit count")
-COUNT_OPTION(opt_iterations, c->opt.iterations = (unsigned)n, 1, 100000, "a number of Lloyd steps")
 COUNT_OPTION(opt_seed, c->opt.seed = n, 0, 1ull << 53, "a seed")
 COUNT_OPTION(opt_max_pixels, c->opt.max_pixels = n, 1, 1ull << 40, "a pixel limit")
 #undef COUNT_OPTION
@@ -107,15 +102,38 @@ static int opt_size(plan_cli_t *c, const char *opt, const char *v)
 	return 0;
 }
 
-static int opt_fit(plan_cli_t *c, const char *opt, const char *v)
+/* The options a submit carries too: checked by their one table
+ * (planner/plan_options.h), then set here. */
+static int apply_shared(plan_cli_t *c, plan_option_id_t id, double v)
 {
-	static const char *const words[] = { "contain", "cover", "stretch" };
-	static const fit_mode_t modes[] = { FIT_CONTAIN, FIT_COVER, FIT_STRETCH };
-	int k = cli_word(c->command, opt, v, words, ARRAY_SIZE(words));
-	if (k < 0)
-		return -EINVAL;
-	c->opt.fit = modes[k];
-	return 0;
+	static const fit_mode_t fits[] = { FIT_CONTAIN, FIT_COVER, FIT_STRETCH };
+	static const tone_operator_t tones[] = { TONE_LINEAR, TONE_LOCAL };
+	static const depth_method_t depths[] = { DEPTH_FIT, DEPTH_CELL_MEAN };
+	size_t k = (size_t)v;
+	switch (id) {
+	case PLAN_OPT_DIAMETER: c->opt.diameter = v; return 0;
+	case PLAN_OPT_WALL: c->opt.wall = v; return 0;
+	case PLAN_OPT_MARGIN: c->opt.margin = v; return 0;
+	case PLAN_OPT_PITCH: c->opt.pitch = v; return 0;
+	case PLAN_OPT_FIT: c->opt.fit = fits[k]; return 0;
+	case PLAN_OPT_ITERATIONS: c->opt.iterations = (unsigned)v; return 0;
+	case PLAN_OPT_TONE: c->opt.tone = tones[k]; return 0;
+	case PLAN_OPT_DEPTH: c->opt.depth = depths[k]; return 0;
+	case PLAN_OPT_VIEW_SIGMA: c->opt.view_sigma = v; return 0;
+	case PLAN_OPT_ORDER: return order_method_from_string(plan_option_specs[id].words[k], &c->order.method);
+	case PLAN_OPT__COUNT: break;
+	}
+	return -EINVAL;
+}
+
+static int opt_shared(plan_cli_t *c, const char *opt, const char *v)
+{
+	const plan_option_spec_t *spec = plan_option_find(opt + 2);
+	char why[256];
+	double value;
+	if (plan_option_parse(spec, v, &value, why, sizeof why) < 0)
+		return usage_error(c, "%s: %s", opt, why);
+	return apply_shared(c, spec->id, value);
 }
 
 static int opt_method(plan_cli_t *c, const char *opt, const char *v)
@@ -124,35 +142,6 @@ static int opt_method(plan_cli_t *c, const char *opt, const char *v)
 	if (cli_word(c->command, opt, v, words, ARRAY_SIZE(words)) < 0)
 		return -EINVAL;
 	return place_method_from_name(v, &c->opt.method);
-}
-
-static int opt_tone(plan_cli_t *c, const char *opt, const char *v)
-{
-	static const char *const words[] = { "linear", "local" };
-	int k = cli_word(c->command, opt, v, words, ARRAY_SIZE(words));
-	if (k < 0)
-		return -EINVAL;
-	c->opt.tone = k == 0 ? TONE_LINEAR : TONE_LOCAL;
-	return 0;
-}
-
-static int opt_depth(plan_cli_t *c, const char *opt, const char *v)
-{
-	static const char *const words[] = { "fit", "cell-mean" };
-	int k = cli_word(c->command, opt, v, words, ARRAY_SIZE(words));
-	if (k < 0)
-		return -EINVAL;
-	c->opt.depth = k == 0 ? DEPTH_FIT : DEPTH_CELL_MEAN;
-	return 0;
-}
-
-static int opt_order(plan_cli_t *c, const char *opt, const char *v)
-{
-	static const char *const words[] = { "none", "serpentine", "tsp" };
-	int k = cli_word(c->command, opt, v, words, ARRAY_SIZE(words));
-	if (k < 0)
-		return -EINVAL;
-	return order_method_from_string(words[k], &c->order.method);
 }
 
 static int opt_order_budget(plan_cli_t *c, const char *opt, const char *v)
@@ -176,23 +165,23 @@ static const option_spec_t options[] = {
 	{ "--material", NULL, "NAME|FILE", opt_material, false, "material table (default wood)" },
 	{ "--size", NULL, "WxH", opt_size, false, "plate size in mm (default 130x130)" },
 	{ "--pits", NULL, "N", opt_pits, false, "number of pits (default: a hex pitch of 1.25 (diameter + wall))" },
-	{ "--pitch", NULL, "MM", opt_pitch, false, "hex pitch instead of a count" },
-	{ "--diameter", NULL, "MM", opt_diameter, false, "pit diameter (default: the material's)" },
-	{ "--wall", NULL, "MM", opt_wall, false, "minimum wall between pits (default 0.2)" },
-	{ "--margin", NULL, "MM", opt_margin, false, "undrilled border (default 5)" },
-	{ "--fit", NULL, "contain|cover|stretch", opt_fit, false, "image onto the plate (default contain)" },
+	{ "--pitch", NULL, "MM", opt_shared, false, NULL },
+	{ "--diameter", NULL, "MM", opt_shared, false, NULL },
+	{ "--wall", NULL, "MM", opt_shared, false, NULL },
+	{ "--margin", NULL, "MM", opt_shared, false, NULL },
+	{ "--fit", NULL, "contain|cover|stretch", opt_shared, false, NULL },
 	{ "--method", NULL, "ccpd|paper|hex", opt_method, true, "placement (default ccpd)" },
 	{ "--lambda", NULL, "L", opt_lambda, false, "edge avoidance exp(-L E) (default 4)" },
-	{ "--iterations", NULL, "K", opt_iterations, false, "Lloyd steps (default: the method's)" },
+	{ "--iterations", NULL, "K", opt_shared, false, NULL },
 	{ "--seed", NULL, "S", opt_seed, false, "random seed (default 1)" },
-	{ "--tone", NULL, "linear|local", opt_tone, false, "tone mapping (default local)" },
-	{ "--depth", NULL, "fit|cell-mean", opt_depth, true, "albedo per pit (default fit)" },
-	{ "--view-sigma", NULL, "S", opt_view_sigma, false, "the eye's blur in pitches, for fit (default 0.5)" },
+	{ "--tone", NULL, "linear|local", opt_shared, false, NULL },
+	{ "--depth", NULL, "fit|cell-mean", opt_shared, true, NULL },
+	{ "--view-sigma", NULL, "S", opt_shared, false, NULL },
 	{ "--max-pixels", NULL, "N", opt_max_pixels, false, "refuse images over N values (default 100000000)" },
 	{ "--preview", NULL, "P.png", opt_preview, true, "simulated plate" },
 	{ "--pitmap", NULL, "M.png", opt_pitmap, true, "pits shaded by depth" },
 	{ "--metrics", NULL, "M.json", opt_metrics, false, "metrics as JSON" },
-	{ "--order", NULL, "none|serpentine|tsp", opt_order, true, "drilling order (default tsp)" },
+	{ "--order", NULL, "none|serpentine|tsp", opt_shared, true, NULL },
 	{ "--machine", NULL, "NAME|FILE", opt_machine, true, "machine profile the order is timed on (default desktop-mill)" },
 	{ "--order-budget", NULL, "S", opt_order_budget, true, "seconds for the tsp search (default: 50000 kicks, reproducible)" },
 	{ "--quiet", "-q", NULL, opt_quiet, false, "no progress on stderr" },
@@ -207,13 +196,15 @@ static void print_help(const char *command)
 		printf("Plans hex, paper and ccpd placements at the same pit count, each with cell-mean and fit\n"
 		       "depths, and prints their metrics side by side.\n\n");
 	for (size_t i = 0; i < ARRAY_SIZE(options); i++) {
-		if ((compare && options[i].plan_only) || !options[i].help)
+		const char *help = options[i].apply == opt_shared ? plan_option_find(options[i].name + 2)->help
+								    : options[i].help;
+		if ((compare && options[i].plan_only) || !help)
 			continue;
 		char left[64];
 		snprintf(left, sizeof left, "%s%s%s%s%s", options[i].alias ? options[i].alias : "",
 			 options[i].alias ? ", " : "", options[i].name, options[i].value ? " " : "",
 			 options[i].value ? options[i].value : "");
-		printf("  %-34s %s\n", left, options[i].help);
+		printf("  %-34s %s\n", left, help);
 	}
 	printf("\nIMAGE '-' reads standard input. Formats: anything OpenImageIO reads.\n");
 }
