@@ -32,6 +32,7 @@ static const struct command commands[] = {
 	{ "order", NULL, "PLAN.json -o PLAN.json   reorder the pits for a short drilling path" },
 	{ "gcode", NULL, "PLAN.json -o OUT.nc   write RS274 G-code" },
 	{ "estimate", NULL, "PLAN.json|OUT.nc   estimate machine time" },
+	{ "probe", NULL, "PLAN.json -o probe.nc --grid G.json   a program that probes the plate's surface" },
 	{ "stl", NULL, "PLAN.json -o plate.stl   write the plate as a binary STL" },
 	{ "send", cmd_send, "PROGRAM.nc --device TTY   stream a program to a controller" },
 	{ "devices", cmd_devices, "                   list USB controllers and their ttys" },

@@ -18,6 +18,7 @@
 #include "planner/material.h"
 #include "planner/order/order.h"
 #include "planner/plan.h"
+#include "planner/output/probe.h"
 #include "planner/output/stl.h"
 
 #include <getopt.h>
@@ -72,6 +73,7 @@ enum {
 	OPT_MACHINE = 1000, OPT_ORDER, OPT_BUDGET, OPT_COST, OPT_SEED, OPT_KICKS, OPT_DIALECT, OPT_RETRACT,
 	OPT_SAFE, OPT_LONG_MOVE, OPT_PECK, OPT_DWELL, OPT_FEED, OPT_RPM, OPT_NO_SPINDLE, OPT_ORIGIN, OPT_OFFSET,
 	OPT_NUMBERS, OPT_FIRST, OPT_JOB, OPT_GRBL, OPT_JSON, OPT_COMPARE, OPT_THICKNESS, OPT_SEGMENTS,
+	OPT_HEIGHT_MAP, OPT_CLEARANCE,
 };
 
 #define ORDER_LONGOPTS                                                              \
@@ -91,7 +93,9 @@ enum {
 	{ "spindle-rpm", required_argument, NULL, OPT_RPM },                        \
 	{ "no-spindle", no_argument, NULL, OPT_NO_SPINDLE },                        \
 	{ "origin", required_argument, NULL, OPT_ORIGIN },                          \
-	{ "work-offset", required_argument, NULL, OPT_OFFSET }
+	{ "work-offset", required_argument, NULL, OPT_OFFSET },                     \
+	{ "height-map", required_argument, NULL, OPT_HEIGHT_MAP },                  \
+	{ "clearance", required_argument, NULL, OPT_CLEARANCE }
 
 /* getopt_long's name of the option being parsed, with its dashes. */
 static const char *option_name(const struct option *longopts, int idx, char *buf, size_t sz)
@@ -150,7 +154,8 @@ static int gcode_option(const char *command, int c, const char *opt, const char 
 	case OPT_PECK:
 	case OPT_DWELL:
 	case OPT_FEED:
-	case OPT_RPM: {
+	case OPT_RPM:
+	case OPT_CLEARANCE: {
 		char msg[256];
 		if (gcode_option_set(o, opt + strspn(opt, "-"), arg, msg, sizeof msg) < 0)
 			return usage_error(command, "%s: %s", opt, msg);
@@ -177,6 +182,8 @@ static int gcode_option(const char *command, int c, const char *opt, const char 
 struct parsed {
 	const char *command;   /* "order", "gcode", "estimate", "stl" */
 	const char *input, *output, *machine, *grbl_settings;
+	const char *height_map;  /* --height-map: the probed surface */
+	heightmap_t surface;
 	order_options_t order;
 	gcode_options_t gcode;
 	bool json, compare, help;
@@ -212,6 +219,7 @@ static int parse_args(const char *command, int argc, char **argv, const struct o
 		case 'o': p->output = arg; break;
 		case 'h': p->help = true; break;
 		case OPT_MACHINE: p->machine = arg; break;
+		case OPT_HEIGHT_MAP: p->height_map = arg; break;
 		case OPT_GRBL: p->grbl_settings = arg; break;
 		case OPT_JSON: p->json = true; break;
 		case OPT_COMPARE: p->compare = true; break;
@@ -250,8 +258,21 @@ static int parse_args(const char *command, int argc, char **argv, const struct o
 	p->input = argv[optind];
 	if (output && !p->output)
 		return usage_error(command, "-o %s is required", output);
+	if (p->height_map) {
+		char err[512];
+		if (heightmap_load(&p->surface, p->height_map, err, sizeof err) < 0)
+			return cli_error(command, EXIT_FAILED, "--height-map: %s", err), -EIO;
+		p->gcode.surface = &p->surface;
+	}
 	return 0;
 }
+
+static void parsed_free(struct parsed *p) { heightmap_free(&p->surface); }
+
+/* parse_args()'s verdict as an exit status: --help, a bad command line, or
+ * a file it named that could not be used (-EIO). */
+static int parse_status(int r) { return r > 0 ? EXIT_OK : r == -EIO ? EXIT_FAILED : EXIT_USAGE; }
+#define _cleanup_parsed_ __attribute__((cleanup(parsed_free)))
 
 static void parsed_init(struct parsed *p, const char *command)
 {
@@ -284,12 +305,12 @@ int cmd_order(int argc, char **argv)
 		{ "help", no_argument, NULL, 'h' },
 		{ 0 },
 	};
-	struct parsed p;
+	_cleanup_parsed_ struct parsed p;
 	int r = parse_args("order", argc, argv, longopts,
 			   "pitmill order PLAN.json -o PLAN.json [--order none|serpentine|tsp] [--order-budget S]\n"
 			   "       [--order-kicks N] [--cost time|distance] [--seed N] [--machine PROFILE]", "PLAN.json", &p);
 	if (r)
-		return r > 0 ? EXIT_OK : EXIT_USAGE;
+		return parse_status(r);
 	_cleanup_plan_ plan_t plan;
 	machine_t m;
 	if (load_plan(p.command, &plan, p.input) < 0 || load_machine(p.command, &m, p.machine, NULL) < 0)
@@ -321,7 +342,7 @@ int cmd_gcode(int argc, char **argv)
 		{ "help", no_argument, NULL, 'h' },
 		{ 0 },
 	};
-	struct parsed p;
+	_cleanup_parsed_ struct parsed p;
 	int r = parse_args("gcode", argc, argv, longopts,
 			   "pitmill gcode PLAN.json --dialect grbl|linuxcnc|mach3 -o OUT.nc [--machine PROFILE]\n"
 			   "       [--grbl-settings FILE] [--retract MM] [--safe-height MM] [--long-move MM] [--peck MM]\n"
@@ -329,7 +350,7 @@ int cmd_gcode(int argc, char **argv)
 			   "       [--origin corner|centre] [--work-offset G54..G59] [--line-numbers] [--first-pit K]\n"
 			   "       [--job NAME]", "OUT.nc", &p);
 	if (r)
-		return r > 0 ? EXIT_OK : EXIT_USAGE;
+		return parse_status(r);
 	_cleanup_plan_ plan_t plan;
 	machine_t m;
 	if (load_plan(p.command, &plan, p.input) < 0 || load_machine(p.command, &m, p.machine, p.grbl_settings) < 0)
@@ -374,13 +395,47 @@ static void print_estimate_row(const char *name, const estimate_t *e, double ref
 	putchar('\n');
 }
 
+/* With --height-map: the plan's own order drilled over the probed surface
+ * (hops `clearance` over it), the probing of that map's grid, and the two
+ * together — the time a job with a height map really takes. */
+static int estimate_probed(const plan_t *plan, const machine_t *m, const struct parsed *p, double reference)
+{
+	char err[1024];
+	_cleanup_gcode_program_ gcode_program_t prog = { 0 };
+	if (gcode_generate(plan, m, &p->gcode, &prog, err, sizeof err) < 0)
+		return failed(p->command, "%s", err), -EINVAL;
+	probe_options_t po;
+	probe_options_init(&po);
+	po.safe_height = MAX(po.safe_height, p->gcode.safe_height);
+	_cleanup_free_ char *text = NULL;
+	size_t len;
+	estimate_t probing, total;
+	if (probe_program(p->gcode.surface, m, &po, &text, &len, &probing, err, sizeof err) < 0)
+		return failed(p->command, "%s", err), -EINVAL;
+	total = prog.estimate;
+	total.total_s += probing.total_s;
+	total.cutting_s += probing.cutting_s;
+	total.retract_s += probing.retract_s;
+	total.travel_s += probing.travel_s;
+	total.dwell_s += probing.dwell_s;
+	print_estimate_row("probed", &prog.estimate, reference);
+	print_estimate_row("probing", &probing, reference);
+	print_estimate_row("probed+probe", &total, reference);
+	printf("probed: the plan's order over the height map, %.2f mm clearance over the surface each hop crosses; "
+	       "probing: G38.2 at its %zu x %zu nodes (each timed to its full depth: an upper bound).\n",
+	       p->gcode.clearance, p->gcode.surface->nx, p->gcode.surface->ny);
+	return 0;
+}
+
 /* The four rows of --compare on one machine: how the time of the same pits
  * falls as the order and the retract height improve, down to the floor. */
 static int estimate_compare(const plan_t *plan, const machine_t *m, const struct parsed *p)
 {
 	gcode_comparison_t c;
 	char err[1024];
-	if (gcode_compare(plan, m, &p->gcode, &p->order, &c, err, sizeof err) < 0)
+	gcode_options_t flat = p->gcode;
+	flat.surface = NULL;
+	if (gcode_compare(plan, m, &flat, &p->order, &c, err, sizeof err) < 0)
 		return failed(p->command, "%s", err);
 	printf("%zu pits on %s (times in s; ratio to paper-style)\n", plan->n_pits, m->name);
 	printf("%-12s %9s %10s %10s %10s %8s   %5s\n", "row", "total", "cutting", "retract", "travel", "dwell", "ratio");
@@ -388,6 +443,8 @@ static int estimate_compare(const plan_t *plan, const machine_t *m, const struct
 	print_estimate_row("paper-style", &c.paper, c.paper.total_s);
 	print_estimate_row("pitmill", &c.pitmill, c.paper.total_s);
 	print_estimate_row("floor", &c.floor, c.paper.total_s);
+	if (p->gcode.surface && estimate_probed(plan, m, p, c.paper.total_s) < 0)
+		return EXIT_FAILED;
 	printf("naive: the plan's stored order (%s), safe height (%.1f mm) between pits; paper-style: serpentine rows, "
 	       "same retract;\npitmill: %s, retract to the R plane (%.2f mm above the surface) between pits; floor: "
 	       "every pit's depth at the plunge feed.\n",
@@ -431,12 +488,12 @@ int cmd_estimate(int argc, char **argv)
 		{ "help", no_argument, NULL, 'h' },
 		{ 0 },
 	};
-	struct parsed p;
+	_cleanup_parsed_ struct parsed p;
 	int r = parse_args("estimate", argc, argv, longopts,
 			   "pitmill estimate PLAN.json|OUT.nc [--machine PROFILE] [--grbl-settings FILE] [--json]\n"
 			   "       [--compare] [gcode options: --retract MM --safe-height MM --peck MM --plunge-feed F ...]", NULL, &p);
 	if (r)
-		return r > 0 ? EXIT_OK : EXIT_USAGE;
+		return parse_status(r);
 	machine_t m;
 	if (load_machine(p.command, &m, p.machine, p.grbl_settings) < 0)
 		return EXIT_FAILED;
@@ -488,12 +545,12 @@ int cmd_stl(int argc, char **argv)
 		{ "help", no_argument, NULL, 'h' },
 		{ 0 },
 	};
-	struct parsed p;
+	_cleanup_parsed_ struct parsed p;
 	int r = parse_args("stl", argc, argv, longopts,
 			   "pitmill stl PLAN.json -o plate.stl [--thickness MM] [--segments K]\n"
 			   "       (thickness defaults to the deepest possible pit + 1 mm)", "plate.stl", &p);
 	if (r)
-		return r > 0 ? EXIT_OK : EXIT_USAGE;
+		return parse_status(r);
 	_cleanup_plan_ plan_t plan;
 	if (load_plan(p.command, &plan, p.input) < 0)
 		return EXIT_FAILED;

@@ -22,6 +22,8 @@ int cmd_order(int argc, char **argv);
 int cmd_gcode(int argc, char **argv);
 int cmd_estimate(int argc, char **argv);
 int cmd_stl(int argc, char **argv);
+/* planner/cli/cmd_probe.c */
+int cmd_probe(int argc, char **argv);
 /* planner/cli/cmd_calibrate.c */
 int cmd_calibrate(int argc, char **argv);
 /* planner/cli/cmd_job.c: pitmilld's planning of one spooled job */

@@ -24,7 +24,7 @@ static const struct {
 } commands[] = {
 	{ "plan", cmd_plan },         { "compare", cmd_compare }, { "order", cmd_order },
 	{ "gcode", cmd_gcode },       { "estimate", cmd_estimate }, { "stl", cmd_stl },
-	{ "calibrate", cmd_calibrate }, { "job", cmd_plan_job },
+	{ "calibrate", cmd_calibrate }, { "probe", cmd_probe },     { "job", cmd_plan_job },
 };
 
 int main(int argc, char **argv)
@@ -33,7 +33,7 @@ int main(int argc, char **argv)
 	for (size_t i = 0; argc >= 2 && i < ARRAY_SIZE(commands); i++)
 		if (!strcmp(argv[1], commands[i].name))
 			return commands[i].fn(argc - 1, argv + 1);
-	fprintf(stderr, "usage: pitmill-planner plan|compare|order|gcode|estimate|stl|calibrate|job ARGS...\n"
+	fprintf(stderr, "usage: pitmill-planner plan|compare|order|gcode|estimate|stl|probe|calibrate|job ARGS...\n"
 			"(pitmill-planner is run by `pitmill` and pitmilld; `pitmill --help` lists the commands)\n");
 	return EXIT_USAGE;
 }

@@ -291,6 +291,8 @@ static int parse_line(const char *s, size_t len, int lineno, struct words *w, ch
 			return errmsg(err, errsz, -EINVAL, "line %d: '%c' needs a number", lineno, letter);
 		if (letter == 'G' || letter == 'M') {
 			int code = (int)lround(v * 10);
+			if (letter == 'G' && code == 382) /* G38.2, the probe: kept as 382 */
+				code = 3820;
 			if (code % 10)
 				return errmsg(err, errsz, -EINVAL, "line %d: %c%g is not supported by the estimator", lineno, letter, v);
 			if (letter == 'G' && w->ng < (int)ARRAY_SIZE(w->g))
@@ -359,7 +361,7 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 	for (int i = 0; i < w->ng; i++) {
 		int g = w->g[i];
 		switch (g) {
-		case 0: case 1: case 81: case 82: case 83: motion = g; break;
+		case 0: case 1: case 81: case 82: case 83: case 382: motion = g; break;
 		case 80: motion = -1; break;
 		case 4: dwell = true; break;
 		case 20: in->unit = 25.4; break;
@@ -415,9 +417,12 @@ static int exec_line(struct interp *in, const struct words *w, int lineno, char 
 	}
 	if (in->motion == 0)
 		return motion_add(in->mo, MOVE_RAPID, to[0], to[1], to[2], 0, 0);
-	if (in->motion == 1) {
+	/* A probe (G38.2) stops at contact, at the latest at its target: timed
+	 * as a feed to the target, its time is an upper bound. */
+	if (in->motion == 1 || in->motion == 382) {
 		if (in->feed <= 0)
-			return errmsg(err, errsz, -EINVAL, "line %d: G1 with no feed rate (F)", lineno);
+			return errmsg(err, errsz, -EINVAL, "line %d: G%s with no feed rate (F)", lineno,
+				      in->motion == 1 ? "1" : "38.2");
 		return motion_add(in->mo, MOVE_FEED, to[0], to[1], to[2], in->feed, 0);
 	}
 	/* canned cycles */

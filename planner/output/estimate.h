@@ -60,7 +60,7 @@ double estimate_profile_time(double d, double v0, double v1, double vmax, double
 double estimate_rapid_time(const machine_t *m, const double delta[3]);
 
 /* Interprets G-code text (the words pitmill emits plus plain G0/G1/G4 and
- * G81–G83 with G98/G99) into moves, from `start` in program coordinates.
+ * G81–G83 with G98/G99, and G38.2 probes timed to their target) into moves, from `start` in program coordinates.
  * An unsupported word or code is an error naming its line. */
 int estimate_parse_gcode(const char *text, size_t len, const double start[3], motion_t *ret,
 			 char *err, size_t errsz);

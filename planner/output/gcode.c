@@ -60,6 +60,7 @@ void gcode_options_init(gcode_options_t *o)
 		.peck = 0,
 		.spindle = true,
 		.work_offset = 54,
+		.clearance = 0.15,
 	};
 }
 
@@ -79,6 +80,7 @@ static const struct numeric_option {
 	{ "dwell", offsetof(gcode_options_t, dwell), 0, 60, "a dwell in seconds" },
 	{ "plunge_feed", offsetof(gcode_options_t, plunge_feed), 0.1, 1e5, "a feed in mm/min" },
 	{ "spindle_rpm", offsetof(gcode_options_t, spindle_rpm), 1, 1e6, "a spindle speed in rpm" },
+	{ "clearance", offsetof(gcode_options_t, clearance), 0.01, 100, "a height in mm" },
 };
 
 static bool same_option_name(const char *a, const char *b)
@@ -204,6 +206,7 @@ struct ctx {
 	const machine_t *m;
 	const gcode_options_t *o;
 	double shift[2];      /* plate corner -> program origin */
+	double safe_z;        /* the safe height over the highest surface */
 	double feed, rpm;
 	char *err;
 	size_t errsz;
@@ -213,6 +216,18 @@ static void program_xy(const struct ctx *c, const pit_t *p, double *x, double *y
 {
 	*x = p->x - c->shift[0];
 	*y = p->y - c->shift[1];
+}
+
+/* The surface under a pit: probed, or the nominal z = 0. */
+static double surface_under(const struct ctx *c, const pit_t *p)
+{
+	return c->o->surface ? heightmap_at(c->o->surface, p->x, p->y) : 0;
+}
+
+/* The R plane of a pit: where its feed starts and its pecks return to. */
+static double pit_r_plane(const struct ctx *c, const pit_t *p)
+{
+	return c->o->surface ? surface_under(c, p) + c->o->clearance : c->o->retract;
 }
 
 /* A program point is inside the envelope when, placed through plate_at, it
@@ -254,7 +269,7 @@ static void emit_preamble(struct writer *w, const struct ctx *c)
 	if (o->dialect == GCODE_LINUXCNC)
 		emit(w, "G64 P0.01");
 	emit(w, "G%d", o->work_offset);
-	emit(w, "G0 Z%s", mm(o->safe_height).s);
+	emit(w, "G0 Z%s", mm(c->safe_z).s);
 	if (o->spindle) {
 		emit(w, "M3 S%.0f", c->rpm);
 		if (c->m->spindle_spinup > 0)
@@ -271,25 +286,33 @@ static bool pecked(const gcode_options_t *o, double depth)
  * dwelt in is spelt out with G0/G1/G4 in those dialects too. */
 static bool spelt_out(const gcode_options_t *o, double depth)
 {
-	return o->dialect == GCODE_GRBL || (pecked(o, depth) && o->dwell > 0);
+	return o->dialect == GCODE_GRBL || o->surface || (pecked(o, depth) && o->dwell > 0);
 }
 
+/* One pit spelt out: where it is, the heights it is drilled between. */
+struct pit_moves {
+	double x, y, depth;
+	double r;           /* R plane: the feed starts here, pecks return here */
+	double bottom;      /* the pit's floor, program z */
+	bool rapid_to_r;    /* the tool is above R and rapids down to it first */
+	double retract_to;  /* where the retract after it goes */
+};
+
 /* The cycle spelt out (GRBL, which has no canned cycles, and see
- * spelt_out()), from the safe height when `high` (else from R). Pecks follow
- * LinuxCNC's G83 so that every dialect drills (and is estimated) alike. */
-static void emit_pit_moves(struct writer *w, const struct ctx *c, double x, double y, double depth, bool high,
-			   bool feed_set)
+ * spelt_out()). Pecks follow LinuxCNC's G83 so that every dialect drills
+ * (and is estimated) alike. */
+static void emit_pit_moves(struct writer *w, const struct ctx *c, const struct pit_moves *pm, bool feed_set)
 {
 	const gcode_options_t *o = c->o;
-	const char *r = mm(o->retract).s;
+	const char *r = mm(pm->r).s;
 	char f[32] = "";
 	if (!feed_set)
 		snprintf(f, sizeof f, " F%s", feed(c->feed).s);
-	emit(w, "G0 X%s Y%s", mm(x).s, mm(y).s);
-	if (high)
+	emit(w, "G0 X%s Y%s", mm(pm->x).s, mm(pm->y).s);
+	if (pm->rapid_to_r)
 		emit(w, "G0 Z%s", r);
-	if (pecked(o, depth)) {
-		double top = as_written(o->retract), bottom = as_written(-depth), peck = as_written(o->peck);
+	if (pecked(o, pm->depth)) {
+		double top = as_written(pm->r), bottom = as_written(pm->bottom), peck = as_written(o->peck);
 		size_t n = estimate_peck_levels(top, bottom, peck, NULL, 0);
 		double *level = malloc(n * sizeof *level);
 		if (!level) {
@@ -305,10 +328,33 @@ static void emit_pit_moves(struct writer *w, const struct ctx *c, double x, doub
 		}
 		free(level);
 	}
-	emit(w, "G1 Z%s%s", mm(-depth).s, f);
+	emit(w, "G1 Z%s%s", mm(pm->bottom).s, f);
 	if (o->dwell > 0)
 		emit(w, "G4 P%s", mm(o->dwell).s);
-	emit(w, "G0 Z%s", mm(o->retract_to_safe ? o->safe_height : o->retract).s);
+	emit(w, "G0 Z%s", mm(pm->retract_to).s);
+}
+
+/* With a probed surface, the approach from hop height to a pit's R plane:
+ * a short rapid spends most of its time accelerating, so below some
+ * distance feeding the gap is sooner. Pecks always start from R. */
+static bool rapid_approach_is_sooner(const struct ctx *c, double gap, double depth)
+{
+	if (!(gap > 1e-6))
+		return false;
+	if (pecked(c->o, depth))
+		return true;
+	double delta[3] = { 0, 0, gap };
+	return estimate_rapid_time(c->m, delta) < gap / (c->feed / 60.0);
+}
+
+/* With a probed surface, the height of the hop from pit a to pit b (b NULL:
+ * the end of the program): the clearance over the highest surface the hop
+ * crosses, or the safe height for a long hop and the last one. */
+static double hop_height(const struct ctx *c, const pit_t *a, const pit_t *b)
+{
+	if (!b || (c->o->long_move > 0 && hypot(b->x - a->x, b->y - a->y) > c->o->long_move))
+		return c->safe_z;
+	return heightmap_max_over(c->o->surface, a->x, a->y, b->x, b->y) + c->o->clearance;
 }
 
 /* LinuxCNC / Mach3: one cycle line per pit; the cycle words are repeated
@@ -353,6 +399,8 @@ static int generate(const struct ctx *c, const char *estimate, gcode_program_t *
 	bool feed_set = false, high = true; /* the preamble leaves the tool at the safe height */
 	int cycle = 0;
 	double last[2], *from = NULL;       /* the last pit drilled */
+	double tool_z = c->safe_z;          /* with a surface: where the last retract left the tool */
+	size_t next = o->first_pit;         /* the next pit that is drilled at all */
 	for (size_t i = 0; i < plan->n_pits; i++) {
 		if (i < o->first_pit) {
 			pit_line[i] = GCODE_NO_LINE;
@@ -363,17 +411,28 @@ static int generate(const struct ctx *c, const char *estimate, gcode_program_t *
 		program_xy(c, pit, &x, &y);
 		if (pit->depth >= GCODE_MIN_DEPTH) {
 			if (!high && long_hop(o, from, x, y)) {
-				emit(&w, "G0 Z%s", mm(o->safe_height).s);
+				emit(&w, "G0 Z%s", mm(c->safe_z).s);
 				high = true;
 				cycle = 0;
 			}
 			if (spelt_out(o, pit->depth)) {
-				emit_pit_moves(&w, c, x, y, pit->depth, high, feed_set);
+				struct pit_moves pm = { .x = x, .y = y, .depth = pit->depth, .r = pit_r_plane(c, pit),
+							.bottom = surface_under(c, pit) - pit->depth, .rapid_to_r = high,
+							.retract_to = o->retract_to_safe ? c->safe_z : o->retract };
+				if (o->surface) {
+					for (next = MAX(next, i + 1); next < plan->n_pits; next++)
+						if (plan->pits[next].depth >= GCODE_MIN_DEPTH)
+							break;
+					pm.rapid_to_r = rapid_approach_is_sooner(c, tool_z - pm.r, pit->depth);
+					pm.retract_to = hop_height(c, pit, next < plan->n_pits ? &plan->pits[next] : NULL);
+					tool_z = pm.retract_to;
+				}
+				emit_pit_moves(&w, c, &pm, feed_set);
 				cycle = 0; /* G0/G1 ended the cycle's modal group */
 			} else
 				emit_pit_cycle(&w, c, x, y, pit->depth, &cycle);
 			feed_set = true; /* the first G1 or cycle line gave F */
-			high = o->retract_to_safe;
+			high = o->retract_to_safe || (o->surface && tool_z >= c->safe_z);
 			last[0] = x, last[1] = y;
 			from = last;
 		}
@@ -381,7 +440,7 @@ static int generate(const struct ctx *c, const char *estimate, gcode_program_t *
 	}
 	if (o->dialect != GCODE_GRBL)
 		emit(&w, "G80 G98");
-	emit(&w, "G0 Z%s", mm(o->safe_height).s);
+	emit(&w, "G0 Z%s", mm(c->safe_z).s);
 	if (o->spindle)
 		emit(&w, "M5");
 	emit(&w, "M30");
@@ -422,7 +481,8 @@ static int check_peck_count(const struct ctx *c)
 		return 0;
 	for (size_t i = o->first_pit; i < c->plan->n_pits; i++) {
 		const pit_t *p = &c->plan->pits[i];
-		double pecks = (as_written(o->retract) + as_written(p->depth)) / as_written(o->peck);
+		double pecks = (as_written(pit_r_plane(c, p)) - as_written(surface_under(c, p) - p->depth)) /
+			       as_written(o->peck);
 		if (p->depth >= GCODE_MIN_DEPTH && pecked(o, p->depth) && pecks > ESTIMATE_MAX_PECKS)
 			return errmsg(c->err, c->errsz, -EINVAL, "--peck %g mm: pit %zu, %g mm deep below an R plane %g mm "
 				    "up, would take %.0f pecks, more than the %d a pit may take; give a larger peck depth",
@@ -436,6 +496,16 @@ static int check_options(const struct ctx *c)
 	const gcode_options_t *o = c->o;
 	if (!(o->retract > 0))
 		return errmsg(c->err, c->errsz, -EINVAL, "retract plane %g mm: must be above the surface (> 0)", o->retract);
+	if (o->surface && !(o->clearance > 0))
+		return errmsg(c->err, c->errsz, -EINVAL, "clearance %g mm over the probed surface: must be > 0", o->clearance);
+	for (size_t i = o->first_pit; o->surface && i < c->plan->n_pits; i++) {
+		const pit_t *p = &c->plan->pits[i];
+		if (p->depth >= GCODE_MIN_DEPTH && !heightmap_covers(o->surface, p->x, p->y))
+			return errmsg(c->err, c->errsz, -EDOM, "pit %zu at %.3f, %.3f mm lies outside the height map "
+				    "(probed %.3f..%.3f x %.3f..%.3f mm): probe the whole drilled area", i, p->x, p->y,
+				    o->surface->origin[0], o->surface->origin[0] + o->surface->step[0] * (double)(o->surface->nx - 1),
+				    o->surface->origin[1], o->surface->origin[1] + o->surface->step[1] * (double)(o->surface->ny - 1));
+	}
 	if (!(o->safe_height >= o->retract))
 		return errmsg(c->err, c->errsz, -EINVAL, "safe height %g mm is below the retract plane %g mm",
 			    o->safe_height, o->retract);
@@ -484,12 +554,12 @@ static int check_options(const struct ctx *c)
 static double highest_z(const struct ctx *c)
 {
 	const gcode_options_t *o = c->o;
-	double top = o->safe_height;
-	for (size_t i = o->first_pit; i < c->plan->n_pits; i++)
-		if (c->plan->pits[i].depth >= GCODE_MIN_DEPTH && pecked(o, c->plan->pits[i].depth)) {
-			top = MAX(top, as_written(o->retract) - as_written(o->peck) + PECK_RAPID_BACK_MM);
-			break;
-		}
+	double top = c->safe_z;
+	for (size_t i = o->first_pit; i < c->plan->n_pits; i++) {
+		const pit_t *p = &c->plan->pits[i];
+		if (p->depth >= GCODE_MIN_DEPTH && pecked(o, p->depth))
+			top = MAX(top, as_written(pit_r_plane(c, p)) - as_written(o->peck) + PECK_RAPID_BACK_MM);
+	}
 	return top;
 }
 
@@ -497,7 +567,7 @@ static int check_program_envelope(const struct ctx *c)
 {
 	const gcode_options_t *o = c->o;
 	const double top = highest_z(c);
-	int r = check_envelope(c, 0, 0, top, top > o->safe_height ? "a peck's rapid back-off" : "the safe height");
+	int r = check_envelope(c, 0, 0, top, top > c->safe_z ? "a peck's rapid back-off" : "the safe height");
 	for (size_t i = o->first_pit; i < c->plan->n_pits && r >= 0; i++) {
 		const pit_t *p = &c->plan->pits[i];
 		if (p->depth < GCODE_MIN_DEPTH)
@@ -508,7 +578,7 @@ static int check_program_envelope(const struct ctx *c)
 		snprintf(what, sizeof what, "pit %zu", i);
 		r = check_envelope(c, x, y, top, what);
 		if (r >= 0)
-			r = check_envelope(c, x, y, -p->depth, what);
+			r = check_envelope(c, x, y, surface_under(c, p) - p->depth, what);
 	}
 	return r;
 }
@@ -539,6 +609,7 @@ int gcode_generate(const plan_t *plan, const machine_t *m, const gcode_options_t
 		.shift = { o->centre_origin ? plan->width / 2 : 0, o->centre_origin ? plan->height / 2 : 0 },
 		.feed = o->plunge_feed > 0 ? o->plunge_feed : plan->plunge_feed,
 		.rpm = o->spindle_rpm > 0 ? o->spindle_rpm : plan->spindle_rpm,
+		.safe_z = o->safe_height + (o->surface ? MAX(heightmap_max(o->surface), 0.0) : 0),
 	};
 	/* The material's speed is a recommendation: a machine that cannot reach
 	 * it runs at its nearest. A speed asked for explicitly is checked below. */

@@ -17,11 +17,19 @@
  *
  * Every program is checked against the machine's envelope before it is
  * returned; one that would leave it is refused, naming the pit and axis.
+ *
+ * With a height map (`surface`, heightmap.h) every pit is measured from the
+ * probed surface under it, and the tool hops `clearance` over the highest
+ * surface each hop crosses instead of a fixed R plane over a surface hoped
+ * flat; the approach to each pit is a rapid or a feed, whichever the
+ * machine finishes sooner for that distance. Pits are then spelt out with
+ * G0/G1 in every dialect (a canned cycle's R is one plane).
  */
 #ifndef PITMILL_PLANNER_GCODE_H
 #define PITMILL_PLANNER_GCODE_H
 
 #include "planner/output/estimate.h"
+#include "planner/output/heightmap.h"
 #include "planner/machine.h"
 #include "planner/plan.h"
 
@@ -50,12 +58,14 @@ typedef struct gcode_options {
 	bool retract_to_safe; /* every hop at safe height (how naive programs drill; for comparisons) */
 	size_t first_pit;     /* start the program at this pit (resume) */
 	char job[64];         /* job name for the header */
+	const heightmap_t *surface; /* probed surface (plate coordinates), or NULL: flat at z = 0 */
+	double clearance;     /* mm over the probed surface for hops (with `surface`) */
 } gcode_options_t;
 
 void gcode_options_init(gcode_options_t *o);
 /* Sets one of the numeric options by the name `pitmill gcode` and pitmilld's
  * [machine] section give it (retract, safe_height, long_move, peck, dwell,
- * plunge_feed, spindle_rpm; '-' and '_' alike), refusing values outside the
+ * plunge_feed, spindle_rpm, clearance; '-' and '_' alike), refusing values outside the
  * option's range. Returns 0, -ENOENT for another name, or -EINVAL with
  * "'VALUE' is not WHAT from LO to HI" in msg. */
 int gcode_option_set(gcode_options_t *o, const char *name, const char *value, char *msg, size_t msgsz);

@@ -8,10 +8,13 @@
  * or not), no feed below the material's maximum depth, no XY move below the
  * retract plane, every hop between pits longer than the long-move limit made
  * entirely at the safe height or above, and nothing outside the machine
- * envelope.
+ * envelope. Over a probed, warped surface: each pit fed to its depth below
+ * the surface under it, and every XY move at least the clearance above the
+ * surface it crosses (sampled densely along the move).
  */
 #include "common/macro.h"
 #include "planner/output/gcode.h"
+#include "planner/output/heightmap.h"
 #include "planner/machine.h"
 #include "tests/harness.h"
 #include "tests/synth.h"
@@ -78,6 +81,7 @@ struct check {
 	const plan_t *plan;
 	const machine_t *m;
 	const gcode_options_t *o;
+	const heightmap_t *surface; /* = o->surface */
 	double shift[2];
 	struct visit *visits;
 	size_t n_visits, cap;
@@ -101,6 +105,27 @@ static void problem(struct check *c, const char *fmt, ...)
 		     c->o->long_move);
 }
 
+/* The lowest an XY move from a to b (program coordinates) may go: the R
+ * plane over a flat plate, else the clearance over the highest surface
+ * sampled along it. */
+static double lowest_allowed(const struct check *c, const double a[2], const double b[2])
+{
+	if (!c->surface)
+		return c->o->retract;
+	double top = -INFINITY;
+	for (int k = 0; k <= 200; k++) {
+		double t = k / 200.0;
+		top = MAX(top, heightmap_at(c->surface, a[0] + t * (b[0] - a[0]) + c->shift[0],
+					    a[1] + t * (b[1] - a[1]) + c->shift[1]));
+	}
+	return top + c->o->clearance;
+}
+
+static double surface_at(const struct check *c, double x, double y)
+{
+	return c->surface ? heightmap_at(c->surface, x + c->shift[0], y + c->shift[1]) : 0;
+}
+
 static void end_visit(struct check *c, double x, double y, double min_z)
 {
 	if (min_z >= INFINITY)
@@ -117,7 +142,8 @@ static void check_canon(struct check *c, FILE *f)
 {
 	char line[512];
 	double pos[3] = { 0, 0, 0 }, visit_min = INFINITY;
-	const double retract = c->o->retract, floor_z = -c->plan->max_depth;
+	const double floor_z = (c->surface ? heightmap_min(c->surface) : 0) - c->plan->max_depth;
+	const double safe_z = c->o->safe_height + (c->surface ? MAX(heightmap_max(c->surface), 0.0) : 0);
 	/* the hop since the last pit: where it began and the lowest Z of its XY moves */
 	double hop_from[2] = { NAN, NAN }, hop_min_z = INFINITY;
 	while (fgets(line, sizeof line, f)) {
@@ -140,8 +166,9 @@ static void check_canon(struct check *c, FILE *f)
 		}
 		bool xy_move = fabs(to[0] - pos[0]) > 1e-9 || fabs(to[1] - pos[1]) > 1e-9;
 		if (xy_move) {
-			if (pos[2] < retract - 1e-6 || to[2] < retract - 1e-6)
-				problem(c, "XY move below the retract plane %.3f: %s", retract, line);
+			double lowest = lowest_allowed(c, pos, to);
+			if (pos[2] < lowest - 1e-6 || to[2] < lowest - 1e-6)
+				problem(c, "XY move below its clearance plane %.3f: %s", lowest, line);
 			if (feed)
 				problem(c, "feed move across XY: %s", line);
 			end_visit(c, pos[0], pos[1], visit_min);
@@ -152,10 +179,10 @@ static void check_canon(struct check *c, FILE *f)
 			double hop = hypot(pos[0] - hop_from[0], pos[1] - hop_from[1]);
 			if (c->o->long_move > 0 && hop > c->o->long_move + 0.002) {
 				c->long_hops++;
-				if (hop_min_z < c->o->safe_height - 1e-6)
+				if (hop_min_z < safe_z - 1e-6)
 					problem(c, "a %.3f mm hop (long move %.3f) to (%.3f, %.3f) went as low as Z%.3f, "
 						"below the safe height %.3f", hop, c->o->long_move, pos[0], pos[1], hop_min_z,
-						c->o->safe_height);
+						safe_z);
 			}
 			hop_from[0] = pos[0], hop_from[1] = pos[1];
 			hop_min_z = INFINITY;
@@ -188,8 +215,9 @@ static void check_pits(struct check *c)
 			while (v > c->visits && v[-1].key == key.key)
 				v--;
 			for (; v < c->visits + c->n_visits && v->key == key.key; v++, count++)
-				if (fabs(v->min_z + p->depth) > 0.001)
-					problem(c, "pit %zu at (%.3f, %.3f) fed to %.4f, planned %.4f", i, x, y, v->min_z, -p->depth);
+				if (fabs(v->min_z - (surface_at(c, x, y) - p->depth)) > 0.001)
+					problem(c, "pit %zu at (%.3f, %.3f) fed to %.4f, planned %.4f", i, x, y, v->min_z,
+						surface_at(c, x, y) - p->depth);
 		}
 		size_t want = p->depth >= GCODE_MIN_DEPTH;
 		drilled += want;
@@ -201,6 +229,43 @@ static void check_pits(struct check *c)
 		problem(c, "%zu plunges for %zu planned pits", c->n_visits, drilled);
 	if (c->o->dwell > 0 && c->dwells != drilled)
 		problem(c, "%zu dwells of %g s for %zu planned pits", c->dwells, c->o->dwell, drilled);
+}
+
+/* Writes the program of `plan`, runs rs274 over it and checks what it
+ * executed; returns the long hops seen. */
+static size_t check_program(const plan_t *plan, const machine_t *m, const gcode_options_t *o, int run)
+{
+	char err[512] = "", dir[512], path[600];
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	if (gcode_generate(plan, m, o, &p, err, sizeof err) < 0) {
+		harness_fail(__FILE__, __LINE__, "gcode_generate: %s", err);
+		return 0;
+	}
+	snprintf(dir, sizeof dir, "%s/run%d", harness_tmpdir(), run);
+	snprintf(path, sizeof path, "%s/prog.ngc", dir);
+	if (mkdir(dir, 0755) < 0 || gcode_program_write(&p, path) < 0) {
+		harness_fail(__FILE__, __LINE__, "cannot write %s", path);
+		return 0;
+	}
+	int r = run_rs274(dir);
+	if (r) {
+		harness_fail(__FILE__, __LINE__, "rs274 refused the %s program (%s, see %s/rs274.log)",
+			     gcode_dialect_to_string(o->dialect), strerror(-r), dir);
+		return 0;
+	}
+	snprintf(path, sizeof path, "%s/out.canon", dir);
+	FILE *f = fopen(path, "r");
+	if (!f) {
+		harness_fail(__FILE__, __LINE__, "rs274 wrote no %s", path);
+		return 0;
+	}
+	struct check c = { .plan = plan, .m = m, .o = o, .surface = o->surface,
+			   .shift = { o->centre_origin ? plan->width / 2 : 0, o->centre_origin ? plan->height / 2 : 0 } };
+	check_canon(&c, f);
+	fclose(f);
+	check_pits(&c);
+	free(c.visits);
+	return c.long_hops;
 }
 
 TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
@@ -238,33 +303,55 @@ TEST(rs274_accepts_every_dialect_and_drills_exactly_the_plan)
 				o.peck = 0.35;
 				o.dwell = 0.2;
 			}
-			_cleanup_gcode_program_ gcode_program_t p = { 0 };
-			ASSERT_OK(gcode_generate(&plan, &m, &o, &p, err, sizeof err));
-
-			char dir[512], path[600];
-			snprintf(dir, sizeof dir, "%s/run%d", harness_tmpdir(), runs++);
-			ASSERT(mkdir(dir, 0755) == 0);
-			snprintf(path, sizeof path, "%s/prog.ngc", dir);
-			ASSERT_OK(gcode_program_write(&p, path));
-			int r = run_rs274(dir);
-			EXPECT_MSG(r == 0, "rs274 refused the %s program of seed %llu (%s, see %s/rs274.log)",
-				   gcode_dialect_to_string(o.dialect), (unsigned long long)seed, strerror(-r), dir);
-			if (r)
-				continue;
-			snprintf(path, sizeof path, "%s/out.canon", dir);
-			FILE *f = fopen(path, "r");
-			ASSERT(f);
-			struct check c = { .plan = &plan, .m = &m, .o = &o,
-					   .shift = { o.centre_origin ? plan.width / 2 : 0, o.centre_origin ? plan.height / 2 : 0 } };
-			check_canon(&c, f);
-			fclose(f);
-			check_pits(&c);
-			free(c.visits);
-			long_hops += c.long_hops;
+			long_hops += check_program(&plan, &m, &o, runs++);
 		}
 	}
 	/* the long-move rule was exercised, not just vacuously true */
 	EXPECT_MSG(long_hops >= 10, "only %zu long hops in all the runs", long_hops);
+}
+
+/* A board bowed 0.3 mm and twisted, probed on a coarse grid: in every
+ * dialect each pit is measured from the surface under it and no XY move
+ * comes closer to the surface than the clearance, pecks and long hops
+ * included. */
+TEST(rs274_drills_from_the_probed_surface_and_hops_over_it)
+{
+	if (access(RS274, X_OK) != 0)
+		SKIP(RS274 " (Debian linuxcnc-uspace) is not installed");
+	machine_t m;
+	char err[512] = "";
+	ASSERT_OK(machine_load(&m, "desktop-mill", err, sizeof err));
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 40, 30, 7) == 0);
+	_cleanup_heightmap_ heightmap_t map = { 0 };
+	ASSERT_OK(heightmap_init_grid(&map, 0, 0, plan.width, plan.height, 5, 4));
+	for (size_t j = 0; j < map.ny; j++)
+		for (size_t i = 0; i < map.nx; i++) {
+			double u = (double)i / (double)(map.nx - 1) * 2 - 1, v = (double)j / (double)(map.ny - 1) * 2 - 1;
+			map.z[j * map.nx + i] = 0.3 * (1 - u * u) + 0.1 * u * v - 0.1;
+		}
+	int run = 100;
+	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++)
+		for (int variant = 0; variant < 3; variant++) {
+			gcode_options_t o;
+			gcode_options_init(&o);
+			o.dialect = (gcode_dialect_t)dialect;
+			o.surface = &map;
+			o.clearance = 0.15;
+			o.peck = variant == 1 ? 0.35 : 0;
+			o.long_move = variant == 2 ? 3 : 0;
+			o.centre_origin = variant == 2;
+			check_program(&plan, &m, &o, run++);
+		}
+	/* and a pit off the map is refused, naming it */
+	gcode_options_t o;
+	gcode_options_init(&o);
+	_cleanup_heightmap_ heightmap_t small = { 0 };
+	ASSERT_OK(heightmap_init_grid(&small, 0, 0, plan.width / 2, plan.height, 2, 2));
+	o.surface = &small;
+	_cleanup_gcode_program_ gcode_program_t p = { 0 };
+	EXPECT(gcode_generate(&plan, &m, &o, &p, err, sizeof err) == -EDOM);
+	EXPECT_MSG(strstr(err, "lies outside the height map") != NULL, "%s", err);
 }
 
 TEST(rs274_agrees_that_a_broken_program_is_broken)
