@@ -195,6 +195,8 @@ int cmd_resume(int argc, char **argv)
 			   json_pack("{s:b}", "machine_unmoved", unmoved));
 }
 int cmd_cancel(int argc, char **argv) { return simple(argc, argv, "cancel", "ID", 1, false); }
+/* The plate cycle: a fresh plate is on the machine. */
+int cmd_ready(int argc, char **argv) { return simple(argc, argv, "ready", "", 0, true); }
 int cmd_approve(int argc, char **argv) { return simple(argc, argv, "approve", "ID", 1, false); }
 int cmd_move(int argc, char **argv) { return simple(argc, argv, "move", "ID POSITION", 2, false); }
 
@@ -298,10 +300,28 @@ int cmd_job(int argc, char **argv)
 	return EXIT_OK;
 }
 
+static double number_at(const json_t *array, size_t i)
+{
+	return json_number_value(json_array_get(array, i));
+}
+
+static void print_machine(const json_t *m)
+{
+	printf("machine   %s%s%s\n", str(m, "state"), *str(m, "device") ? " on " : "", str(m, "device"));
+	json_t *wpos = json_object_get(m, "wpos"), *mpos = json_object_get(m, "mpos");
+	if (json_is_array(wpos) && json_is_array(mpos))
+		printf("position  work X%.3f Y%.3f Z%.3f, machine X%.3f Y%.3f Z%.3f\n", number_at(wpos, 0),
+		       number_at(wpos, 1), number_at(wpos, 2), number_at(mpos, 0), number_at(mpos, 1), number_at(mpos, 2));
+	if (json_object_get(m, "feed"))
+		printf("motion    feed %.0f mm/min, spindle %.0f rpm%s%s\n", json_number_value(json_object_get(m, "feed")),
+		       json_number_value(json_object_get(m, "spindle")), *str(m, "request") ? "; doing: " : "",
+		       str(m, "request"));
+}
+
 static void print_status(const json_t *s)
 {
 	json_t *m = json_object_get(s, "machine"), *q = json_object_get(s, "queue"), *j = json_object_get(s, "job");
-	printf("machine   %s%s%s\n", str(m, "state"), *str(m, "device") ? " on " : "", str(m, "device"));
+	print_machine(m);
 	if (json_is_object(j)) {
 		char p[64];
 		progress_text(json_object_get(j, "progress"), p, sizeof p);
@@ -322,9 +342,82 @@ static void print_status(const json_t *s)
 	printf("queue     %lld waiting%s%s%s\n", (long long)json_integer_value(json_object_get(q, "waiting")),
 	       json_is_true(json_object_get(q, "paused")) ? ", paused: " : "", str(q, "reason"),
 	       json_is_true(json_object_get(q, "autostart")) ? "" : " (autostart off)");
+	json_int_t plate = json_integer_value(json_object_get(q, "plate_used_by"));
+	if (plate)
+		printf("plate     used by job %lld: load a fresh plate, then `pitmill ready`\n", (long long)plate);
 	json_t *spindle = json_object_get(s, "spindle");
 	if (json_is_object(spindle))
 		printf("spindle   %s\n", str(spindle, "state"));
+	if (*str(s, "next"))
+		printf("next      %s\n", str(s, "next"));
+}
+
+static const char machine_usage[] =
+	"unlock | home | goto [X..] [Y..] [Z..] | zero [X[..]] [Y[..]] [Z[..]] | spindle on RPM | spindle off";
+
+/* "X12.5" (or "x12.5") into the request; a bare letter only where `bare`
+ * (zero: that axis becomes 0). */
+static int axis_word(const char *word, bool bare, json_t *args)
+{
+	const char *axis = strchr("xyzXYZ", word[0]);
+	if (!word[0] || !axis) {
+		fprintf(stderr, "pitmill machine: '%s' is not an axis word; use X, Y or Z followed by mm (X10.5)\n", word);
+		return EXIT_USAGE;
+	}
+	char key[2] = { "xyz"[(axis - "xyzXYZ") % 3], 0 };
+	double v = 0;
+	if (!word[1] && !bare) {
+		fprintf(stderr, "pitmill machine: '%s' needs a position in mm (%s10.5)\n", word, word);
+		return EXIT_USAGE;
+	}
+	if (word[1] && parse_real(word + 1, -1e4, 1e4, &v) < 0) {
+		fprintf(stderr, "pitmill machine: '%s': '%s' is not a number of mm\n", word, word + 1);
+		return EXIT_USAGE;
+	}
+	json_object_set_new(args, key, json_real(v));
+	return -1;
+}
+
+/* pitmill machine ACTION ...: answered once the controller has confirmed it. */
+int cmd_machine(int argc, char **argv)
+{
+	common_opts_t o;
+	int r = parse_common(argc, argv, machine_usage, &o);
+	if (r >= 0)
+		return r;
+	if (optind >= argc)
+		return usage_error(argv[0], machine_usage);
+	const char *action = argv[optind++];
+	json_t *args = json_pack("{s:s}", "action", action);
+	if (!strcmp(action, "goto") || !strcmp(action, "zero")) {
+		for (; optind < argc; optind++)
+			if ((r = axis_word(argv[optind], !strcmp(action, "zero"), args)) >= 0)
+				return json_decref(args), r;
+	} else if (!strcmp(action, "spindle")) {
+		bool on = optind < argc && !strcmp(argv[optind], "on");
+		if (optind >= argc || (!on && strcmp(argv[optind], "off")) || argc - optind != (on ? 2 : 1))
+			return json_decref(args), usage_error(argv[0], machine_usage);
+		json_object_set_new(args, "on", json_boolean(on));
+		double rpm;
+		if (on && parse_real(argv[optind + 1], 1, 1e6, &rpm) < 0) {
+			fprintf(stderr, "pitmill machine spindle on: '%s' is not a speed in rpm\n", argv[optind + 1]);
+			return json_decref(args), EXIT_USAGE;
+		}
+		if (on)
+			json_object_set_new(args, "rpm", json_real(rpm));
+	} else if (optind != argc)
+		return json_decref(args), usage_error(argv[0], machine_usage);
+	json_t *reply;
+	if ((r = call(&o, "machine", args, -1, &reply)) >= 0)
+		return r;
+	if (o.json)
+		print_json(reply);
+	else {
+		printf("machine %s: done\n", action);
+		print_machine(json_object_get(reply, "machine"));
+	}
+	json_decref(reply);
+	return EXIT_OK;
 }
 
 int cmd_status(int argc, char **argv)

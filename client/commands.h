@@ -49,5 +49,7 @@ PITMILL_COMMAND(cmd_cancel);
 PITMILL_COMMAND(cmd_approve);
 PITMILL_COMMAND(cmd_move);
 PITMILL_COMMAND(cmd_preview);
+PITMILL_COMMAND(cmd_ready);
+PITMILL_COMMAND(cmd_machine);
 
 #endif

@@ -38,6 +38,8 @@ static const struct command commands[] = {
 	{ "approve", cmd_approve, "ID                approve a planned job" },
 	{ "move", cmd_move, "ID POSITION         reorder the queue" },
 	{ "preview", cmd_preview, "ID -o P.png       fetch a job's preview" },
+	{ "ready", cmd_ready, "                   a fresh plate is loaded: the next job may start" },
+	{ "machine", cmd_machine, "unlock|home|goto|zero|spindle   set the machine up between jobs" },
 };
 
 static void usage(FILE *f)

@@ -8,6 +8,7 @@
  * client never silently means a default.
  */
 #include "daemon/commands.h"
+#include "daemon/commands_machine.h"
 #include "daemon/session.h"
 #include "daemon/spool.h"
 #include "common/log.h"
@@ -445,6 +446,8 @@ static const struct command {
 
 void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 {
+	if (commands_machine_dispatch(d, c, req))
+		return;
 	const struct command *cmd = NULL;
 	for (size_t i = 0; i < ARRAY_SIZE(commands) && !cmd; i++)
 		if (!strcmp(req->cmd, commands[i].name))
@@ -453,7 +456,7 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 		log_info("uid %u: unknown command \"%.64s\"", (unsigned)c->uid, req->cmd);
 		client_error(c, req->id, PROTO_E_UNKNOWN_CMD,
 			     "unknown command \"%.64s\"; known: submit, jobs, job, status, watch, hold, resume, cancel, "
-			     "approve, move, preview",
+			     "approve, move, preview, ready, machine",
 			     req->cmd);
 		return;
 	}

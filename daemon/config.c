@@ -30,6 +30,7 @@ void config_init(daemon_config_t *cfg)
 		.keep_finished_usec = 7ull * 86400 * 1000000,
 		.approval_required = false,
 		.autostart = true,
+		.plate_cycle = true,
 	};
 	params_defaults(&cfg->job);
 	spindle_config_defaults(&cfg->spindle_cfg);
@@ -162,8 +163,10 @@ static int daemon_key(struct parse_state *st, const char *key, const char *value
 
 static int job_key(struct parse_state *st, const char *key, const char *value)
 {
-	if (!strcmp(key, "approval_required") || !strcmp(key, "autostart")) {
-		bool *dst = !strcmp(key, "autostart") ? &st->cfg->autostart : &st->cfg->approval_required;
+	if (!strcmp(key, "approval_required") || !strcmp(key, "autostart") || !strcmp(key, "plate_cycle")) {
+		bool *dst = !strcmp(key, "autostart")	 ? &st->cfg->autostart
+			    : !strcmp(key, "plate_cycle") ? &st->cfg->plate_cycle
+							  : &st->cfg->approval_required;
 		if (parse_boolean(value, dst) < 0)
 			return fail(st, "job", key, value, "yes or no");
 		return 1;
@@ -171,7 +174,7 @@ static int job_key(struct parse_state *st, const char *key, const char *value)
 	char msg[384];
 	if (params_set(&st->cfg->job, key, value, msg, sizeof msg) < 0) {
 		snprintf(st->err, sizeof st->err, "%s:%u: [job] %s%s", st->path, st->line, msg,
-			 strncmp(msg, "unknown", 7) ? "" : ", approval_required, autostart");
+			 strncmp(msg, "unknown", 7) ? "" : ", approval_required, autostart, plate_cycle");
 		return 0;
 	}
 	return 1;

@@ -59,6 +59,7 @@ typedef struct daemon_config {
 
 	job_params_t job;                      /* [job] plan defaults */
 	bool approval_required, autostart;
+	bool plate_cycle;                      /* after a job, the next waits for `ready` (a fresh plate) */
 
 	config_section_t machine, spindle;
 	spindle_config_t spindle_cfg;          /* [spindle], checked at load */

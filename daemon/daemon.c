@@ -258,9 +258,12 @@ json_t *daemon_status(daemon_t *d)
 	for (size_t i = 0; i < d->queue.n; i++)
 		waiting += d->queue.jobs[i]->state == JOB_QUEUED || d->queue.jobs[i]->state == JOB_PLANNED ||
 			   d->queue.jobs[i]->state == JOB_AWAITING_APPROVAL;
-	json_t *o = json_pack("{s:o,s:{s:b,s:s,s:I,s:b,s:b}}", "machine", session_status_json(d), "queue", "paused",
-			      d->queue.paused, "reason", d->queue.pause_reason, "waiting", (json_int_t)waiting,
-			      "autostart", d->cfg.autostart, "approval_required", d->cfg.approval_required);
+	char next[512];
+	session_next_step(d, next, sizeof next);
+	json_t *o = json_pack("{s:o,s:{s:b,s:s,s:I,s:b,s:b,s:b,s:I},s:s}", "machine", session_status_json(d), "queue",
+			      "paused", d->queue.paused, "reason", d->queue.pause_reason, "waiting", (json_int_t)waiting,
+			      "autostart", d->cfg.autostart, "approval_required", d->cfg.approval_required, "plate_cycle",
+			      d->cfg.plate_cycle, "plate_used_by", (json_int_t)d->queue.plate_used_by, "next", next);
 	if (!o)
 		return NULL;
 	json_object_set_new(o, "spindle", session_spindle_json(d));
@@ -527,6 +530,7 @@ void daemon_done(daemon_t *d)
 {
 	worker_free(d->worker);
 	session_free(d->session);
+	d->session = NULL;  /* the clients freed next ask it to forget them */
 	server_free(d->server);
 	sd_event_source_disable_unref(d->progress_timer);
 	sd_event_source_disable_unref(d->cleanup_timer);

@@ -43,7 +43,7 @@ json_t *job_state_to_json(const job_t *job)
 }
 
 static const char *const stop_cause_names[_JOB_STOP_CAUSE_MAX] = {
-	[JOB_STOP_FAULT] = "fault", [JOB_STOP_RESTART] = "restart",
+	[JOB_STOP_NONE] = "none", [JOB_STOP_FAULT] = "fault", [JOB_STOP_RESTART] = "restart",
 	[JOB_STOP_SHUTDOWN] = "shutdown", [JOB_STOP_DISCONNECT] = "disconnect",
 };
 
@@ -72,7 +72,7 @@ static int recovery_from_json(job_t *job, const json_t *obj, char *err, size_t e
 	if (!rec)
 		return 0;  /* written before pitmilld kept it */
 	json_t *offset = NULL;
-	const char *cause = stop_cause_names[JOB_STOP_FAULT];
+	const char *cause = stop_cause_names[JOB_STOP_NONE];
 	int lost = 0;
 	json_error_t jerr;
 	if (json_unpack_ex((json_t *)rec, &jerr, 0, "{s?s,s?b,s?o}", "stop_cause", &cause, "position_lost", &lost,
@@ -82,6 +82,8 @@ static int recovery_from_json(job_t *job, const json_t *obj, char *err, size_t e
 		snprintf(err, errsz, "state.json: recovery: %s", jerr.text);
 		return -EINVAL;
 	}
+	/* A cause this pitmilld does not know is treated as a fault: an
+	 * operator looks. */
 	job->stop_cause = JOB_STOP_FAULT;
 	for (int c = 0; c < _JOB_STOP_CAUSE_MAX; c++)
 		if (!strcmp(cause, stop_cause_names[c]))

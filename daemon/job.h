@@ -58,6 +58,7 @@ static inline bool job_state_on_machine(job_state_t s)
  * auto_resume), and the reason of one stopped by a restart is made exact
  * once the controller tells whether it kept its position. */
 typedef enum job_stop_cause {
+	JOB_STOP_NONE,             /* not stopped: it completed, failed, was cancelled, or runs */
 	JOB_STOP_FAULT,            /* alarm, reset, stall, spindle: an operator looks */
 	JOB_STOP_RESTART,          /* pitmilld died while the job ran (crash, kill, power loss) */
 	JOB_STOP_SHUTDOWN,         /* SIGTERM held the job */

@@ -53,6 +53,23 @@ int daemon_gcode_options(const daemon_config_t *cfg, gcode_options_t *o, char *e
 	return 0;
 }
 
+/* The plate the job was planned for, laid on the table at the profile's
+ * plate_at, lies inside the machine's travel: a plate that overhangs the
+ * envelope cannot be the plate the operator loaded for this machine. */
+static int check_plate_fits(const plan_t *plan, const machine_t *m, char *err, size_t errsz)
+{
+	const double size[2] = { plan->width, plan->height };
+	for (int a = 0; a < 2; a++)
+		if (m->plate_at[a] + size[a] > m->travel[a] + 1e-9) {
+			snprintf(err, errsz, "the job's plate is %g x %g mm, but machine '%s' has %g mm of %c travel from "
+				 "the plate corner at %c%g: plan it for a smaller plate, or fix the profile's travel and "
+				 "plate_at", plan->width, plan->height, m->name, m->travel[a] - m->plate_at[a], "XY"[a],
+				 "XY"[a], m->plate_at[a]);
+			return -EDOM;
+		}
+	return 0;
+}
+
 int job_program_build(daemon_t *d, job_t *job, size_t first_pit, gcode_program_t *ret, char *err, size_t errsz)
 {
 	char path[PATH_MAX];
@@ -73,6 +90,9 @@ int job_program_build(daemon_t *d, job_t *job, size_t first_pit, gcode_program_t
 		return r;
 	machine_t machine;
 	r = daemon_machine_profile(&d->cfg, &machine, err, errsz);
+	if (r < 0)
+		return r;
+	r = check_plate_fits(&plan, &machine, err, errsz);
 	if (r < 0)
 		return r;
 	gcode_options_t o;

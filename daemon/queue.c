@@ -125,7 +125,7 @@ int queue_save(const queue_t *q, const char *spool)
 		return -ENOMEM;
 	for (size_t i = 0; i < q->n; i++)
 		ids[i] = q->jobs[i]->id;
-	return spool_save_queue(spool, ids, q->n, q->paused, q->pause_reason);
+	return spool_save_queue(spool, ids, q->n, q->paused, q->pause_reason, q->plate_used_by);
 }
 
 int queue_restore(queue_t *q, const char *spool, void (*on_stopped)(void *userdata, job_t *job), void *userdata)
@@ -141,7 +141,8 @@ int queue_restore(queue_t *q, const char *spool, void (*on_stopped)(void *userda
 		qsort(jobs, n, sizeof *jobs, by_id);
 	_cleanup_free_ unsigned *order = NULL;
 	size_t n_order;
-	r = spool_load_queue(spool, &order, &n_order, &q->paused, q->pause_reason, sizeof q->pause_reason);
+	r = spool_load_queue(spool, &order, &n_order, &q->paused, q->pause_reason, sizeof q->pause_reason,
+			     &q->plate_used_by);
 	if (r < 0)
 		log_warning(r, "spool: queue.json is unreadable (%s); jobs keep the order of their ids", strerror(-r));
 	/* First the jobs queue.json names, in its order; then the rest by id. */

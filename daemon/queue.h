@@ -8,7 +8,8 @@
  * cuts: an alarm, a fault, a failed or cancelled job on the machine, a job
  * that came back stopped. Only an operator's resume unpauses it. A planned
  * job starts by itself only when autostart is on and the queue is not
- * paused — that is, the previous job on the machine completed cleanly.
+ * paused — that is, the previous job on the machine completed cleanly —
+ * and, with the plate cycle, once an operator has confirmed a fresh plate.
  */
 #ifndef PITMILL_DAEMON_QUEUE_H
 #define PITMILL_DAEMON_QUEUE_H
@@ -23,6 +24,10 @@ typedef struct queue {
 	size_t n;
 	bool paused;
 	char pause_reason[256];
+	/* The plate cycle ([job] plate_cycle): the job that cut the plate on
+	 * the machine, so no job starts until an operator confirms a fresh one
+	 * (`ready`); 0 while a fresh plate is loaded. */
+	unsigned plate_used_by;
 	unsigned next_id;
 } queue_t;
 

@@ -3,6 +3,7 @@
  */
 #include "daemon/server.h"
 #include "daemon/commands.h"
+#include "daemon/commands_machine.h"
 #include "common/log.h"
 #include "common/macro.h"
 
@@ -36,6 +37,7 @@ static void client_free(client_t *c)
 			break;
 		}
 	s->n_clients--;
+	commands_machine_client_gone(s->daemon, c);
 	sd_event_source_disable_unref(c->io);
 	close(c->fd);
 	frame_reader_free(&c->in);

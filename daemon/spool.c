@@ -242,12 +242,14 @@ int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n, unsigned *re
 	return 0;
 }
 
-int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paused, const char *pause_reason)
+int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paused, const char *pause_reason,
+		     unsigned plate_used_by)
 {
 	json_t *order = json_array();
 	for (size_t i = 0; order && i < n; i++)
 		json_array_append_new(order, json_integer(ids[i]));
-	json_t *q = json_pack("{s:o,s:b,s:s}", "order", order, "paused", paused, "pause_reason", pause_reason);
+	json_t *q = json_pack("{s:o,s:b,s:s,s:I}", "order", order, "paused", paused, "pause_reason", pause_reason,
+			      "plate_used_by", (json_int_t)plate_used_by);
 	if (!q)
 		return -ENOMEM;
 	_cleanup_free_ char *text = json_dumps(q, JSON_INDENT(2));
@@ -260,7 +262,8 @@ int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paus
 	return write_file_atomic(path, text, strlen(text), 0640);
 }
 
-int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused, char *reason, size_t reasonsz)
+int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused, char *reason, size_t reasonsz,
+		     unsigned *plate_used_by)
 {
 	char path[PATH_MAX];
 	if ((size_t)snprintf(path, sizeof path, "%s/queue.json", spool) >= sizeof path)
@@ -269,6 +272,7 @@ int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused,
 	*n = 0;
 	*paused = false;
 	reason[0] = 0;
+	*plate_used_by = 0;
 	_cleanup_free_ char *text = NULL;
 	size_t len;
 	int r = read_file_full(path, 16 << 20, &text, &len);
@@ -285,6 +289,8 @@ int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused,
 	*paused = json_is_true(json_object_get(q, "paused"));
 	const char *why = json_string_value(json_object_get(q, "pause_reason"));
 	snprintf(reason, reasonsz, "%s", why ? why : "");
+	json_int_t plate = json_integer_value(json_object_get(q, "plate_used_by"));
+	*plate_used_by = plate > 0 && plate <= UINT32_MAX ? (unsigned)plate : 0;
 	unsigned *list = calloc(json_array_size(order) + 1, sizeof *list);
 	if (!list) {
 		json_decref(q);

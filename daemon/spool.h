@@ -60,8 +60,11 @@ int spool_remove_job(const char *spool, unsigned id);
  * of any job directory, loadable or not, goes to *ret_highest_id. */
 int spool_load_jobs(const char *spool, job_t ***ret, size_t *ret_n, unsigned *ret_highest_id);
 
-/* queue.json: {"order":[ids...],"paused":bool,"pause_reason":"..."} */
-int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paused, const char *pause_reason);
-int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused, char *reason, size_t reasonsz);
+/* queue.json: {"order":[ids...],"paused":bool,"pause_reason":"...","plate_used_by":id}; plate_used_by
+ * is the job that cut the plate on the machine, 0 while a fresh one is loaded. */
+int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paused, const char *pause_reason,
+		     unsigned plate_used_by);
+int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused, char *reason, size_t reasonsz,
+		     unsigned *plate_used_by);
 
 #endif

@@ -182,6 +182,9 @@ class Daemon:
             f.write(text.replace("spindle_max = 1000", "spindle_max = 24000"))
         with open(self.config, "w") as f:
             f.write("[daemon]\nsocket = %s\nspool = %s\nsubmit_group =\noperator_group =\n" % (self.socket, self.spool))
+            # Tests that cut several jobs do not change plates: the plate
+            # cycle's own test turns it on.
+            f.write("[job]\nplate_cycle = no\n")
             f.write("[machine]\nprofile = %s\n" % profile)
             f.write(self.extra)
 
