@@ -27,6 +27,15 @@ struct server {
 	unsigned next_serial;
 };
 
+/* Requests one client may have answered in one turn of the loop; the rest
+ * of what it sent waits for its next turn, after every other ready source
+ * has had one. */
+#define CLIENT_LINES_PER_TURN 16
+/* Unsent output past which a client's requests wait until it reads: half of
+ * max_output, at most 256 KiB. One reply may still go over it, events to a
+ * watcher may too, and only max_output drops a client. */
+#define CLIENT_OUTPUT_HIGH_WATER (256u * 1024)
+
 static void client_free(client_t *c)
 {
 	server_t *s = c->server;
@@ -37,6 +46,7 @@ static void client_free(client_t *c)
 		}
 	s->n_clients--;
 	sd_event_source_disable_unref(c->io);
+	sd_event_source_disable_unref(c->backlog_source);
 	close(c->fd);
 	frame_reader_free(&c->in);
 	frame_writer_free(&c->out);
@@ -44,12 +54,22 @@ static void client_free(client_t *c)
 	free(c);
 }
 
+/* Backpressure: a client that does not read its replies is not read from. */
+static bool client_output_full(const client_t *c)
+{
+	return c->out.len >= MIN(c->out.max_buffer / 2, (size_t)CLIENT_OUTPUT_HIGH_WATER);
+}
+
 static void client_update_events(client_t *c)
 {
-	uint32_t ev = c->closing ? 0 : EPOLLIN;
+	bool take_input = !c->closing && !c->dead && !client_output_full(c);
+	uint32_t ev = take_input ? EPOLLIN : 0;
 	if (frame_pending(&c->out))
 		ev |= EPOLLOUT;
 	sd_event_source_set_io_events(c->io, ev);
+	/* Lines already read wait for no socket event: a turn of their own
+	 * serves them. */
+	sd_event_source_set_enabled(c->backlog_source, take_input && c->backlog ? SD_EVENT_ONESHOT : SD_EVENT_OFF);
 }
 
 /* Writes what the socket takes; closes a client that is done or broken. */
@@ -62,6 +82,8 @@ static int client_flush(client_t *c)
 		client_free(c);
 		return -1;
 	}
+	if (r == 0)
+		frame_writer_release(&c->out);
 	client_update_events(c);
 	return 0;
 }
@@ -179,10 +201,49 @@ static void client_handle_line(client_t *c, const char *line, size_t len)
 	proto_request_done(&req);
 }
 
-static void client_read(client_t *c)
+/* Why the line loop stopped: the reader's verdict once no line is left. */
+static void client_check_input(client_t *c, int r)
 {
-	for (;;) {
-		int r = frame_read(&c->in, c->fd);
+	if (r == -EMSGSIZE) {
+		log_info("client %u (uid %u): request line over the limit, closing", c->serial, (unsigned)c->uid);
+		client_error(c, NULL, PROTO_E_TOO_LONG,
+			     "a request line may be at most %llu bytes (%llu with image_base64); closing",
+			     (unsigned long long)c->server->daemon->cfg.max_line,
+			     (unsigned long long)c->server->daemon->cfg.max_inline_line);
+		c->closing = true;
+	} else if (c->in.fd_overflow) {
+		client_error(c, NULL, PROTO_E_BAD_REQUEST,
+			     "too many file descriptors passed (at most %d pending); closing", FRAME_MAX_FDS);
+		c->closing = true;
+	}
+}
+
+/* One turn: the lines already read, then more from the socket, until the
+ * turn's budget is spent, the client's unsent output is full, or the socket
+ * has nothing more. Lines left over set `backlog` for a later turn. */
+static void client_serve(client_t *c)
+{
+	unsigned budget = CLIENT_LINES_PER_TURN;
+	c->backlog = false;
+	while (!c->closing && !c->dead) {
+		char *line;
+		size_t len;
+		int r = 0;
+		while (!(c->backlog = budget == 0 || client_output_full(c)) &&
+		       (r = frame_next_line(&c->in, &line, &len)) == 1) {
+			budget--;
+			if (len > 0)
+				client_handle_line(c, line, len);
+			frame_drop_line_fds(&c->in);
+			if (c->closing || c->dead)
+				return;
+		}
+		if (c->backlog)
+			return;
+		client_check_input(c, r);
+		if (c->closing)
+			return;
+		r = frame_read(&c->in, c->fd);
 		if (r == -EAGAIN)
 			break;
 		if (r <= 0) {
@@ -190,32 +251,9 @@ static void client_read(client_t *c)
 				log_debug("client %u: read failed: %s", c->serial, strerror(-r));
 			/* End of stream: answer nothing more, but let queued output go. */
 			c->closing = true;
-			break;
 		}
-		char *line;
-		size_t len;
-		while (!c->closing && (r = frame_next_line(&c->in, &line, &len)) == 1) {
-			if (len > 0)
-				client_handle_line(c, line, len);
-			frame_drop_line_fds(&c->in);
-		}
-		if (r == -EMSGSIZE && !c->closing) {
-			log_info("client %u (uid %u): request line over the limit, closing", c->serial,
-				 (unsigned)c->uid);
-			client_error(c, NULL, PROTO_E_TOO_LONG,
-				     "a request line may be at most %llu bytes (%llu with image_base64); closing",
-				     (unsigned long long)c->server->daemon->cfg.max_line,
-				     (unsigned long long)c->server->daemon->cfg.max_inline_line);
-			c->closing = true;
-		}
-		if (c->in.fd_overflow && !c->closing) {
-			client_error(c, NULL, PROTO_E_BAD_REQUEST,
-				     "too many file descriptors passed (at most %d pending); closing", FRAME_MAX_FDS);
-			c->closing = true;
-		}
-		if (c->closing)
-			break;
 	}
+	frame_reader_release(&c->in);
 }
 
 static int on_client(sd_event_source *s, int fd, uint32_t revents, void *userdata)
@@ -223,8 +261,18 @@ static int on_client(sd_event_source *s, int fd, uint32_t revents, void *userdat
 	client_t *c = userdata;
 	if (c->dead)
 		return 0;
-	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing)
-		client_read(c);
+	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing && !client_output_full(c))
+		client_serve(c);
+	client_flush(c);
+	return 0;
+}
+
+static int on_client_backlog(sd_event_source *s, void *userdata)
+{
+	client_t *c = userdata;
+	if (c->dead)
+		return 0;
+	client_serve(c);
 	client_flush(c);
 	return 0;
 }
@@ -290,10 +338,15 @@ static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userd
 		c->next = s->clients;
 		s->clients = c;
 		s->n_clients++;
-		if (sd_event_add_io(d->event, &c->io, cfd, EPOLLIN, on_client, c) < 0) {
+		if (sd_event_add_io(d->event, &c->io, cfd, EPOLLIN, on_client, c) < 0 ||
+		    sd_event_add_defer(d->event, &c->backlog_source, on_client_backlog, c) < 0 ||
+		    sd_event_source_set_enabled(c->backlog_source, SD_EVENT_OFF) < 0) {
 			client_free(c);
 			continue;
 		}
+		/* The hello first, even to a client refused: it says who answers
+		 * and which protocol, so the refusal that follows reads right. */
+		send_hello(c);
 		if (s->n_clients > d->cfg.max_clients) {
 			log_warning(0, "client %u (uid %u): refused, %u clients connected (max_clients)", c->serial,
 				    (unsigned)c->uid, d->cfg.max_clients);
@@ -304,7 +357,6 @@ static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userd
 			continue;
 		}
 		log_debug("client %u: connected, uid %u pid %d", c->serial, (unsigned)c->uid, (int)c->pid);
-		send_hello(c);
 	}
 }
 

@@ -25,6 +25,7 @@ typedef struct client {
 	unsigned serial;              /* for the log */
 	int fd;
 	sd_event_source *io;
+	sd_event_source *backlog_source; /* a turn for lines read but not served yet */
 	frame_reader_t in;
 	frame_writer_t out;
 	uid_t uid;
@@ -33,6 +34,7 @@ typedef struct client {
 	gid_t *groups;                /* supplementary groups */
 	size_t n_groups;
 	bool watching;
+	bool backlog;                 /* complete lines wait in `in` for the next turn */
 	bool closing;                 /* close once the output is written */
 	bool dead;                    /* dropped: freed by the server's reaper */
 	struct client *next;

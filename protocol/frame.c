@@ -154,6 +154,15 @@ int frame_next_line(frame_reader_t *r, char **line, size_t *len)
 	return 1;
 }
 
+void frame_reader_release(frame_reader_t *r)
+{
+	if (r->len > 0)
+		return;
+	free(r->buf);
+	r->buf = NULL;
+	r->start = r->cap = r->scanned = 0;
+}
+
 static void reader_forget_fd(frame_reader_t *r, size_t i)
 {
 	r->n_fds--;
@@ -187,6 +196,15 @@ void frame_writer_free(frame_writer_t *w)
 {
 	free(w->buf);
 	*w = (frame_writer_t){ 0 };
+}
+
+void frame_writer_release(frame_writer_t *w)
+{
+	if (w->len > 0)
+		return;
+	free(w->buf);
+	w->buf = NULL;
+	w->start = w->cap = 0;
 }
 
 int frame_queue(frame_writer_t *w, const void *data, size_t len)

@@ -17,9 +17,15 @@
  * request may take only descriptors that arrived no later than the end of
  * its own line. (A sender passes a descriptor with the bytes of one line,
  * as frame_send_fds does.) Once a request is handled, those it
- * left are closed: a refused request's descriptor never passes to the next. The writer is a buffer in front of a non-blocking
- * socket: queueing never blocks, and a peer that does not read until the
- * buffer passes its cap is the caller's to drop.
+ * left are closed: a refused request's descriptor never passes to the next.
+ *
+ * The writer is a buffer in front of a non-blocking socket: queueing never
+ * blocks, and a peer that does not read until the buffer passes its cap is
+ * the caller's to drop (or, better, to stop reading from before that).
+ * Both buffers give their memory back once they are empty
+ * (frame_reader_release, frame_writer_release), so a thousand idle
+ * connections cost no more than their structures, and a burst leaves no
+ * megabytes behind.
  */
 #ifndef PITMILL_PROTOCOL_FRAME_H
 #define PITMILL_PROTOCOL_FRAME_H
@@ -59,6 +65,8 @@ int frame_take_fd(frame_reader_t *r);
 /* Closes the descriptors the last line returned (and earlier ones) brought
  * and nobody took; those that came with later lines stay. */
 void frame_drop_line_fds(frame_reader_t *r);
+/* Frees the buffer if no unread byte is left in it. */
+void frame_reader_release(frame_reader_t *r);
 /* Whether the line is allowed the inline-image bound. */
 bool frame_line_may_be_large(const char *text, size_t len);
 
@@ -76,6 +84,8 @@ int frame_queue(frame_writer_t *w, const void *data, size_t len);
  * 1 when bytes remain (wait for POLLOUT), or a negative errno. */
 int frame_flush(frame_writer_t *w, int fd);
 static inline bool frame_pending(const frame_writer_t *w) { return w->len > 0; }
+/* Frees the buffer if nothing is left to write. */
+void frame_writer_release(frame_writer_t *w);
 
 /* Blocking send of one buffer with descriptors attached to its first byte
  * (for clients). */
