@@ -18,6 +18,18 @@ void log_set_ident(const char *ident);
 /* Logs and returns `error` (a negative errno) so callers can `return log_error(r, ...)`. */
 int log_at(enum log_level level, int error, const char *fmt, ...) _printf_(3, 4);
 
+/* A limiter for messages a peer can cause at will (a client's bad
+ * requests): at most LOG_RATELIMIT_BURST of them pass per
+ * LOG_RATELIMIT_INTERVAL_USEC; the first to pass after a quiet spell says
+ * how many were left out. Zero-initialised, it is ready. */
+#define LOG_RATELIMIT_BURST 20
+#define LOG_RATELIMIT_INTERVAL_USEC (10 * 1000000ull)
+typedef struct log_ratelimit {
+	unsigned long long window_start_usec;
+	unsigned passed, suppressed;
+} log_ratelimit_t;
+void log_ratelimited(log_ratelimit_t *rl, enum log_level level, const char *fmt, ...) _printf_(3, 4);
+
 #define log_error(r, ...)   log_at(LOG_LEVEL_ERR, (r), __VA_ARGS__)
 #define log_warning(r, ...) log_at(LOG_LEVEL_WARNING, (r), __VA_ARGS__)
 #define log_notice(...)     log_at(LOG_LEVEL_NOTICE, 0, __VA_ARGS__)

@@ -433,14 +433,15 @@ static int cmd_preview(command_ctx_t *ctx)
 static const struct command {
 	const char *name;
 	enum role role;
+	bool changes;             /* acts on jobs or the machine (logged at info) */
 	command_fn fn;
 } commands[] = {
-	{ "submit", ROLE_SUBMIT, cmd_submit },   { "jobs", ROLE_SUBMIT, cmd_jobs },
-	{ "job", ROLE_SUBMIT, cmd_job },         { "status", ROLE_SUBMIT, cmd_status },
-	{ "watch", ROLE_SUBMIT, cmd_watch },     { "preview", ROLE_SUBMIT, cmd_preview },
-	{ "hold", ROLE_OPERATE, cmd_hold },      { "resume", ROLE_OPERATE, cmd_resume },
-	{ "cancel", ROLE_OPERATE, cmd_cancel },  { "approve", ROLE_OPERATE, cmd_approve },
-	{ "move", ROLE_OPERATE, cmd_move },
+	{ "submit", ROLE_SUBMIT, true, cmd_submit },   { "jobs", ROLE_SUBMIT, false, cmd_jobs },
+	{ "job", ROLE_SUBMIT, false, cmd_job },        { "status", ROLE_SUBMIT, false, cmd_status },
+	{ "watch", ROLE_SUBMIT, false, cmd_watch },    { "preview", ROLE_SUBMIT, false, cmd_preview },
+	{ "hold", ROLE_OPERATE, true, cmd_hold },      { "resume", ROLE_OPERATE, true, cmd_resume },
+	{ "cancel", ROLE_OPERATE, true, cmd_cancel },  { "approve", ROLE_OPERATE, true, cmd_approve },
+	{ "move", ROLE_OPERATE, true, cmd_move },
 };
 
 void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
@@ -450,7 +451,7 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 		if (!strcmp(req->cmd, commands[i].name))
 			cmd = &commands[i];
 	if (!cmd) {
-		log_info("uid %u: unknown command \"%.64s\"", (unsigned)c->uid, req->cmd);
+		client_log_refusal(c, LOG_LEVEL_INFO, "unknown command \"%.64s\"", req->cmd);
 		client_error(c, req->id, PROTO_E_UNKNOWN_CMD,
 			     "unknown command \"%.64s\"; known: submit, jobs, job, status, watch, hold, resume, cancel, "
 			     "approve, move, preview",
@@ -460,7 +461,7 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 	bool allowed = cmd->role == ROLE_OPERATE ? client_may_operate(c, &d->cfg) : client_may_submit(c, &d->cfg);
 	if (!allowed) {
 		const char *group = cmd->role == ROLE_OPERATE ? d->cfg.operator_group : d->cfg.submit_group;
-		log_notice("uid %u: %s refused (not permitted)", (unsigned)c->uid, cmd->name);
+		client_log_refusal(c, LOG_LEVEL_NOTICE, "%s refused (not permitted)", cmd->name);
 		client_error(c, req->id, PROTO_E_DENIED,
 			     "uid %u may not %s: that needs root or membership of group \"%s\"%s", (unsigned)c->uid,
 			     cmd->name, group, cmd->role == ROLE_OPERATE ? "" : " (or the operator group)");
@@ -469,11 +470,13 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 	command_ctx_t ctx = { .d = d, .c = c, .args = req->root, .reply = json_object() };
 	int r = ctx.reply ? cmd->fn(&ctx) : fail(&ctx, PROTO_E_INTERNAL, "out of memory");
 	if (r < 0) {
-		log_info("uid %u: %s failed: %s", (unsigned)c->uid, cmd->name, ctx.err);
+		client_log_refusal(c, LOG_LEVEL_INFO, "%s failed: %s", cmd->name, ctx.err);
 		client_error(c, req->id, ctx.code, "%s", ctx.err);
 		json_decref(ctx.reply);
 		return;
 	}
-	log_info("uid %u: %s", (unsigned)c->uid, cmd->name);
+	/* What changes something is told at info with who asked; reading
+	 * (status, jobs, ...), which a client may repeat at will, at debug. */
+	log_at(cmd->changes ? LOG_LEVEL_INFO : LOG_LEVEL_DEBUG, 0, "uid %u: %s", (unsigned)c->uid, cmd->name);
 	client_reply(c, req->id, ctx.reply);
 }

@@ -25,6 +25,7 @@ struct server {
 	client_t *clients;
 	size_t n_clients;
 	unsigned next_serial;
+	log_ratelimit_t refusals;   /* client_log_refusal's */
 };
 
 /* Requests one client may have answered in one turn of the loop; the rest
@@ -149,6 +150,16 @@ void client_error(client_t *c, const json_t *id, const char *code, const char *f
 	client_send(c, proto_encode_error(id, code, msg));
 }
 
+void client_log_refusal(client_t *c, enum log_level level, const char *fmt, ...)
+{
+	char msg[1024];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(msg, sizeof msg, fmt, ap);
+	va_end(ap);
+	log_ratelimited(&c->server->refusals, level, "client %u (uid %u): %s", c->serial, (unsigned)c->uid, msg);
+}
+
 void server_broadcast(server_t *s, const char *line)
 {
 	for (client_t *c = s->clients, *next; c; c = next) {
@@ -191,7 +202,7 @@ static void client_handle_line(client_t *c, const char *line, size_t len)
 	char err[512];
 	int r = proto_decode_request(line, len, d->cfg.max_line, &req, &code, err, sizeof err);
 	if (r < 0) {
-		log_info("client %u (uid %u): rejected request: %s", c->serial, (unsigned)c->uid, err);
+		client_log_refusal(c, LOG_LEVEL_INFO, "rejected request: %s", err);
 		client_send(c, proto_encode_error(req.id, code, err));
 		if (r == -EMSGSIZE)
 			c->closing = true;
@@ -205,7 +216,7 @@ static void client_handle_line(client_t *c, const char *line, size_t len)
 static void client_check_input(client_t *c, int r)
 {
 	if (r == -EMSGSIZE) {
-		log_info("client %u (uid %u): request line over the limit, closing", c->serial, (unsigned)c->uid);
+		client_log_refusal(c, LOG_LEVEL_INFO, "request line over the limit, closing");
 		client_error(c, NULL, PROTO_E_TOO_LONG,
 			     "a request line may be at most %llu bytes (%llu with image_base64); closing",
 			     (unsigned long long)c->server->daemon->cfg.max_line,
@@ -348,8 +359,8 @@ static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userd
 		 * and which protocol, so the refusal that follows reads right. */
 		send_hello(c);
 		if (s->n_clients > d->cfg.max_clients) {
-			log_warning(0, "client %u (uid %u): refused, %u clients connected (max_clients)", c->serial,
-				    (unsigned)c->uid, d->cfg.max_clients);
+			client_log_refusal(c, LOG_LEVEL_WARNING, "refused, %u clients connected (max_clients)",
+					   d->cfg.max_clients);
 			client_error(c, NULL, PROTO_E_BUSY, "pitmilld already serves %u clients (max_clients); try again later",
 				     d->cfg.max_clients);
 			c->closing = true;

@@ -13,6 +13,7 @@
 #ifndef PITMILL_DAEMON_SERVER_H
 #define PITMILL_DAEMON_SERVER_H
 
+#include "common/log.h"
 #include "daemon/daemon.h"
 #include "protocol/frame.h"
 #include "protocol/message.h"
@@ -50,6 +51,10 @@ size_t server_count_clients(const server_t *s);
 void client_send(client_t *c, char *line);
 void client_reply(client_t *c, const json_t *id, json_t *fields);
 void client_error(client_t *c, const json_t *id, const char *code, const char *fmt, ...) _printf_(4, 5);
+/* Logs what a client did wrong, "client N (uid U): ...", through a limiter
+ * the whole server shares (common/log.h): a client that repeats a bad
+ * request cannot flood the journal. */
+void client_log_refusal(client_t *c, enum log_level level, const char *fmt, ...) _printf_(3, 4);
 /* Sends a line to every watching client. */
 void server_broadcast(server_t *s, const char *line);
 /* A passed descriptor from this client, or -1. */
