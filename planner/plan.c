@@ -335,7 +335,7 @@ int plan_save(const plan_t *plan, const char *path)
 	int r = plan_to_json(plan, &text);
 	if (r < 0)
 		return r;
-	return write_file_atomic(path, text, strlen(text), 0644);
+	return write_output_file(path, text, strlen(text), 0644);
 }
 
 /* ------------------------------------------------------------ invariant */

@@ -245,7 +245,7 @@ int calib_layout_save(const calib_layout_t *l, const char *path, char *err, size
 	/* the reference patch lies beside the plate; its place is given in photo pixels when measuring */
 	json_object_set_new(root, "reference", json_null());
 	text = json_dumps(root, JSON_INDENT(1) | JSON_REAL_PRECISION(10));
-	r = text ? write_file_atomic(path, text, strlen(text), 0644) : -ENOMEM;
+	r = text ? write_output_file(path, text, strlen(text), 0644) : -ENOMEM;
 	if (r < 0)
 		errmsg(err, errsz, -EINVAL, "%s: cannot write the layout: %s", path, strerror(-r));
 out:

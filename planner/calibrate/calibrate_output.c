@@ -95,7 +95,7 @@ int calib_write_material(const calib_layout_t *l, const calib_result_t *r, const
 		if ((rr = image_write_png(file, s->v, s->width, s->height, 1, err, errsz)) < 0)
 			return rr;
 	}
-	rr = write_file_atomic(path, body, len, 0644);
+	rr = write_output_file(path, body, len, 0644);
 	if (rr < 0)
 		return errmsg(err, errsz, rr, "%s: cannot write the material: %s", path, strerror(-rr));
 	if (written)

@@ -22,6 +22,7 @@
  */
 #include "planner/cli/commands.h"
 #include "common/cli_options.h"
+#include "common/fileio.h"
 #include "common/macro.h"
 #include "common/parse.h"
 #include "planner/calibrate/calibrate.h"
@@ -31,6 +32,7 @@
 #include "planner/material.h"
 
 #include <getopt.h>
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
@@ -138,6 +140,17 @@ static int bad_option(int c, char **argv)
 	return usage_error("unknown option '%s'", argv[optind - 1]);
 }
 
+/* Every output writable before the work starts; else the message, -EIO. */
+static int check_outputs(const char *const *paths, size_t n)
+{
+	char err[2 * PATH_MAX + 256];
+	if (output_paths_check(paths, n, err, sizeof err) < 0) {
+		failed("%s", err);
+		return -EIO;
+	}
+	return 0;
+}
+
 /* A known material's pit, cell and cutting data as the pattern's defaults. */
 static void material_defaults(const char *name, calib_pattern_options_t *o)
 {
@@ -226,6 +239,9 @@ static int calibrate_pattern(int argc, char **argv)
 				   "LAST, and at most %d depths", depths, CALIB_MAX_DEPTHS);
 	if (!output || !layout_path)
 		return usage_error("-o PATTERN.nc and --layout LAYOUT.json are required");
+	const char *outputs[] = { output, layout_path, sheet };
+	if (check_outputs(outputs, ARRAY_SIZE(outputs)) < 0)
+		return EXIT_FAILED;
 	material_defaults(o.material, &o);
 	o.diameter = diameter > 0 ? diameter : o.diameter;
 	o.pitch = pitch > 0 ? pitch : diameter > 0 ? diameter + 0.2 : o.pitch;
@@ -322,6 +338,12 @@ static int calibrate_measure(int argc, char **argv)
 	const char *photo_path = argv[optind];
 	if (!layout_path || !have_corners || !have_reference || !have_albedo || !output)
 		return usage_error("--layout, --corners, --reference, --reference-albedo and -o are all required");
+	/* the sprites are written beside the material, so -o must name a file */
+	if (!strcmp(output, "-"))
+		return usage_error("-o -: the material's sprites are files beside it; name a NAME.material file");
+	const char *outputs[] = { output, plot };
+	if (check_outputs(outputs, ARRAY_SIZE(outputs)) < 0)
+		return EXIT_FAILED;
 
 	char err[1024];
 	_cleanup_calib_layout_ calib_layout_t layout = { 0 };

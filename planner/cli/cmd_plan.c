@@ -28,9 +28,11 @@
 #include "planner/planner.h"
 
 #include <jansson.h>
+#include <limits.h>
 #include <stdarg.h>
 #include <stdbool.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #define PLAN_ORDER_KICKS 50000
@@ -321,9 +323,19 @@ static void image_source_for(const char *image, image_source_t *src)
 	}
 }
 
+/* A FIFO's reader waits until something writes into it: say so, rather
+ * than sit silently at "load...". */
+static void announce_fifo_wait(const plan_cli_t *c)
+{
+	struct stat st;
+	if (c->report_fd < 0 && strcmp(c->image, "-") && stat(c->image, &st) == 0 && S_ISFIFO(st.st_mode))
+		fprintf(stderr, "pitmill %s: %s is a FIFO: waiting for a program to write the image into it "
+			"(Ctrl-C to stop)\n", c->command, c->image);
+}
+
 static int write_text(const char *path, const char *text)
 {
-	int r = write_file_atomic(path, text, strlen(text), 0644);
+	int r = write_output_file(path, text, strlen(text), 0644);
 	if (r < 0)
 		fprintf(stderr, "pitmill: %s: cannot write: %s\n", path, strerror(-r));
 	return r;
@@ -342,7 +354,13 @@ static int cli_setup(plan_cli_t *c, const char *command, int argc, char **argv, 
 	int r = parse_args(c, argc, argv);
 	if (r != 0)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
+	/* every output is checked before the work, so a run is never wasted on one that cannot be written */
+	const char *outputs[] = { c->output, c->opt.preview_path, c->opt.pitmap_path, c->metrics_path };
+	char err[2 * PATH_MAX + 256];
+	if (output_paths_check(outputs, ARRAY_SIZE(outputs), err, sizeof err) < 0)
+		return cli_error(c->command, EXIT_FAILED, "%s", err);
 	image_source_for(c->image, src);
+	announce_fifo_wait(c);
 	return -1;
 }
 

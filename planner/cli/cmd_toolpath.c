@@ -21,6 +21,7 @@
 #include "planner/output/stl.h"
 
 #include <getopt.h>
+#include <limits.h>
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -186,6 +187,13 @@ struct parsed {
 
 static void parsed_init(struct parsed *p, const char *command);
 
+/* What parse_args()'s non-zero result exits with: --help printed, a refused
+ * command line, or an output that cannot be written. */
+static int parse_exit_status(int r)
+{
+	return r > 0 ? EXIT_OK : r == -EIO ? EXIT_FAILED : EXIT_USAGE;
+}
+
 /* `output` names what -o must give, or NULL when the command writes no file. */
 static int parse_args(const char *command, int argc, char **argv, const struct option *longopts, const char *usage,
 		      const char *output, struct parsed *p)
@@ -250,6 +258,11 @@ static int parse_args(const char *command, int argc, char **argv, const struct o
 	p->input = argv[optind];
 	if (output && !p->output)
 		return usage_error(command, "-o %s is required", output);
+	char err[2 * PATH_MAX + 256];
+	if (p->output && output_path_check(p->output, err, sizeof err) < 0) {
+		failed(command, "%s", err);
+		return -EIO;
+	}
 	return 0;
 }
 
@@ -289,7 +302,7 @@ int cmd_order(int argc, char **argv)
 			   "pitmill order PLAN.json -o PLAN.json [--order none|serpentine|tsp] [--order-budget S]\n"
 			   "       [--order-kicks N] [--cost time|distance] [--seed N] [--machine PROFILE]", "PLAN.json", &p);
 	if (r)
-		return r > 0 ? EXIT_OK : EXIT_USAGE;
+		return parse_exit_status(r);
 	_cleanup_plan_ plan_t plan;
 	machine_t m;
 	if (load_plan(p.command, &plan, p.input) < 0 || load_machine(p.command, &m, p.machine, NULL) < 0)
@@ -329,7 +342,7 @@ int cmd_gcode(int argc, char **argv)
 			   "       [--origin corner|centre] [--work-offset G54..G59] [--line-numbers] [--first-pit K]\n"
 			   "       [--job NAME]", "OUT.nc", &p);
 	if (r)
-		return r > 0 ? EXIT_OK : EXIT_USAGE;
+		return parse_exit_status(r);
 	_cleanup_plan_ plan_t plan;
 	machine_t m;
 	if (load_plan(p.command, &plan, p.input) < 0 || load_machine(p.command, &m, p.machine, p.grbl_settings) < 0)
@@ -436,7 +449,7 @@ int cmd_estimate(int argc, char **argv)
 			   "pitmill estimate PLAN.json|OUT.nc [--machine PROFILE] [--grbl-settings FILE] [--json]\n"
 			   "       [--compare] [gcode options: --retract MM --safe-height MM --peck MM --plunge-feed F ...]", NULL, &p);
 	if (r)
-		return r > 0 ? EXIT_OK : EXIT_USAGE;
+		return parse_exit_status(r);
 	machine_t m;
 	if (load_machine(p.command, &m, p.machine, p.grbl_settings) < 0)
 		return EXIT_FAILED;
@@ -493,7 +506,7 @@ int cmd_stl(int argc, char **argv)
 			   "pitmill stl PLAN.json -o plate.stl [--thickness MM] [--segments K]\n"
 			   "       (thickness defaults to the deepest possible pit + 1 mm)", "plate.stl", &p);
 	if (r)
-		return r > 0 ? EXIT_OK : EXIT_USAGE;
+		return parse_exit_status(r);
 	_cleanup_plan_ plan_t plan;
 	if (load_plan(p.command, &plan, p.input) < 0)
 		return EXIT_FAILED;

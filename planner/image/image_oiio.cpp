@@ -423,7 +423,7 @@ extern "C" int image_write_8bit(const char *path, const char *format, const floa
 		    !out->close())
 			fail(-EIO, std::string(path) + ": cannot encode " + format + ": " +
 					   one_line(out ? out->geterror() : OIIO::geterror()));
-		int r = write_file_atomic(path, encoded.data(), encoded.size(), 0644);
+		int r = write_output_file(path, encoded.data(), encoded.size(), 0644);
 		if (r < 0)
 			fail(r, std::string(path) + ": cannot write: " + strerror(-r));
 		return 0;

@@ -602,7 +602,7 @@ const char *gcode_program_line(const gcode_program_t *p, size_t i, size_t *ret_l
 
 int gcode_program_write(const gcode_program_t *p, const char *path)
 {
-	return write_file_atomic(path, p->text, p->len, 0644);
+	return write_output_file(path, p->text, p->len, 0644);
 }
 
 static int estimate_with(const plan_t *plan, const machine_t *m, gcode_options_t o, bool to_safe, estimate_t *ret,

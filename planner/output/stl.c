@@ -445,5 +445,5 @@ int stl_write(const stl_mesh_t *m, const char *path)
 			for (int k = 0; k < 3; k++)
 				put_float(p + 12 + 12 * c + 4 * k, v[c][k]);
 	}
-	return write_file_atomic(path, buf, len, 0644);
+	return write_output_file(path, buf, len, 0644);
 }
