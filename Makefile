@@ -151,6 +151,29 @@ $(BUILD)/bench/%: $(BUILD)/bench/%.o $(LIBS)
 
 -include $(patsubst %.o,%.d,$(call obj_of,$(ALL_SRC)))
 
+# ---------------------------------------------------------------- PITMILL-WEB
+# web/*.c -> pitmill-web, the browser console (docs/web.md), and web/static/
+# the page it serves. It talks to pitmilld only over its socket, so it links
+# common/, protocol/ and the plan-option table (planner/plan_options.c, pure
+# data), libmicrohttpd, jansson and libxcrypt: never the image stack or CGAL.
+# Run from this build directory it serves the source tree's web/static.
+WEB_SRC  := $(wildcard web/*.c)
+WEB_OBJ  := $(call obj_of,$(WEB_SRC))
+WEB_LINK := $(WEB_OBJ) $(BUILD)/planner/plan_options.o $(BUILD)/libprotocol.a $(BUILD)/libcommon.a
+WEB_PKGS := libmicrohttpd jansson libxcrypt
+$(WEB_OBJ): CPPFLAGS += $(shell pkg-config --cflags $(WEB_PKGS) 2>/dev/null) \
+	-DPITMILL_WEB_BUILD_DIR='"$(abspath $(BUILD))"' -DPITMILL_WEB_SOURCE_STATIC='"$(CURDIR)/web/static"'
+$(BUILD)/pitmill-web: $(WEB_LINK)
+	$(CC) $(LDFLAGS) $(WEB_LINK) $(shell pkg-config --libs $(WEB_PKGS) 2>/dev/null) -lpthread -o $@
+all: $(BUILD)/pitmill-web
+-include $(WEB_OBJ:.o=.d)
+install: install-web
+.PHONY: install-web
+install-web: $(BUILD)/pitmill-web
+	install -d $(DESTDIR)$(PREFIX)/sbin $(DESTDIR)$(PREFIX)/share/pitmill/web
+	install -m 0755 $(BUILD)/pitmill-web $(DESTDIR)$(PREFIX)/sbin/
+	install -m 0644 web/static/* $(DESTDIR)$(PREFIX)/share/pitmill/web/
+
 # ---------------------------------------------------------------- targets
 deps:
 	@tools/install-deps
