@@ -23,15 +23,6 @@
 
 #include <stdio.h>
 
-static void warped_board(heightmap_t *h)
-{
-	for (size_t j = 0; j < h->ny; j++)
-		for (size_t i = 0; i < h->nx; i++) {
-			double u = (double)i / (double)(h->nx - 1) * 2 - 1, v = (double)j / (double)(h->ny - 1) * 2 - 1;
-			h->z[j * h->nx + i] = 0.3 * (1 - u * u) + 0.1 * u * v - 0.15;
-		}
-}
-
 static int run(const plan_t *plan, const char *machine_name)
 {
 	machine_t m;
@@ -59,7 +50,7 @@ static int run(const plan_t *plan, const char *machine_name)
 	_cleanup_heightmap_ heightmap_t map = { 0 };
 	if (probe_grid_for_area(&map, box[0], box[1], box[2], box[3], 20) < 0)
 		return 1;
-	warped_board(&map);
+	synth_warped_board(&map, 0.3, 0.1, -0.15);
 	probe_options_t po;
 	probe_options_init(&po);
 	_cleanup_free_ char *probe_text = NULL;

@@ -8,6 +8,7 @@
 #ifndef PITMILL_TESTS_SYNTH_H
 #define PITMILL_TESTS_SYNTH_H
 
+#include "planner/output/heightmap.h"
 #include "planner/plan.h"
 
 #include <math.h>
@@ -149,6 +150,18 @@ static inline int synth_ccpd_like(plan_t *plan, double width, double height, uin
 		plan->pits[i].y = fmin(fmax(plan->pits[i].y + d * sin(a), lo), height - lo);
 	}
 	return 0;
+}
+
+/* A board as it comes off the saw: bowed by `bow` mm along X (highest in
+ * the middle), twisted by `twist` mm corner to corner, shifted by `offset`,
+ * written into the nodes of `h`. */
+static inline void synth_warped_board(heightmap_t *h, double bow, double twist, double offset)
+{
+	for (size_t j = 0; j < h->ny; j++)
+		for (size_t i = 0; i < h->nx; i++) {
+			double u = (double)i / (double)(h->nx - 1) * 2 - 1, v = (double)j / (double)(h->ny - 1) * 2 - 1;
+			h->z[j * h->nx + i] = bow * (1 - u * u) + twist * u * v + offset;
+		}
 }
 
 #endif

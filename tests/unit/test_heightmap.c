@@ -14,20 +14,11 @@
 
 #include <stdlib.h>
 
-static void warp(heightmap_t *h, double bow)
-{
-	for (size_t j = 0; j < h->ny; j++)
-		for (size_t i = 0; i < h->nx; i++) {
-			double u = (double)i / (double)(h->nx - 1) * 2 - 1, v = (double)j / (double)(h->ny - 1) * 2 - 1;
-			h->z[j * h->nx + i] = bow * (1 - u * u) + 0.3 * bow * u * v;
-		}
-}
-
 TEST(heightmap_interpolates_and_bounds_every_segment)
 {
 	_cleanup_heightmap_ heightmap_t h = { 0 };
 	ASSERT_OK(heightmap_init_grid(&h, 10, 20, 50, 40, 5, 3));
-	warp(&h, 0.4);
+	synth_warped_board(&h, 0.4, 0.12, 0);
 	/* at the nodes it is the nodes, between them it is in their range */
 	EXPECT(fabs(heightmap_at(&h, 10, 20) - h.z[0]) < 1e-12);
 	EXPECT(fabs(heightmap_at(&h, 50, 40) - h.z[h.nx * h.ny - 1]) < 1e-12);
@@ -54,7 +45,7 @@ TEST(heightmap_file_round_trips_and_refuses_what_is_no_surface)
 {
 	_cleanup_heightmap_ heightmap_t h = { 0 }, back = { 0 };
 	ASSERT_OK(heightmap_init_grid(&h, 5.25, 5.5, 124.5, 120.125, 7, 6));
-	warp(&h, 0.3);
+	synth_warped_board(&h, 0.3, 0.09, 0);
 	char path[512], err[512] = "";
 	snprintf(path, sizeof path, "%s/map.json", harness_tmpdir());
 	ASSERT_OK(heightmap_save(&h, path));
@@ -123,7 +114,7 @@ TEST(a_probed_surface_shortens_the_job)
 	ASSERT(synth_blue_noise(&plan, 40, 30, 3) == 0);
 	_cleanup_heightmap_ heightmap_t map = { 0 };
 	ASSERT_OK(heightmap_init_grid(&map, 0, 0, plan.width, plan.height, 3, 3));
-	warp(&map, 0.2);
+	synth_warped_board(&map, 0.2, 0.06, 0);
 	gcode_options_t o;
 	gcode_options_init(&o);
 	_cleanup_gcode_program_ gcode_program_t flat = { 0 }, probed = { 0 };

@@ -325,11 +325,7 @@ TEST(rs274_drills_from_the_probed_surface_and_hops_over_it)
 	ASSERT(synth_blue_noise(&plan, 40, 30, 7) == 0);
 	_cleanup_heightmap_ heightmap_t map = { 0 };
 	ASSERT_OK(heightmap_init_grid(&map, 0, 0, plan.width, plan.height, 5, 4));
-	for (size_t j = 0; j < map.ny; j++)
-		for (size_t i = 0; i < map.nx; i++) {
-			double u = (double)i / (double)(map.nx - 1) * 2 - 1, v = (double)j / (double)(map.ny - 1) * 2 - 1;
-			map.z[j * map.nx + i] = 0.3 * (1 - u * u) + 0.1 * u * v - 0.1;
-		}
+	synth_warped_board(&map, 0.3, 0.1, -0.1);
 	int run = 100;
 	for (int dialect = GCODE_GRBL; dialect <= GCODE_MACH3; dialect++)
 		for (int variant = 0; variant < 3; variant++) {
