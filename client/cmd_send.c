@@ -165,6 +165,7 @@ static void on_event(void *userdata, const mill_event_t *ev)
 		draw_bar(s, &ev->status, false);
 		break;
 	case MILL_EVENT_COMMAND_DONE:  /* send streams a program; it issues no commands */
+	case MILL_EVENT_PROBE:
 		break;
 	}
 }

@@ -862,6 +862,8 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 	case MILL_EVENT_MESSAGE:
 		log_info("machine: %s", ev->text ? ev->text : "");
 		break;
+	case MILL_EVENT_PROBE:  /* machine control (issue 14) comes with the operator's commands */
+		break;
 	}
 	if (s->shutting_down && !s->job)
 		daemon_exit(d);

@@ -105,7 +105,7 @@ static int file_start(mill_t *m, const char *const *lines, size_t n_lines)
 }
 
 static int file_unsupported(mill_t *m) { return -EOPNOTSUPP; }
-static int file_command(mill_t *m, const char *line) { return -EOPNOTSUPP; }
+static int file_command(mill_t *m, const char *line, mill_request_t request) { return -EOPNOTSUPP; }
 
 const struct mill_ops mill_file_ops = {
 	.name = "file",

@@ -42,6 +42,7 @@ static void run_timers(mill_t *m)
 	}
 	if (g->cancel != CANCEL_NONE && g->now >= g->cancel_deadline)
 		grbl_cancel_timed_out(m);
+	grbl_machine_timers(m);
 	if (polling(g) && g->now >= g->next_poll) {
 		if (!g->status_sent_at || g->now - g->status_sent_at > STATUS_REPLY_LOST_USEC)
 			grbl_send_realtime(m, RT_STATUS);
@@ -79,6 +80,7 @@ static int grbl_open(mill_t *m)
 	m->priv = g;
 	grbl_connect_deadline_from_now(m);
 	m->info.planner_blocks = 15;
+	g->modal_cs = -1;
 	if (g->phase == PHASE_INIT) {
 		grbl_enter_init(m);
 		grbl_queue_window(m);  /* written once the caller polls: no event can come from here */
@@ -119,6 +121,7 @@ static uint64_t grbl_next_deadline(const mill_t *m)
 		d = MIN(d, g->next_poll);
 	if (g->cancel != CANCEL_NONE)
 		d = MIN(d, g->cancel_deadline);
+	d = MIN(d, grbl_machine_deadline(m));
 	if (g->phase != PHASE_READY || g->stall_reported)
 		return d;  /* stalls are only watched for once grbl_connected (grbl_check_stall) */
 	uint64_t limit = grbl_stall_limit_usec(m);
@@ -166,4 +169,9 @@ const struct mill_ops mill_grbl_ops = {
 	.resume = grbl_resume,
 	.cancel = grbl_cancel,
 	.command = grbl_command,
+	.jog = grbl_jog,
+	.jog_cancel = grbl_jog_cancel,
+	.probe = grbl_probe,
+	.set_work_zero = grbl_set_work_zero,
+	.spindle_stop = grbl_spindle_stop,
 };

@@ -64,6 +64,8 @@ enum {
 	GRBL_RT_FEED_HOLD = '!',
 	GRBL_RT_CYCLE_START = '~',
 	GRBL_RT_RESET = 0x18,
+	GRBL_RT_JOG_CANCEL = 0x85,     /* ends a jog: decelerate, flush the jog blocks, Idle */
+	GRBL_RT_SPINDLE_STOP = 0x9e,   /* spindle stop override: toggles the spindle, only in Hold */
 };
 
 /* $10 status report mask. */

@@ -177,6 +177,8 @@ void grbl_banner_received(mill_t *m, const char *line)
 		grbl_enter_init(m);
 		return;
 	}
+	if (grbl_machine_reset_expected(m))
+		return;
 	if (g->cancel == CANCEL_RESETTING) {
 		grbl_drop_commands(g);
 		grbl_cancel_step(m, CANCEL_CONFIRMING, RT_STATUS);
@@ -199,6 +201,7 @@ void grbl_banner_received(mill_t *m, const char *line)
 	/* nobody asked for this reset */
 	grbl_drop_commands(g);
 	grbl_stop_job(m);
+	grbl_machine_abort(m, -ECANCELED, "the controller reset");
 	grbl_send_realtime(m, RT_STATUS);
 	mill_emit(m, MILL_EVENT_RESET, 0, 0,
 		  lost ? "the controller reset: every line in flight is lost"

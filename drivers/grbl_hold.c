@@ -48,6 +48,7 @@ void grbl_cancel_status(mill_t *m, mill_state_t state, bool hold_complete, bool 
 			grbl_cancel_step(m, CANCEL_HOLDING, NULL);
 		break;
 	case CANCEL_CONFIRMING:
+		grbl_machine_abort(m, -ECANCELED, "cancelled");
 		g->cancel = CANCEL_NONE;
 		g->job = JOB_NONE;
 		mill_emit(m, MILL_EVENT_CANCELLED, 0, 0,
@@ -74,6 +75,7 @@ void grbl_cancel_timed_out(mill_t *m)
 		 "whether the machine stopped is unknown: check it before going on",
 		 awaited[g->cancel], m->cfg.stall_timeout_ms / 1000.0);
 	log_warning(-ETIMEDOUT, "%s: %s", m->device, text);
+	grbl_machine_abort(m, -ECANCELED, "cancelled");
 	g->cancel = CANCEL_NONE;
 	g->job = JOB_NONE;
 	mill_emit(m, MILL_EVENT_CANCELLED, 0, -ETIMEDOUT, text);
@@ -113,6 +115,13 @@ int grbl_cancel(mill_t *m)
 		return -ENOTCONN;
 	if (g->cancel != CANCEL_NONE)
 		return 0;
+	if (g->phase != PHASE_READY) {
+		/* Connecting: no program runs, and connecting resets the board
+		 * itself where it must; a reset of ours now would cross its own
+		 * (whose banner it would take). CANCELLED comes once connected. */
+		g->cancel_when_connected = true;
+		return 0;
+	}
 	grbl_stop_job(m);
 	grbl_drop_commands(g);
 	g->out_len = 0;  /* unsent line bytes never reach the controller */

@@ -32,6 +32,8 @@
 #define RT_RESET "\x18"
 #define RT_HOLD_AND_STATUS "!?"
 #define RT_RESUME_AND_STATUS "~?"
+#define RT_JOG_CANCEL_AND_STATUS "\x85?"
+#define RT_SPINDLE_STOP_AND_STATUS "\x9e?"
 
 enum origin {
 	ORIGIN_PROGRAM,          /* a program line while cutting */
@@ -44,7 +46,23 @@ enum origin {
 	ORIGIN_SETTINGS,         /* $$ */
 	ORIGIN_OFFSETS,          /* $# */
 	ORIGIN_REPORT_MASK,      /* $10=... */
-	ORIGIN_USER,             /* mill_command(), mill_home(), mill_unlock() */
+	ORIGIN_USER,             /* machine control (grbl_machine.c): a request's lines */
+};
+
+/* What the answer to a machine-control line does (grbl_machine.c). */
+enum action {
+	ACT_FINISH,              /* answers the request */
+	ACT_STEP,                /* one step of it; a later line answers it */
+	ACT_PROBE,               /* the G38.2: on contact, the retract and the modal state follow */
+	ACT_ZERO,                /* the G10 L20 P1: `$G` and `$#` are read again, then it is answered */
+	ACT_REREAD_DONE,         /* the `$#` of a re-read: the work offset is set from it */
+};
+#define REQUEST_NONE (-1)        /* a line of the driver's own, answering no request */
+
+enum spindle_stop {
+	SPINDLE_STOP_NONE,
+	SPINDLE_STOP_WATCHING,   /* each status report takes the next step, until FS shows 0 */
+	SPINDLE_STOP_RESETTING,  /* in Alarm with the spindle on: 0x18 sent, waiting for the banner */
 };
 
 enum phase {
@@ -90,11 +108,17 @@ struct sent {
 	uint32_t dwell_ms;       /* G4 P: GRBL answers it only when the dwell is over */
 	size_t index;            /* program line, for ORIGIN_PROGRAM / ORIGIN_CHECK */
 	char setting[24];        /* a "$N=value" or "$RST=" line: applied to mill_info_t on `ok` */
+	signed char request;     /* ORIGIN_USER: the mill_request_t it serves, or REQUEST_NONE */
+	unsigned char action;    /* ORIGIN_USER: enum action */
+	char note[96];           /* ORIGIN_USER: the text its answer carries (e.g. a jog's clipping) */
 };
 
 struct command {
 	char *text;
 	enum origin origin;
+	signed char request;
+	unsigned char action;
+	char note[96];
 };
 
 typedef struct grbl {
@@ -109,6 +133,7 @@ typedef struct grbl {
 	bool query_after_init;   /* the query follows unanswered connect queries: the board needs a reset */
 	bool query_hold_sent;    /* the query found it moving: `!` sent, waiting for Hold:0 */
 	bool connected_reported;
+	bool cancel_when_connected; /* mill_cancel() while connecting: CANCELLED once connected */
 	uint64_t now;
 	uint64_t phase_deadline; /* connecting: the banner, a query answer or a connect query is late */
 
@@ -143,6 +168,27 @@ typedef struct grbl {
 	double g92[3];           /* the last `$#`'s [G92:] */
 	double wpos_before[3];
 
+	/* What `$#` and `$G` said, for the work offset of the active coordinate
+	 * system (grbl_machine.c) without waiting for GRBL's next WCO field. */
+	double coord[6][3];      /* G54..G59 */
+	double tlo;              /* [TLO:] */
+	int modal_cs;            /* 0..5 for G54..G59 from the last [GC:], -1 unknown */
+
+	/* machine control (grbl_machine.c) */
+	double jog_end[3];       /* machine position where the jogs sent so far end */
+	bool jog_end_valid;
+	unsigned jog_recancel;   /* jog lines unanswered at the last jog cancel: cancel again after each */
+	bool probe_active;
+	bool probe_contact;      /* [PRB:...:1] arrived */
+	double probe_pos[3];     /* machine coordinates of the contact */
+	double probe_retract;
+	bool zero_active;
+	enum spindle_stop spindle_stop;
+	bool spindle_hold_sent;  /* the spindle stop held a moving machine */
+	bool spindle_stop_sent;  /* the one M5 (Idle) or soft reset (Alarm) is out */
+	bool spindle_override_on;/* 0x9E sent in this hold: another would turn the spindle back on */
+	uint64_t spindle_deadline;
+
 	uint64_t next_poll;
 	uint64_t status_sent_at;  /* 0: no reply pending */
 	uint64_t last_rx;
@@ -158,6 +204,7 @@ void grbl_flush_output(mill_t *m);
 void grbl_send_realtime(mill_t *m, const char *bytes);
 int grbl_send_line(mill_t *m, const char *text, size_t len, enum origin origin, size_t index, bool eeprom);
 struct sent *grbl_oldest_sent(grbl_t *g);
+struct sent *grbl_newest_sent(grbl_t *g);
 void grbl_retire_oldest(grbl_t *g);
 void grbl_forget_in_flight(grbl_t *g);
 bool grbl_window_allows(const mill_t *m, const char *text, size_t len, bool eeprom);
@@ -183,6 +230,9 @@ void grbl_line_received(mill_t *m, char *line);
 
 /* grbl_stream.c: programs and the command queue */
 int grbl_queue_command(mill_t *m, const char *text, enum origin origin);
+int grbl_queue_request(mill_t *m, const char *text, int request, enum action action, const char *note);
+void grbl_drop_request(grbl_t *g, int request);
+bool grbl_streaming(const grbl_t *g);
 void grbl_drop_commands(grbl_t *g);
 void grbl_free_program(grbl_t *g);
 void grbl_queue_window(mill_t *m);
@@ -207,8 +257,21 @@ int grbl_cancel(mill_t *m);
 void grbl_cancel_status(mill_t *m, mill_state_t state, bool hold_complete, bool stale);
 
 /* grbl_machine.c: machine control */
-int grbl_command(mill_t *m, const char *line);
+int grbl_command(mill_t *m, const char *line, mill_request_t request);
+int grbl_jog(mill_t *m, const double target[3], unsigned axes_mask, bool relative, double feed_mm_min);
+int grbl_jog_cancel(mill_t *m);
+int grbl_probe(mill_t *m, double max_travel_mm, double feed_mm_min, double retract_mm);
+int grbl_set_work_zero(mill_t *m, unsigned axes_mask, const double value[3]);
+int grbl_spindle_stop(mill_t *m);
 void grbl_command_answered(mill_t *m, const struct sent *line, int code);
+void grbl_probe_reported(mill_t *m, const char *prb);
+void grbl_offsets_line(mill_t *m, const char *line);
+void grbl_machine_status(mill_t *m, mill_state_t state, bool hold_complete);
+void grbl_machine_alarm(mill_t *m, int code, const char *text);
+bool grbl_machine_reset_expected(mill_t *m);
+void grbl_machine_abort(mill_t *m, int error, const char *why);
+void grbl_machine_timers(mill_t *m);
+uint64_t grbl_machine_deadline(const mill_t *m);
 
 /* grbl.c */
 grbl_t *grbl_connected(mill_t *m);

@@ -123,6 +123,10 @@ static void status_received(mill_t *m, char *body)
 
 	if (g->phase == PHASE_WAIT_STATUS) {
 		g->phase = PHASE_READY;
+		if (g->cancel_when_connected) {
+			g->cancel_when_connected = false;
+			mill_emit(m, MILL_EVENT_CANCELLED, 0, 0, "cancelled: nothing was running (the controller was connecting)");
+		}
 		if (!g->connected_reported) {
 			g->connected_reported = true;
 			mill_emit(m, MILL_EVENT_CONNECTED, 0, 0, m->info.firmware);
@@ -135,16 +139,18 @@ static void status_received(mill_t *m, char *body)
 		grbl_check_done(m);
 	}
 	grbl_cancel_status(m, state, hold_complete, stale);
+	grbl_machine_status(m, state, hold_complete);
 }
 
 static void alarm_received(mill_t *m, int code)
 {
-	char text[256];
-	snprintf(text, sizeof text, "ALARM:%d: %s", code, grbl_alarm_text(code));
+	/* the text alone: code carries the number, and callers print both */
+	const char *text = grbl_alarm_text(code);
 	m->status.alarm = code;
 	grbl_stop_job(m);
 	grbl_drop_commands(G(m));
 	grbl_set_state(m, MILL_ALARM, false);
+	grbl_machine_alarm(m, code, text);  /* a probe ends with it, before the caller acts on the alarm */
 	mill_emit(m, MILL_EVENT_ALARM, 0, code, text);
 }
 
@@ -174,12 +180,13 @@ void grbl_line_received(mill_t *m, char *line)
 		grbl_parse_options(m, line);
 	else if (!strncmp(line, "[VER:", 5) && !m->info.firmware[0])
 		grbl_parse_version(m, line + 5);
-	else if (!strncmp(line, "[G54:", 5)) {
-		parse_triplet(line + 5, m->info.g54);
-		m->info.have_g54 = true;
-	} else if (!strncmp(line, "[G92:", 5))
+	else if (!strncmp(line, "[G5", 3) || !strncmp(line, "[TLO:", 5))
+		grbl_offsets_line(m, line);
+	else if (!strncmp(line, "[G92:", 5))
 		parse_triplet(line + 5, g->g92);
-	else if (!strncmp(line, "[GC:", 4) && grbl_oldest_sent(g) && grbl_oldest_sent(g)->origin == ORIGIN_MODAL)
+	else if (!strncmp(line, "[PRB:", 5))
+		grbl_probe_reported(m, line + 5);
+	else if (!strncmp(line, "[GC:", 4))
 		grbl_parse_modal(g, line + 4);
 	else if (!strncmp(line, "[MSG:", 5)) {
 		line[strcspn(line, "]")] = 0;

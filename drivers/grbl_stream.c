@@ -26,6 +26,33 @@
  */
 #include "drivers/grbl_internal.h"
 
+/* Queues a line of machine control serving `request` (or REQUEST_NONE);
+ * `note`, if any, is the text its answer carries. */
+int grbl_queue_request(mill_t *m, const char *text, int request, enum action action, const char *note)
+{
+	int r = grbl_queue_command(m, text, ORIGIN_USER);
+	if (r < 0)
+		return r;
+	struct command *c = &G(m)->commands[G(m)->n_commands - 1];
+	c->request = (signed char)request;
+	c->action = (unsigned char)action;
+	snprintf(c->note, sizeof c->note, "%s", note ? note : "");
+	return 0;
+}
+
+/* Drops the queued lines of `request` not sent yet: a step failed. */
+void grbl_drop_request(grbl_t *g, int request)
+{
+	size_t kept = 0;
+	for (size_t i = 0; i < g->n_commands; i++) {
+		if (g->commands[i].origin == ORIGIN_USER && g->commands[i].request == request)
+			free(g->commands[i].text);
+		else
+			g->commands[kept++] = g->commands[i];
+	}
+	g->n_commands = kept;
+}
+
 int grbl_queue_command(mill_t *m, const char *text, enum origin origin)
 {
 	grbl_t *g = G(m);
@@ -40,7 +67,7 @@ int grbl_queue_command(mill_t *m, const char *text, enum origin origin)
 	char *t = strdup(text);
 	if (!t)
 		return -ENOMEM;
-	g->commands[g->n_commands++] = (struct command){ t, origin };
+	g->commands[g->n_commands++] = (struct command){ .text = t, .origin = origin, .request = REQUEST_NONE };
 	return 0;
 }
 
@@ -82,6 +109,13 @@ static bool streaming_program(const grbl_t *g)
 	return g->job == JOB_CHECKING || g->job == JOB_CUTTING;
 }
 
+/* A program is being checked or cut, or waits held mid-way: machine
+ * control is refused meanwhile. */
+bool grbl_streaming(const grbl_t *g)
+{
+	return g->job != JOB_NONE && g->job != JOB_STOPPED;
+}
+
 /* Moves queued commands, then program lines, into the output while the
  * window allows; writing them is grbl_flush_output's. */
 void grbl_queue_window(mill_t *m)
@@ -95,6 +129,10 @@ void grbl_queue_window(mill_t *m)
 		bool eeprom = gcode_writes_eeprom(c->text);
 		if (!grbl_window_allows(m, c->text, len + 1, eeprom) || grbl_send_line(m, c->text, len, c->origin, SIZE_MAX, eeprom) < 0)
 			break;
+		struct sent *s = grbl_newest_sent(g);
+		s->request = c->request;
+		s->action = c->action;
+		memcpy(s->note, c->note, sizeof s->note);
 		free(c->text);
 		memmove(g->commands, g->commands + 1, --g->n_commands * sizeof *g->commands);
 	}
@@ -162,6 +200,8 @@ void grbl_parse_modal(grbl_t *g, char *words)
 		int code;
 		if (w[0] != 'G' || strchr(w, '.') || sscanf(w + 1, "%d", &code) != 1)
 			continue;  /* G59.1, G91.1: not set back by a reset, or not ours to touch */
+		if (code >= 54 && code <= 59)
+			g->modal_cs = code - 54;
 		if ((code < 54 || code > 59) && (code < 17 || code > 21) && code != 90 && code != 91 && code != 93 &&
 		    code != 94)
 			continue;

@@ -113,6 +113,11 @@ int grbl_send_line(mill_t *m, const char *text, size_t len, enum origin origin, 
 
 struct sent *grbl_oldest_sent(grbl_t *g) { return g->sent_count ? &g->sent[g->sent_head] : NULL; }
 
+struct sent *grbl_newest_sent(grbl_t *g)
+{
+	return g->sent_count ? &g->sent[(g->sent_head + g->sent_count - 1) % SENT_RING] : NULL;
+}
+
 void grbl_retire_oldest(grbl_t *g)
 {
 	g->sent_bytes -= g->sent[g->sent_head].len;
@@ -159,6 +164,7 @@ void grbl_disconnect(mill_t *m, const char *why)
 	g->rt_len = 0;
 	log_warning(-EIO, "%s: %s", m->device, why);
 	grbl_set_state(m, MILL_OFFLINE, false);
+	grbl_machine_abort(m, -ENOTCONN, why);
 	mill_emit(m, MILL_EVENT_DISCONNECTED, 0, 0, why);
 }
 

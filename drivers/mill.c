@@ -165,18 +165,20 @@ uint64_t mill_now_usec(void)
 	return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
 }
 
+void mill_emit_event(mill_t *m, mill_event_t *ev)
+{
+	ev->status = m->status;
+	ev->lines_executed = m->lines_executed;
+	if (!ev->text)
+		ev->text = "";
+	if (m->on_event)
+		m->on_event(m->userdata, ev);
+}
+
 void mill_emit(mill_t *m, mill_event_kind_t kind, size_t line, int code, const char *text)
 {
-	mill_event_t ev = {
-		.kind = kind,
-		.status = m->status,
-		.lines_executed = m->lines_executed,
-		.line = line,
-		.code = code,
-		.text = text ? text : "",
-	};
-	if (m->on_event)
-		m->on_event(m->userdata, &ev);
+	mill_event_t ev = { .kind = kind, .line = line, .code = code, .text = text };
+	mill_emit_event(m, &ev);
 }
 
 void mill_set_executed(mill_t *m, size_t executed)
@@ -267,6 +269,25 @@ int mill_start(mill_t *m, const char *const *lines, size_t n_lines)
 int mill_hold(mill_t *m) { return m->ops->hold(m); }
 int mill_resume(mill_t *m) { return m->ops->resume(m); }
 int mill_cancel(mill_t *m) { return m->ops->cancel(m); }
-int mill_home(mill_t *m) { return m->ops->command(m, "$H"); }
-int mill_unlock(mill_t *m) { return m->ops->command(m, "$X"); }
-int mill_command(mill_t *m, const char *line) { return m->ops->command(m, line); }
+int mill_home(mill_t *m) { return m->ops->command(m, "$H", MILL_REQUEST_HOME); }
+int mill_unlock(mill_t *m) { return m->ops->command(m, "$X", MILL_REQUEST_UNLOCK); }
+int mill_command(mill_t *m, const char *line) { return m->ops->command(m, line, MILL_REQUEST_COMMAND); }
+
+int mill_jog(mill_t *m, const double target[3], unsigned axes_mask, bool relative, double feed_mm_min)
+{
+	return m->ops->jog ? m->ops->jog(m, target, axes_mask, relative, feed_mm_min) : -EOPNOTSUPP;
+}
+
+int mill_jog_cancel(mill_t *m) { return m->ops->jog_cancel ? m->ops->jog_cancel(m) : -EOPNOTSUPP; }
+
+int mill_probe(mill_t *m, double max_travel_mm, double feed_mm_min, double retract_mm)
+{
+	return m->ops->probe ? m->ops->probe(m, max_travel_mm, feed_mm_min, retract_mm) : -EOPNOTSUPP;
+}
+
+int mill_set_work_zero(mill_t *m, unsigned axes_mask, const double value[3])
+{
+	return m->ops->set_work_zero ? m->ops->set_work_zero(m, axes_mask, value) : -EOPNOTSUPP;
+}
+
+int mill_spindle_stop(mill_t *m) { return m->ops->spindle_stop ? m->ops->spindle_stop(m) : -EOPNOTSUPP; }

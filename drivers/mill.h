@@ -64,8 +64,24 @@ typedef enum mill_event_kind {
 	MILL_EVENT_CHECK_DONE,    /* a check-mode dry run finished: code = number of errors */
 	MILL_EVENT_CANCELLED,     /* cancel finished: machine idle, position kept */
 	MILL_EVENT_MESSAGE,       /* informational text from the controller ([MSG:...]) */
-	MILL_EVENT_COMMAND_DONE,  /* a mill_command/home/unlock was answered: code 0 (ok) or its error */
+	MILL_EVENT_COMMAND_DONE,  /* a machine-control request finished (see mill_event_t.request):
+				   * code 0, a GRBL error:N (> 0) or a negative errno; text says what */
+	MILL_EVENT_PROBE,         /* mill_probe() finished: code 0 and probe[] on contact (after the
+				   * retract), else a negative errno (see mill_probe) */
 } mill_event_kind_t;
+
+/* Which request a COMMAND_DONE (or PROBE) answers: requests are answered in
+ * the order they were made, except a spindle stop, which acts through
+ * real-time bytes and may overtake queued lines. */
+typedef enum mill_request {
+	MILL_REQUEST_COMMAND,     /* mill_command() */
+	MILL_REQUEST_HOME,        /* mill_home(): $H */
+	MILL_REQUEST_UNLOCK,      /* mill_unlock(): $X */
+	MILL_REQUEST_JOG,         /* mill_jog(): answered when GRBL accepted the jog, not when it ends */
+	MILL_REQUEST_WORK_ZERO,   /* mill_set_work_zero(): answered once `$#` was read again */
+	MILL_REQUEST_SPINDLE_STOP,/* mill_spindle_stop() */
+	MILL_REQUEST_PROBE,       /* mill_probe(): only in MILL_EVENT_PROBE */
+} mill_request_t;
 
 typedef struct mill_event {
 	mill_event_kind_t kind;
@@ -73,7 +89,10 @@ typedef struct mill_event {
 	size_t lines_executed;    /* of the current program */
 	size_t line;              /* LINE_ERROR: the 0-based program line */
 	int code;                 /* error or alarm code, error count for CHECK_DONE */
-	const char *text;         /* human-readable explanation (valid during the callback) */
+	const char *text;         /* human-readable explanation (valid during the callback); for
+				   * ALARM GRBL's text alone, without "ALARM:N" (code has it) */
+	mill_request_t request;   /* COMMAND_DONE, PROBE: which request this answers */
+	double probe[3];          /* PROBE with code 0: the contact point, machine coordinates, mm */
 } mill_event_t;
 
 typedef void (*mill_event_fn)(void *userdata, const mill_event_t *ev);
@@ -154,9 +173,90 @@ int mill_start(mill_t *m, const char *const *lines, size_t n_lines);
 int mill_hold(mill_t *m);      /* feed hold, sent at once */
 int mill_resume(mill_t *m);    /* cycle start; -EAGAIN until the hold has completed */
 int mill_cancel(mill_t *m);    /* hold -> wait for stop -> soft reset -> idle, position kept */
-int mill_home(mill_t *m);      /* $H */
+
+/*
+ * Machine control. Each request is refused at once with a negative errno
+ * (and a log line saying why) when no controller is connected (-ENOTCONN),
+ * while a program streams or is being checked (-EBUSY), or when the
+ * arguments are wrong (-EINVAL); mill_hold(), mill_cancel(), mill_jog_cancel()
+ * and mill_spindle_stop() are never refused while connected. Otherwise it is
+ * answered by one MILL_EVENT_COMMAND_DONE (PROBE for mill_probe) once the
+ * controller confirms: code 0, or GRBL's error:N (code N, text GRBL's
+ * message), or a negative errno. A rejected request is no LINE_ERROR: that
+ * event is for program lines.
+ *
+ * GRBL accepts $X and $H in Alarm (and everywhere else only in Idle): they
+ * are sent whatever the state, and GRBL's answer is the answer.
+ */
+int mill_home(mill_t *m);      /* $H; answered when homing is over (GRBL answers it then) */
 int mill_unlock(mill_t *m);    /* $X */
 /* A single command outside a program (e.g. "G0 Z5"), queued like a line. */
 int mill_command(mill_t *m, const char *line);
+
+/*
+ * Jogs (GRBL 1.1 `$J=G21 G91|G90 X.. Y.. Z.. F..`) the axes in `axes_mask`
+ * (bit 0 X, bit 1 Y, bit 2 Z) to `target` (work coordinates) or, with
+ * `relative`, by `target`, at `feed_mm_min`. Only from Idle or Jog (jogs
+ * queue behind each other). The jog never leaves the machine's envelope:
+ * GRBL's machine coordinates run from -$13x to 0 on each axis (GRBL puts
+ * machine zero at the homed end and the travel below it, whatever the homing
+ * direction, unless built with HOMING_FORCE_SET_ORIGIN); a target past an
+ * end is clipped to it, and the COMMAND_DONE text says so ("clipped to the
+ * envelope: ..."); a jog that cannot move at all (every axis already at the
+ * end it heads for) is refused with -ERANGE. Relative jogs count from where
+ * the jogs already queued end. Until the machine is homed, machine
+ * coordinates start wherever it was powered up, and so does the envelope.
+ * A continuous jog is a long one that the caller cancels.
+ */
+int mill_jog(mill_t *m, const double target[3], unsigned axes_mask, bool relative, double feed_mm_min);
+/* Jog cancel (real-time 0x85), sent at once: the jog decelerates to a stop,
+ * GRBL flushes its jog blocks, and STATE reports the return to Idle. Jogs not
+ * yet sent are dropped (no event), and one still in GRBL's receive buffer is
+ * cancelled again once GRBL has taken it. Ignored by GRBL when not jogging. */
+int mill_jog_cancel(mill_t *m);
+/*
+ * Touches off Z: G38.2 down by at most `max_travel_mm` (clipped to the
+ * envelope) at `feed_mm_min`, relative; on contact ([PRB:x,y,z:1]) Z rises
+ * by `retract_mm` (G0, clipped to Z's top), and the modal state GRBL had
+ * before (distance mode, units, plane, coordinate system, from `$G`) is set
+ * again. Only from Idle. MILL_EVENT_PROBE then carries code 0 and the contact
+ * point in probe[] (machine coordinates); without contact GRBL raises
+ * ALARM:5 (code -ENOENT), with the probe touching before it moved ALARM:4
+ * (-EIO); both come after the ALARM event and leave the controller in Alarm
+ * ($X to go on). A GRBL error for the probe line is -EINVAL with its text; a
+ * reset, disconnect, cancel or another alarm meanwhile is -ECANCELED.
+ * The feed (F) stays what the probe set.
+ */
+int mill_probe(mill_t *m, double max_travel_mm, double feed_mm_min, double retract_mm);
+/*
+ * Sets the G54 work zero (G10 L20 P1) so that the current position becomes
+ * `value` in work coordinates on the axes in `axes_mask`; then `$G` and `$#`
+ * are read again, so mill_info()->g54 and the status' wpos are current (not
+ * waiting for GRBL's next WCO report) when COMMAND_DONE arrives. Only from
+ * Idle.
+ */
+int mill_set_work_zero(mill_t *m, unsigned axes_mask, const double value[3]);
+/*
+ * Stops the spindle, whatever the controller is doing, and answers
+ * COMMAND_DONE (MILL_REQUEST_SPINDLE_STOP) once a status report shows it
+ * stopped (FS: speed 0), or a negative errno if it cannot be:
+ *   Idle         M5.
+ *   Hold         GRBL takes no M5 while a held program waits (M5 waits for
+ *                the planner to run empty), so its spindle-stop override,
+ *                real-time 0x9E, which acts only in Hold, once the hold has
+ *                completed. It toggles, so it is sent once per hold, and
+ *                only while the spindle turns; cycle start (~) restores the
+ *                spindle, and GRBL waits for it to spin up before moving.
+ *   Run, Jog     a feed hold first (GRBL ignores 0x9E in motion: a jog's
+ *                hold ends it, Idle then M5), then as in Hold: the machine
+ *                stays held with the spindle stopped.
+ *   Alarm        GRBL stops the spindle with every limit alarm and reset; if
+ *                a report still shows it turning (a probe alarm keeps it),
+ *                a soft reset, which from the standstill of an alarm keeps
+ *                the position and leaves the controller in Alarm.
+ *   Door, Sleep  GRBL has stopped it: confirmed by the next report.
+ * While a program runs, the stop holds it: the caller resumes or cancels.
+ */
+int mill_spindle_stop(mill_t *m);
 
 #endif

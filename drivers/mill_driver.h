@@ -26,7 +26,12 @@ struct mill_ops {
 	int (*hold)(mill_t *m);
 	int (*resume)(mill_t *m);
 	int (*cancel)(mill_t *m);
-	int (*command)(mill_t *m, const char *line);
+	int (*command)(mill_t *m, const char *line, mill_request_t request);
+	int (*jog)(mill_t *m, const double target[3], unsigned axes_mask, bool relative, double feed_mm_min);
+	int (*jog_cancel)(mill_t *m);
+	int (*probe)(mill_t *m, double max_travel_mm, double feed_mm_min, double retract_mm);
+	int (*set_work_zero)(mill_t *m, unsigned axes_mask, const double value[3]);
+	int (*spindle_stop)(mill_t *m);
 };
 
 struct mill {
@@ -46,6 +51,9 @@ extern const struct mill_ops mill_file_ops;
 
 /* Reports one event with the current status and progress. */
 void mill_emit(mill_t *m, mill_event_kind_t kind, size_t line, int code, const char *text);
+/* Reports `ev` (its request, probe point, code and text set by the caller)
+ * with the current status and progress filled in. */
+void mill_emit_event(mill_t *m, mill_event_t *ev);
 /* Moves the executed-lines counter forward (never back) and reports PROGRESS. */
 void mill_set_executed(mill_t *m, size_t executed);
 
