@@ -10,8 +10,15 @@
  * What GRBL does not support is refused with GRBL's error: canned cycles
  * (G81–G89) are error:20, as on a real GRBL — emit plain G0/G1 for it. The
  * simulator refuses a few commands GRBL has but pit milling never needs:
- * arcs (G2/G3), probing (G38.x), inverse-time feed (G93), dynamic tool
- * length (G43.1) — error:20 here (docs/design.md lists them).
+ * arcs (G2/G3), probing other than G38.2 (G38.3-G38.5), inverse-time feed
+ * (G93), dynamic tool length (G43.1) — error:20 here (docs/design.md lists
+ * them).
+ *
+ * G38.2 probes towards the target at the feed after the planner has run
+ * empty, as GRBL's probe cycle does; planner.c stops it where the probe
+ * input trips (the touch plate of --probe-z) and protocol.c reports it.
+ * `$J=` lines (sim_jog_execute) take only G20/G21, G90/G91, G53, X Y Z, F
+ * and N, need F, and leave the modal state as it was.
  *
  * A line that needs the planner waits when the planner is full, and a line
  * that changes the spindle or coolant, dwells, or ends the program waits
@@ -29,6 +36,8 @@
 enum {
 	NM_NONE, NM_DWELL, NM_G10, NM_G28, NM_G28_1, NM_G30, NM_G30_1, NM_G92, NM_G92_1,
 };
+
+#define MOTION_PROBE 382         /* G38.2 in the motion group */
 
 struct words {
 	bool has[26];
@@ -69,6 +78,7 @@ static int read_words(const char *line, struct words *w, int *motion, int *nonmo
 			int *group = NULL, value = 0;
 			switch (code) {
 			case 0: case 10: group = motion; value = code / 10; break;
+			case 382: group = motion; value = MOTION_PROBE; break;
 			case 800: group = motion; value = -1; break;
 			case 40: group = nonmodal; value = NM_DWELL; break;
 			case 100: group = nonmodal; value = NM_G10; break;
@@ -126,6 +136,23 @@ static int read_words(const char *line, struct words *w, int *motion, int *nonmo
 	return r < 0 ? -r : 0;
 }
 
+/* G38.2 from a standstill: ALARM:4 if the probe touches already, else the
+ * move, answered when it stops (sim_probe_finished). */
+static int start_probe(sim_t *sim, const double target[3])
+{
+	if (!isnan(sim->probe_z) && sim->mpos[2] <= sim->probe_z + 1e-9) {
+		sim_raise_alarm(sim, GRBL_ALARM_PROBE_FAIL_INITIAL, false);
+		return 0;  /* GRBL answers the line after the alarm */
+	}
+	sim->probing = true;
+	sim->probe_touched = false;
+	sim->answer_after_probe = true;
+	sim_plan_line(sim, target, sim->gc.feed, false);
+	if (sim->count == 0)
+		sim_probe_finished(sim);  /* shorter than a step: no contact */
+	return SIM_DEFERRED;
+}
+
 #define HAS(c) (w.has[(c) - 'A'])
 #define VAL(c) (w.v[(c) - 'A'])
 
@@ -169,7 +196,8 @@ int sim_gcode_execute(sim_t *sim, const char *line)
 	bool moves = axes && !axis_command && eff_motion >= 0;
 	double unit = units == 20 ? 25.4 : units == 21 ? 1 : gc->unit;
 	double feed = HAS('F') ? VAL('F') * unit : gc->feed;
-	if (moves && eff_motion == 1 && feed <= 0)
+	bool probe = moves && eff_motion == MOTION_PROBE;
+	if (moves && (eff_motion == 1 || probe) && feed <= 0)
 		return GRBL_ERR_GCODE_UNDEFINED_FEED_RATE;
 	if ((HAS('P') && nonmodal != NM_DWELL && nonmodal != NM_G10) || (HAS('L') && nonmodal != NM_G10) ||
 	    HAS('R') || HAS('I') || HAS('J') || HAS('K'))
@@ -178,7 +206,7 @@ int sim_gcode_execute(sim_t *sim, const char *line)
 	/* wait for the planner: room for a move, empty for a synchronised command */
 	bool sync = nonmodal == NM_DWELL || nonmodal == NM_G10 || nonmodal == NM_G28 || nonmodal == NM_G30 ||
 		    nonmodal == NM_G28_1 || nonmodal == NM_G30_1 || mflow != -2 ||
-		    (mspindle != -2 && mspindle != gc->spindle_dir) || (mcool != -2 && mcool != gc->coolant);
+		    (mspindle != -2 && mspindle != gc->spindle_dir) || (mcool != -2 && mcool != gc->coolant) || probe;
 	if (!sim->check_mode) {
 		if (sync && (!sim_planner_empty(sim) || sim->state == SIM_HOLD))
 			return SIM_BLOCKED;
@@ -199,6 +227,8 @@ int sim_gcode_execute(sim_t *sim, const char *line)
 		double v = w.v['X' - 'A' + i] * unit;
 		target[i] = g53 ? v : incremental ? gc->pos[i] + v : v + wco[i];
 	}
+	if (probe && !memcmp(target, gc->pos, sizeof target))
+		return GRBL_ERR_GCODE_INVALID_TARGET;
 	if ((moves || ((nonmodal == NM_G28 || nonmodal == NM_G30) && axes)) && sim->setting[20] != 0 &&
 	    sim_outside_travel(sim, target)) {
 		sim_raise_alarm(sim, GRBL_ALARM_SOFT_LIMIT, true);
@@ -270,6 +300,8 @@ int sim_gcode_execute(sim_t *sim, const char *line)
 	}
 	if (motion != -2)
 		gc->motion = motion;
+	if (probe && !sim->check_mode)
+		return start_probe(sim, target);
 	if (moves) {
 		if (!sim->check_mode)
 			sim_plan_line(sim, target, gc->feed, eff_motion == 0);
@@ -289,4 +321,46 @@ int sim_gcode_execute(sim_t *sim, const char *line)
 		gc->coolant = 0;
 	}
 	return status;
+}
+
+int sim_jog_execute(sim_t *sim, const char *line)
+{
+	struct words w = { 0 };
+	int motion = -2, nonmodal = -2, dist = -2, units = -2, coord = -2, plane = -2;
+	int mflow = -2, mspindle = -2, mcool = -2;
+	bool g53 = false;
+	int r = read_words(line, &w, &motion, &nonmodal, &g53, &dist, &units, &coord, &plane, &mflow, &mspindle, &mcool);
+	if (r)
+		return r;
+	if (motion != -2 || nonmodal != -2 || coord != -2 || plane != -2 || mflow != -2 || mspindle != -2 ||
+	    mcool != -2)
+		return GRBL_ERR_INVALID_JOG_COMMAND;
+	for (const char *c = "IJKLPRST"; *c; c++)
+		if (HAS(*c))
+			return GRBL_ERR_INVALID_JOG_COMMAND;
+	if (!HAS('F'))
+		return GRBL_ERR_GCODE_UNDEFINED_FEED_RATE;
+	if (!HAS('X') && !HAS('Y') && !HAS('Z'))
+		return GRBL_ERR_GCODE_NO_AXIS_WORDS;
+	if (sim_planner_full(sim))
+		return SIM_BLOCKED;
+	sim_gc_t *gc = &sim->gc;
+	double unit = units == 20 ? 25.4 : units == 21 ? 1 : gc->unit;
+	bool incremental = dist != -2 ? dist == 91 : gc->incremental;
+	double wco[3], target[3];
+	sim_wco(sim, wco);
+	for (int i = 0; i < 3; i++) {
+		target[i] = gc->pos[i];
+		if (!w.has['X' - 'A' + i])
+			continue;
+		double v = w.v['X' - 'A' + i] * unit;
+		target[i] = g53 ? v : incremental ? gc->pos[i] + v : v + wco[i];
+	}
+	if (sim->setting[20] != 0 && sim_outside_travel(sim, target))
+		return GRBL_ERR_TRAVEL_EXCEEDED;  /* a jog is refused, not an alarm */
+	sim_plan_line(sim, target, VAL('F') * unit, false);
+	if (sim->count)
+		sim->state = SIM_JOG;
+	memcpy(gc->pos, target, sizeof target);
+	return 0;
 }

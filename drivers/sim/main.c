@@ -21,7 +21,13 @@
  * an Arduino-based board when a port is opened. (A pty has no modem lines,
  * so DTR itself cannot be observed; a host that keeps the port open and
  * toggles DTR with TIOCMBIC is not detected.) While nobody has the port
- * open, the simulator sleeps in 10 ms polls.
+ * open, the simulator sleeps in 10 ms polls, and its clock follows the real
+ * one through them: a board whose host is gone runs on at full speed.
+ *
+ * The probe input: --probe-z MM puts a touch plate whose top is at machine Z
+ * MM under the tool; a G38.2 that reaches it stops there and reports
+ * [PRB:...:1], one that does not raises ALARM:5, as GRBL does. Without it no
+ * probe ever touches.
  *
  * Faults, counted in G-code lines received (not '$' commands):
  * --drop-after N closes the connection (the master; the simulator exits),
@@ -59,7 +65,7 @@
 
 struct options {
 	const char *link, *state, *pit_log, *stats, *rt_log;
-	double speed, stall_for, unplug_for;
+	double speed, stall_for, unplug_for, probe_z;
 	uint64_t drop_after, alarm_at, reset_at, garble_every, stall_at, unplug_at;
 	bool reset_on_open, homing;
 };
@@ -80,6 +86,8 @@ static void usage(FILE *f)
 		"  --speed K              run K times faster than real time (default 1)\n"
 		"  --state FILE           keep $$ settings and offsets in FILE (like EEPROM)\n"
 		"  --homing               homing enabled ($22=1): power up in Alarm until $H or $X\n"
+		"  --probe-z MM           a touch plate whose top is at machine Z MM (G38.2 stops on it;\n"
+		"                         without one every probe misses: ALARM:5)\n"
 		"  --pit-log FILE         one line per plunge: X Y bottom-Z simulated-seconds\n"
 		"  --stats FILE           counters, written on SIGUSR1 and at exit\n"
 		"  --rt-log FILE          arrival time (CLOCK_MONOTONIC us) of every real-time byte\n"
@@ -123,7 +131,7 @@ static int parse_positive(const char *opt, const char *v, double lo, double hi, 
 static int parse_options(int argc, char **argv, struct options *o)
 {
 	enum { O_LINK = 256, O_SPEED, O_STATE, O_PITLOG, O_STATS, O_RTLOG, O_DROP, O_ALARM, O_RESET_AT, O_GARBLE,
-	       O_STALL_AT, O_STALL_FOR, O_UNPLUG_AT, O_UNPLUG_FOR, O_RESET_OPEN, O_HOMING, O_HELP };
+	       O_STALL_AT, O_STALL_FOR, O_UNPLUG_AT, O_UNPLUG_FOR, O_RESET_OPEN, O_HOMING, O_PROBE_Z, O_HELP };
 	static const struct option longopts[] = {
 		{ "link", required_argument, NULL, O_LINK }, { "speed", required_argument, NULL, O_SPEED },
 		{ "state", required_argument, NULL, O_STATE }, { "pit-log", required_argument, NULL, O_PITLOG },
@@ -135,9 +143,10 @@ static int parse_options(int argc, char **argv, struct options *o)
 		{ "unplug-at", required_argument, NULL, O_UNPLUG_AT },
 		{ "unplug-for", required_argument, NULL, O_UNPLUG_FOR },
 		{ "reset-on-open", no_argument, NULL, O_RESET_OPEN }, { "homing", no_argument, NULL, O_HOMING },
+		{ "probe-z", required_argument, NULL, O_PROBE_Z },
 		{ "help", no_argument, NULL, O_HELP }, { 0 },
 	};
-	*o = (struct options){ .speed = 1 };
+	*o = (struct options){ .speed = 1, .probe_z = NAN };
 	int c, r = 0;
 	while ((c = getopt_long(argc, argv, "", longopts, NULL)) != -1 && r >= 0) {
 		switch (c) {
@@ -157,6 +166,7 @@ static int parse_options(int argc, char **argv, struct options *o)
 		case O_UNPLUG_FOR: r = parse_positive("--unplug-for", optarg, 0.001, 3600, &o->unplug_for); break;
 		case O_RESET_OPEN: o->reset_on_open = true; break;
 		case O_HOMING: o->homing = true; break;
+		case O_PROBE_Z: r = parse_positive("--probe-z", optarg, -1e4, 1e4, &o->probe_z); break;
 		case O_HELP: usage(stdout); exit(0);
 		default: usage(stderr); return -EINVAL;
 		}
@@ -295,6 +305,7 @@ int main(int argc, char **argv)
 	sim.stall_at = o.stall_at;
 	sim.drop_after = o.drop_after;
 	sim.unplug_at = o.unplug_at;
+	sim.probe_z = o.probe_z;
 	sim.empty_since = -1;
 	_cleanup_fclose_ FILE *pit_log = NULL, *rt_log = NULL;
 	if (o.pit_log && !(pit_log = fopen(o.pit_log, "we"))) {
@@ -330,7 +341,7 @@ int main(int argc, char **argv)
 	if (!o.reset_on_open)
 		sim_power_on(&sim);
 	bool host = false, running = true;
-	double last = now_seconds(), stall_until = 0, unplugged_until = 0;
+	double last = now_seconds(), stall_until = 0, unplugged_until = 0, slept = 0;
 	while (running) {
 		double now = now_seconds();
 		if (sim.stall_due && stall_until == 0)
@@ -345,8 +356,10 @@ int main(int argc, char **argv)
 		if (!stalled) {
 			/* If the simulator itself was not scheduled for a while, its
 			 * clock slows down rather than jumping: a real controller never
-			 * pauses, and a jump would empty the planner in one step. */
-			sim_advance(&sim, MIN(now - last, MAX_STEP_SECONDS) * o.speed);
+			 * pauses, and a jump would empty the planner in one step. The
+			 * sleep it asked for is no such pause: while no host holds the
+			 * port it polls every 10 ms, and the board runs on meanwhile. */
+			sim_advance(&sim, MIN(now - last, slept + MAX_STEP_SECONDS) * o.speed);
 			last = now;
 		}
 
@@ -388,6 +401,7 @@ int main(int argc, char **argv)
 			timeout = 0.010;  /* also while unplugged: the board's clock runs on */
 		else if (busy(&sim) || sim.hold)
 			timeout = CLAMP(TICK_SIM_SECONDS / o.speed, 50e-6, 1e-3);
+		slept = MAX(timeout, 0.0);  /* unbounded (-1) only while nothing moves */
 		struct timespec ts = { (time_t)timeout, (long)((timeout - floor(timeout)) * 1e9) };
 		int n = ppoll(p, host && !stalled ? 2 : 1, timeout < 0 ? NULL : &ts, NULL);
 		if (n < 0 && errno != EINTR)

@@ -29,6 +29,11 @@
  * (Hold:0) at most v²/(2·a_min) further on, where a_min is the smallest
  * axis acceleration (no block's a is smaller).
  *
+ * A jog cancel is such a hold, after which the jog blocks are flushed. A
+ * probe (G38.2) trips where the tool reaches the touch plate's top; the
+ * position of that step is the contact, and the move then decelerates to a
+ * stop like a hold (GRBL's motion cancel), and the rest of it is flushed.
+ *
  * Not modelled: step generation (AMASS, step timing), GRBL's minimum planner
  * speed, the spindle's own dynamics, overrides.
  */
@@ -196,9 +201,38 @@ static bool step_block(sim_t *sim, double h)
 	return false;
 }
 
+static void finish_jog_cancel(sim_t *sim)
+{
+	sim_planner_flush(sim);
+	sim->hold = sim->jog_cancel = false;
+	sim->state = SIM_IDLE;
+	memcpy(sim->gc.pos, sim->mpos, sizeof sim->gc.pos);
+	sim->empty_since = sim->time;
+}
+
+static void check_probe_input(sim_t *sim)
+{
+	if (!sim->probing || sim->probe_touched || isnan(sim->probe_z) || sim->mpos[2] > sim->probe_z)
+		return;
+	sim->probe_touched = true;
+	memcpy(sim->probe_pos, sim->mpos, sizeof sim->probe_pos);
+	sim->probe_pos[2] = sim->probe_z;
+	sim->hold = true;
+}
+
 void sim_advance(sim_t *sim, double dt)
 {
 	while (dt > 0) {
+		if (sim->jog_cancel && sim->speed == 0) {
+			finish_jog_cancel(sim);
+			sim_process_input(sim);
+			continue;
+		}
+		if (sim->probing && (sim->count == 0 || (sim->probe_touched && sim->speed == 0))) {
+			sim_probe_finished(sim);
+			sim_process_input(sim);
+			continue;
+		}
 		if (sim->state == SIM_HOME) {
 			double left = sim->home_until - sim->time;
 			if (left > dt) {
@@ -229,10 +263,11 @@ void sim_advance(sim_t *sim, double dt)
 			continue;
 		bool ended = step_block(sim, h);
 		track_plunge(sim);
+		check_probe_input(sim);
 		if (!ended)
 			continue;
 		if (sim->count == 0) {
-			if (sim->state == SIM_RUN)
+			if (sim->state == SIM_RUN || sim->state == SIM_JOG)
 				sim->state = SIM_IDLE;
 			sim->empty_since = sim->time;
 		}

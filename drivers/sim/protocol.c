@@ -4,8 +4,10 @@
  *
  * Bytes arrive in sim_receive(). Real-time bytes are acted on there and
  * then, as GRBL's receive interrupt does: `?` prints a status report, `!`
- * starts a feed hold, `~` resumes from Hold:0, 0x18 resets; bytes ≥ 0x80
- * (overrides) are taken out. Every other byte goes into the 128-byte
+ * starts a feed hold (or ends a jog), `~` resumes from Hold:0, 0x18 resets,
+ * 0x85 cancels a jog, 0x9E (spindle stop override) stops the spindle in a
+ * completed hold until the cycle resumes; the other bytes ≥ 0x80 (feed,
+ * rapid and spindle overrides) are taken out. Every other byte goes into the 128-byte
  * receive buffer — and when that is full the byte is lost, as on the real
  * board, which cannot refuse what the wire delivers. The loss is counted.
  *
@@ -18,7 +20,14 @@
  * stops, the planner is dropped, and nothing but a reset is accepted; after
  * the reset the controller stays in Alarm until `$X` or `$H`. A reset while
  * moving raises ALARM:3 (position no longer guaranteed). With homing enabled
- * ($22=1) the controller powers up in Alarm.
+ * ($22=1) the controller powers up in Alarm. A limit alarm also stops the
+ * spindle (GRBL resets); a probe alarm (ALARM:4, ALARM:5) does not.
+ *
+ * Jogging ($J=, after GRBL's jog.c): only in Idle or Jog, a G1-like move
+ * that leaves the modal state alone, in state Jog; G-code lines meanwhile
+ * are error:9. 0x85 or a feed hold decelerates it to a stop, then the jog
+ * blocks are flushed and the state is Idle. With soft limits a jog past the
+ * travel is error:15, not an alarm.
  */
 #include "drivers/sim/sim.h"
 #include "drivers/gcode_line.h"
@@ -80,17 +89,21 @@ void sim_raise_alarm(sim_t *sim, int code, bool critical)
 	sim->alarm = code;
 	sim->critical = critical;
 	sim->alarms++;
-	sim->answer_after_dwell = sim->answer_after_home = false;
+	sim->answer_after_dwell = sim->answer_after_home = sim->answer_after_probe = false;
+	sim->probing = sim->probe_touched = sim->jog_cancel = false;
 	sim_printf(sim, "ALARM:%d\r\n", code);
-	if (critical)
+	if (critical) {
+		sim->gc.spindle_dir = 0;  /* GRBL's reset after a limit alarm stops the spindle */
 		sim_printf(sim, "[MSG:Reset to continue]\r\n");
+	}
 }
 
 static void flush_input(sim_t *sim)
 {
 	sim->rx_len = sim->line_len = 0;
 	sim->line_pending = false;
-	sim->answer_after_dwell = sim->answer_after_home = false;
+	sim->answer_after_dwell = sim->answer_after_home = sim->answer_after_probe = false;
+	sim->probing = sim->probe_touched = sim->jog_cancel = sim->spindle_stop_ovr = false;
 }
 
 static void print_banner(sim_t *sim)
@@ -135,7 +148,7 @@ void sim_reset(sim_t *sim)
 void sim_report_status(sim_t *sim)
 {
 	static const char *const names[] = { [SIM_IDLE] = "Idle", [SIM_RUN] = "Run", [SIM_HOLD] = "Hold",
-		[SIM_ALARM] = "Alarm", [SIM_HOME] = "Home", [SIM_CHECK] = "Check" };
+		[SIM_ALARM] = "Alarm", [SIM_HOME] = "Home", [SIM_CHECK] = "Check", [SIM_JOG] = "Jog" };
 	if (sim->state == SIM_HOME)
 		return;  /* GRBL does not answer during homing */
 	int mask = (int)sim->setting[10];
@@ -154,8 +167,10 @@ void sim_report_status(sim_t *sim)
 	if (mask & GRBL_REPORT_BUFFER)
 		n += (size_t)snprintf(buf + n, sizeof buf - n, "|Bf:%d,%d", SIM_PLANNER_BLOCKS - sim->count,
 				      SIM_RX_SIZE - (int)sim->rx_len);
+	/* the spindle-stop override acts once the hold has completed */
+	bool spindle_held = sim->spindle_stop_ovr && sim->state == SIM_HOLD && sim->speed == 0;
 	n += (size_t)snprintf(buf + n, sizeof buf - n, "|FS:%.0f,%.0f", sim->speed * 60,
-			      sim->gc.spindle_dir ? sim->gc.spindle : 0);
+			      sim->gc.spindle_dir && !spindle_held ? sim->gc.spindle : 0);
 	/* like GRBL, the work offset now and then, and whenever it changed */
 	if (sim->reports++ % 10 == 0 || memcmp(wco, sim->last_wco, sizeof wco)) {
 		n += (size_t)snprintf(buf + n, sizeof buf - n, "|WCO:%.3f,%.3f,%.3f", wco[0], wco[1], wco[2]);
@@ -164,8 +179,26 @@ void sim_report_status(sim_t *sim)
 	sim_printf(sim, "%s>\r\n", buf);
 }
 
+static void jog_cancel(sim_t *sim)
+{
+	if (sim->state != SIM_JOG)
+		return;
+	sim->hold = true;
+	sim->jog_cancel = true;
+}
+
+static void spindle_stop_override(sim_t *sim)
+{
+	if (sim->state == SIM_HOLD)
+		sim->spindle_stop_ovr = !sim->spindle_stop_ovr;  /* GRBL's toggle */
+}
+
 static void feed_hold(sim_t *sim)
 {
+	if (sim->state == SIM_JOG) {
+		jog_cancel(sim);  /* a hold ends a jog */
+		return;
+	}
 	if (sim->state == SIM_RUN || sim->state == SIM_IDLE) {
 		sim->hold = true;
 		sim->state = SIM_HOLD;
@@ -177,6 +210,7 @@ static void cycle_start(sim_t *sim)
 	if (sim->state != SIM_HOLD || sim->speed > 0)
 		return;  /* only from Hold:0 */
 	sim->hold = false;
+	sim->spindle_stop_ovr = false;  /* the spindle turns again */
 	sim->state = sim->count ? SIM_RUN : SIM_IDLE;
 }
 
@@ -189,6 +223,8 @@ void sim_receive(sim_t *sim, const unsigned char *buf, size_t n)
 		case GRBL_RT_FEED_HOLD: feed_hold(sim); break;
 		case GRBL_RT_CYCLE_START: cycle_start(sim); break;
 		case GRBL_RT_RESET: sim_reset(sim); break;
+		case GRBL_RT_JOG_CANCEL: jog_cancel(sim); break;
+		case GRBL_RT_SPINDLE_STOP: spindle_stop_override(sim); break;
 		default:
 			if (c >= 0x80)
 				break;  /* overrides and other extended real-time commands */
@@ -231,7 +267,8 @@ static int system_command(sim_t *sim, const char *c)
 	}
 	if (!strcmp(c, "$G")) {
 		const sim_gc_t *g = &sim->gc;
-		sim_printf(sim, "[GC:G%d G%d G%d G%d G%d G94 M%d M%d T%d F%.0f S%.0f]\r\n", g->motion < 0 ? 80 : g->motion,
+		sim_printf(sim, "[GC:G%s G%d G%d G%d G%d G94 M%d M%d T%d F%.0f S%.0f]\r\n",
+			   g->motion < 0 ? "80" : g->motion == 382 ? "38.2" : g->motion ? "1" : "0",
 			   54 + g->coord, g->plane, g->unit > 1 ? 20 : 21, g->incremental ? 91 : 90,
 			   g->spindle_dir ? g->spindle_dir : 5, g->coolant ? g->coolant : 9, g->tool, g->feed / g->unit,
 			   g->spindle);
@@ -270,6 +307,11 @@ static int system_command(sim_t *sim, const char *c)
 		sim->home_until = sim->time + longest / sim->setting[25] * 60 + 2 * sim->setting[27] / sim->setting[24] * 60;
 		sim->answer_after_home = true;
 		return SIM_DEFERRED;
+	}
+	if (!strncmp(c, "$J=", 3)) {
+		if (sim->state != SIM_IDLE && sim->state != SIM_JOG)
+			return GRBL_ERR_IDLE_ERROR;
+		return sim_jog_execute(sim, c + 3);
 	}
 	if (!idle_or_alarm(sim))
 		return GRBL_ERR_IDLE_ERROR;
@@ -312,7 +354,7 @@ static int system_command(sim_t *sim, const char *c)
 			sim_settings_save(sim);
 		return r;
 	}
-	return GRBL_ERR_INVALID_STATEMENT;  /* $J=, $SLP, $Nx=, $I=: not simulated */
+	return GRBL_ERR_INVALID_STATEMENT;  /* $SLP, $Nx=, $I=: not simulated */
 }
 
 static int execute_line(sim_t *sim)
@@ -330,7 +372,7 @@ static int execute_line(sim_t *sim)
 		sim->eeprom_writes_with_input++;
 	if (sim->line[0] == '$')
 		return system_command(sim, sim->line);
-	if (sim->state == SIM_ALARM)
+	if (sim->state == SIM_ALARM || sim->state == SIM_JOG)
 		return GRBL_ERR_SYSTEM_GC_LOCK;
 	return sim_gcode_execute(sim, sim->line);
 }
@@ -367,7 +409,7 @@ static bool take_line(sim_t *sim)
 void sim_process_input(sim_t *sim)
 {
 	while (!sim->critical && !sim->stall_due && !sim->drop_due &&
-	       !sim->answer_after_dwell && !sim->answer_after_home) {
+	       !sim->answer_after_dwell && !sim->answer_after_home && !sim->answer_after_probe) {
 		if (!sim->line_pending) {
 			if (!take_line(sim))
 				return;
@@ -405,4 +447,22 @@ void sim_process_input(sim_t *sim)
 			sim->unplug_at = 0;
 		}
 	}
+}
+
+void sim_probe_finished(sim_t *sim)
+{
+	sim_planner_flush(sim);
+	sim->hold = sim->probing = sim->answer_after_probe = false;
+	sim->probe_ok = sim->probe_touched;
+	sim->probe_touched = false;
+	memcpy(sim->gc.pos, sim->mpos, sizeof sim->gc.pos);  /* GRBL syncs its parser to where it stopped */
+	if (!sim->probe_ok) {
+		memcpy(sim->probe_pos, sim->mpos, sizeof sim->probe_pos);
+		sim_raise_alarm(sim, GRBL_ALARM_PROBE_FAIL_CONTACT, false);
+	} else
+		sim->state = SIM_IDLE;
+	sim_printf(sim, "[PRB:%.3f,%.3f,%.3f:%d]\r\n", sim->probe_pos[0], sim->probe_pos[1], sim->probe_pos[2],
+		   sim->probe_ok ? 1 : 0);
+	sim_answer(sim, 0);  /* GRBL answers the G38.2 line either way */
+	sim->empty_since = sim->time;
 }

@@ -97,8 +97,9 @@ void sim_report_offsets(sim_t *sim)
 		const double *c = coord_slot(sim, i);
 		sim_printf(sim, "[%s:%.3f,%.3f,%.3f]\r\n", coord_names[i], c[0], c[1], c[2]);
 	}
-	sim_printf(sim, "[G92:%.3f,%.3f,%.3f]\r\n[TLO:0.000]\r\n[PRB:0.000,0.000,0.000:0]\r\n",
-		   sim->g92[0], sim->g92[1], sim->g92[2]);
+	sim_printf(sim, "[G92:%.3f,%.3f,%.3f]\r\n[TLO:0.000]\r\n[PRB:%.3f,%.3f,%.3f:%d]\r\n",
+		   sim->g92[0], sim->g92[1], sim->g92[2], sim->probe_pos[0], sim->probe_pos[1], sim->probe_pos[2],
+		   sim->probe_ok ? 1 : 0);
 }
 
 int sim_settings_save(const sim_t *sim)

@@ -35,6 +35,7 @@ typedef enum sim_state {
 	SIM_ALARM,
 	SIM_HOME,
 	SIM_CHECK,
+	SIM_JOG,                 /* executing $J= moves */
 } sim_state_t;
 
 typedef struct sim_block {
@@ -95,6 +96,16 @@ typedef struct sim {
 	bool line_pending;       /* `line` is complete but waits for planner room */
 	bool answer_after_dwell; /* a G4's `ok` is due when the dwell ends */
 	bool answer_after_home;
+	bool answer_after_probe; /* a G38.2's `ok` is due when the probe has stopped */
+	bool jog_cancel;         /* 0x85: decelerating, then the jog blocks are flushed */
+	bool spindle_stop_ovr;   /* 0x9E in Hold: the spindle stands until the cycle resumes */
+
+	/* the probe input: a touch plate whose top is at machine Z probe_z */
+	double probe_z;          /* NAN: no plate, a probe never touches */
+	bool probing;            /* a G38.2 move is under way */
+	bool probe_touched;      /* the input tripped: decelerating to a stop */
+	double probe_pos[3];     /* machine position where it tripped */
+	bool probe_ok;           /* the last probe touched */
 	double last_wco[3];
 	unsigned reports;
 	char *out;
@@ -139,6 +150,8 @@ void sim_report_offsets(sim_t *sim);
 #define SIM_DEFERRED 1001        /* accepted; the answer comes when it has finished (G4, $H) */
 #define SIM_NO_ANSWER 1002       /* an alarm took over: the line is never answered */
 int sim_gcode_execute(sim_t *sim, const char *compact_line);
+/* The line after "$J=": 0, a GRBL error code, or SIM_BLOCKED. */
+int sim_jog_execute(sim_t *sim, const char *compact_line);
 void sim_gcode_reset(sim_t *sim);
 /* Work coordinate offset: the active G54..G59 plus G92. */
 void sim_wco(const sim_t *sim, double wco[3]);
@@ -163,5 +176,7 @@ void sim_raise_alarm(sim_t *sim, int code, bool critical);
 void sim_printf(sim_t *sim, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 void sim_answer(sim_t *sim, int status);
 void sim_report_status(sim_t *sim);
+/* The probe stopped (touched) or ran out of travel: [PRB:], ALARM:5, `ok`. */
+void sim_probe_finished(sim_t *sim);
 
 #endif
