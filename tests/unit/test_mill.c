@@ -719,8 +719,9 @@ TEST(settings_persist_in_the_state_file_and_soft_limits_need_homing)
 	EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
 	EXPECT_OK(mill_command(r.m, "$110=2500"));
 	EXPECT_OK(mill_command(r.m, "$20=1"));
-	EXPECT(run_until(&r, MILL_EVENT_LINE_ERROR, 1, 5));
-	EXPECT_INT_EQ(r.last[MILL_EVENT_LINE_ERROR].code, 10);
+	EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 2, 5));  /* a command's error is its COMMAND_DONE */
+	EXPECT_INT_EQ(r.last[MILL_EVENT_COMMAND_DONE].code, 10);
+	EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
 	finish(&r, &s);
 	struct run r2 = { 0 };
 	ASSERT_OK(sim_start_stateful(&s, false, state, sizeof state));
@@ -1150,4 +1151,317 @@ TEST(check_mode_keeps_the_coordinate_system_and_g92_origin_it_found)
 	EXPECT_NEAR(pits[0][1], 0, 1e-3);
 	EXPECT_NEAR(pits[0][2], -0.5, 1e-3);
 	EXPECT_NEAR(sim_stat(&s, "resets"), 1, 0);  /* the one of leaving check mode */
+}
+
+/* ---------------------------------------------------------------- machine control */
+
+/* Starts a simulator with `extra` flags and a driver connected to it. */
+static bool connect_sim(struct run *r, struct sim *s, const char *speed, const char *const *extra)
+{
+	if (sim_start(s, speed, extra) < 0 || open_driver(r, s, MILL_STREAM_COUNTING, false) < 0) {
+		harness_fail(__FILE__, __LINE__, "cannot start pitmill-sim or open its port");
+		return false;
+	}
+	if (!run_until(r, MILL_EVENT_CONNECTED, 1, 10)) {
+		harness_fail(__FILE__, __LINE__, "no CONNECTED event");
+		return false;
+	}
+	settle_idle(r, 5);
+	return true;
+}
+
+/* Runs the driver until the machine is in `state` (true) or the bound passes. */
+static bool run_until_state(struct run *r, mill_state_t state, double bound_s)
+{
+	uint64_t end = mono_usec() + (uint64_t)(bound_s * 1e6);
+	while (mill_status(r->m)->state != state && mono_usec() < end)
+		run_until(r, -1, 0, 0.02);
+	return mill_status(r->m)->state == state;
+}
+
+/* Runs until the `times`-th COMMAND_DONE and expects it to answer `request`. */
+static const mill_event_t *command_done(struct run *r, unsigned times, mill_request_t request, double bound_s)
+{
+	if (!run_until(r, MILL_EVENT_COMMAND_DONE, times, bound_s)) {
+		harness_fail(__FILE__, __LINE__, "no COMMAND_DONE #%u", times);
+		return NULL;
+	}
+	EXPECT_INT_EQ(r->last[MILL_EVENT_COMMAND_DONE].request, request);
+	return &r->last[MILL_EVENT_COMMAND_DONE];
+}
+
+TEST(a_jog_moves_and_jog_cancel_stops_it_in_idle)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (connect_sim(&r, &s, "1", NULL)) {
+		const double by[3] = { -200, 0, 0 };  /* 20 s at 600 mm/min: cancelled long before its end */
+		EXPECT_OK(mill_jog(r.m, by, 1, true, 600));
+		const mill_event_t *done = command_done(&r, 1, MILL_REQUEST_JOG, 5);
+		EXPECT(done && done->code == 0);
+		EXPECT(run_until_state(&r, MILL_JOG, 5));  /* GRBL reports Jog while jogging */
+		double before = mill_status(r.m)->mpos[0];
+		run_until(&r, -1, 0, 0.5);
+		EXPECT_MSG(mill_status(r.m)->mpos[0] < before, "the jog moves X: %.3f then %.3f", before,
+			   mill_status(r.m)->mpos[0]);
+		const double more[3] = { 0, -5, 0 };
+		EXPECT_INT_EQ(mill_command(r.m, "G0 X0"), 0);  /* GRBL locks G-code while jogging */
+		EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 2, 5));
+		EXPECT_INT_EQ(r.last[MILL_EVENT_COMMAND_DONE].code, 9);
+		EXPECT_OK(mill_jog(r.m, more, 2, true, 600));  /* queued behind the first */
+		unsigned states = r.count[MILL_EVENT_STATE];
+		EXPECT_OK(mill_jog_cancel(r.m));
+		EXPECT(run_until_state(&r, MILL_IDLE, 5));
+		EXPECT(r.count[MILL_EVENT_STATE] > states);
+		EXPECT_INT_EQ(r.last[MILL_EVENT_STATE].status.state, MILL_IDLE);
+		double stopped[3];
+		memcpy(stopped, mill_status(r.m)->mpos, sizeof stopped);
+		run_until(&r, -1, 0, 1.0);
+		for (int k = 0; k < 3; k++)  /* nothing moves after the cancel, the queued jog included */
+			EXPECT_NEAR(mill_status(r.m)->mpos[k], stopped[k], 1e-9);
+		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_IDLE);
+		EXPECT(stopped[0] > -200 && stopped[0] < 0);
+	}
+	finish(&r, &s);
+}
+
+TEST(a_jog_past_the_envelope_is_clipped_or_refused)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (connect_sim(&r, &s, "100", NULL)) {
+		/* at power-up the machine stands at 0, the top of GRBL's [-$13x, 0] */
+		const double up[3] = { 10, 0, 0 }, far[3] = { -500, 0, -20 };
+		EXPECT_INT_EQ(mill_jog(r.m, up, 1, true, 1000), -ERANGE);
+		EXPECT_INT_EQ(mill_jog(r.m, up, 0, true, 1000), -EINVAL);
+		EXPECT_INT_EQ(mill_jog(r.m, up, 1, true, -5), -EINVAL);
+		EXPECT_OK(mill_jog(r.m, far, 5, false, 3000));
+		const mill_event_t *done = command_done(&r, 1, MILL_REQUEST_JOG, 5);
+		EXPECT(done && done->code == 0 && strstr(done->text, "clipped to the envelope: X -300.000") != NULL);
+		run_until(&r, -1, 0, 0.5);
+		EXPECT(run_until_state(&r, MILL_IDLE, 10));
+		EXPECT_NEAR(mill_status(r.m)->mpos[0], -300, 1e-3);  /* $130 = 300 */
+		EXPECT_NEAR(mill_status(r.m)->mpos[2], -20, 1e-3);   /* within $132: as asked */
+		EXPECT_NEAR(mill_status(r.m)->mpos[1], 0, 1e-9);
+	}
+	finish(&r, &s);
+}
+
+TEST(a_probe_stops_on_the_plate_and_retracts)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	const char *const extra[] = { "--probe-z", "-20.5", NULL };
+	if (connect_sim(&r, &s, "100", extra)) {
+		EXPECT_INT_EQ(mill_probe(r.m, 0, 100, 2), -EINVAL);
+		EXPECT_OK(mill_probe(r.m, 40, 200, 2));
+		EXPECT(run_until(&r, MILL_EVENT_PROBE, 1, 20));
+		const mill_event_t *ev = &r.last[MILL_EVENT_PROBE];
+		EXPECT_INT_EQ(ev->code, 0);
+		EXPECT_INT_EQ(ev->request, MILL_REQUEST_PROBE);
+		EXPECT_NEAR(ev->probe[2], -20.5, 1.0 / 250);  /* within a step ($102 = 250 steps/mm) */
+		EXPECT_NEAR(ev->probe[0], 0, 1e-9);
+		EXPECT(run_until_state(&r, MILL_IDLE, 5));
+		settle_idle(&r, 2);
+		EXPECT_NEAR(mill_status(r.m)->mpos[2], -18.5, 1e-3);  /* retracted by 2 mm */
+		EXPECT_INT_EQ(r.count[MILL_EVENT_ALARM], 0);
+		/* the modal state is what it was: an absolute move goes where it says */
+		EXPECT_OK(mill_command(r.m, "G0 Z-10"));
+		EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 1, 5));
+		settle_idle(&r, 3);
+		EXPECT_NEAR(mill_status(r.m)->mpos[2], -10, 1e-3);
+	}
+	finish(&r, &s);
+}
+
+TEST(a_probe_that_misses_raises_alarm_5_and_unlock_clears_it)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (connect_sim(&r, &s, "100", NULL)) {  /* no touch plate */
+		EXPECT_OK(mill_probe(r.m, 10, 300, 2));
+		EXPECT(run_until(&r, MILL_EVENT_PROBE, 1, 20));
+		EXPECT_INT_EQ(r.last[MILL_EVENT_PROBE].code, -ENOENT);
+		EXPECT(strstr(r.text[MILL_EVENT_PROBE], "ALARM:5") != NULL);
+		EXPECT(run_until(&r, MILL_EVENT_ALARM, 1, 5));
+		EXPECT_INT_EQ(r.last[MILL_EVENT_ALARM].code, 5);
+		EXPECT_MSG(strncmp(r.text[MILL_EVENT_ALARM], "ALARM", 5) != 0, "the alarm text is not prefixed twice: %s",
+			   r.text[MILL_EVENT_ALARM]);
+		run_until(&r, -1, 0, 0.5);  /* a report after the alarm */
+		EXPECT_NEAR(mill_status(r.m)->mpos[2], -10, 1e-3);  /* it went the whole travel */
+		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_ALARM);
+		const double by[3] = { -1, 0, 0 };
+		EXPECT_INT_EQ(mill_jog(r.m, by, 1, true, 100), -EBUSY);  /* no jog in Alarm */
+		EXPECT_OK(mill_unlock(r.m));
+		const mill_event_t *done = command_done(&r, 1, MILL_REQUEST_UNLOCK, 5);
+		EXPECT(done && done->code == 0);
+		EXPECT(run_until_state(&r, MILL_IDLE, 5));
+		EXPECT_OK(mill_home(r.m));  /* homing is off ($22 = 0): GRBL's error, with its text */
+		done = command_done(&r, 2, MILL_REQUEST_HOME, 5);
+		EXPECT(done && done->code == 5 && strstr(done->text, "not enabled") != NULL);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_LINE_ERROR], 0);
+	}
+	finish(&r, &s);
+}
+
+TEST(work_zero_sets_g54_and_the_work_position_at_once)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (connect_sim(&r, &s, "100", NULL)) {
+		EXPECT_OK(mill_command(r.m, "G0 X-12.5 Y-40 Z-3"));
+		EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 1, 5));
+		settle_idle(&r, 5);
+		const double zero[3] = { 0, 0, 5 }, bad[3] = { 0, 0, 0 };
+		EXPECT_INT_EQ(mill_set_work_zero(r.m, 8, bad), -EINVAL);
+		EXPECT_OK(mill_set_work_zero(r.m, 7, zero));
+		const mill_event_t *done = command_done(&r, 2, MILL_REQUEST_WORK_ZERO, 5);
+		if (done) {
+			EXPECT_INT_EQ(done->code, 0);
+			EXPECT_NEAR(mill_info(r.m)->g54[0], -12.5, 1e-3);
+			EXPECT_NEAR(mill_info(r.m)->g54[1], -40, 1e-3);
+			EXPECT_NEAR(mill_info(r.m)->g54[2], -8, 1e-3);
+			for (int k = 0; k < 3; k++)  /* right in the event, before any WCO report */
+				EXPECT_NEAR(done->status.wpos[k], zero[k], 1e-3);
+		}
+		const double only_x[3] = { 2, 99, 99 };
+		EXPECT_OK(mill_set_work_zero(r.m, 1, only_x));
+		EXPECT(command_done(&r, 3, MILL_REQUEST_WORK_ZERO, 5) != NULL);
+		EXPECT_NEAR(mill_info(r.m)->g54[0], -14.5, 1e-3);
+		EXPECT_NEAR(mill_info(r.m)->g54[1], -40, 1e-3);
+		EXPECT_NEAR(mill_status(r.m)->wpos[0], 2, 1e-3);
+		EXPECT_NEAR(mill_status(r.m)->wpos[2], 5, 1e-3);
+		run_until(&r, -1, 0, 1.0);  /* and the reports agree */
+		EXPECT_NEAR(mill_status(r.m)->wpos[0], 2, 1e-3);
+	}
+	finish(&r, &s);
+}
+
+TEST(home_and_unlock_from_alarm)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	struct program prog;
+	make_program(&prog, 40, 9);
+	const char *const extra[] = { "--homing", "--alarm-at", "30", NULL };
+	if (sim_start(&s, "100", extra) == 0 && open_driver(&r, &s, MILL_STREAM_COUNTING, false) == 0) {
+		EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_ALARM);  /* homing on: locked at power-up */
+		EXPECT_OK(mill_home(r.m));
+		const mill_event_t *done = command_done(&r, 1, MILL_REQUEST_HOME, 10);
+		EXPECT(done && done->code == 0);
+		EXPECT(run_until_state(&r, MILL_IDLE, 5));
+		EXPECT_OK(mill_start(r.m, (const char *const *)prog.lines, prog.n));
+		const double by[3] = { -1, 0, 0 };
+		EXPECT_INT_EQ(mill_jog(r.m, by, 1, true, 100), -EBUSY);  /* a program streams */
+		EXPECT_INT_EQ(mill_command(r.m, "G0 Z5"), -EBUSY);
+		EXPECT(run_until(&r, MILL_EVENT_ALARM, 1, 30));  /* the hard limit of --alarm-at */
+		EXPECT_OK(mill_cancel(r.m));  /* a limit alarm takes nothing but a reset */
+		EXPECT(run_until(&r, MILL_EVENT_CANCELLED, 1, 10));
+		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_ALARM);
+		EXPECT_OK(mill_unlock(r.m));
+		done = command_done(&r, 2, MILL_REQUEST_UNLOCK, 5);
+		EXPECT(done && done->code == 0);
+		EXPECT(run_until_state(&r, MILL_IDLE, 5));
+		EXPECT_OK(mill_jog(r.m, by, 1, true, 100));
+		EXPECT(command_done(&r, 3, MILL_REQUEST_JOG, 5) != NULL);
+	}
+	finish(&r, &s);
+	free_program(&prog);
+}
+
+/* Waits for a report showing the spindle at `rpm`. */
+static bool run_until_spindle(struct run *r, double rpm, double bound_s)
+{
+	uint64_t end = mono_usec() + (uint64_t)(bound_s * 1e6);
+	while (fabs(mill_status(r->m)->spindle - rpm) > 0.5 && mono_usec() < end)
+		run_until(r, -1, 0, 0.02);
+	return fabs(mill_status(r->m)->spindle - rpm) <= 0.5;
+}
+
+/* Stops the spindle and expects COMMAND_DONE 0, FS speed 0, and that it stays so. */
+static void expect_spindle_stopped(struct run *r, unsigned done_count)
+{
+	EXPECT_OK(mill_spindle_stop(r->m));
+	const mill_event_t *done = command_done(r, done_count, MILL_REQUEST_SPINDLE_STOP, 10);
+	EXPECT(done && done->code == 0 && done->status.spindle == 0);
+	run_until(r, -1, 0, 0.6);  /* a few more reports: it stays off */
+	EXPECT_NEAR(mill_status(r->m)->spindle, 0, 0);
+}
+
+TEST(spindle_stop_in_idle_hold_and_run)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	if (connect_sim(&r, &s, "10", NULL)) {
+		/* Idle: M5 */
+		EXPECT_OK(mill_command(r.m, "M3 S10000"));
+		EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 1, 5));
+		EXPECT(run_until_spindle(&r, 10000, 5));
+		expect_spindle_stopped(&r, 2);
+		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_IDLE);
+		EXPECT_OK(mill_spindle_stop(r.m));  /* already stopped: confirmed by the next report */
+		EXPECT(command_done(&r, 3, MILL_REQUEST_SPINDLE_STOP, 5) != NULL);
+
+		/* Hold: the spindle-stop override, once; cycle start turns it on again */
+		struct program prog;
+		make_program(&prog, 80, 21);
+		EXPECT_OK(mill_start(r.m, (const char *const *)prog.lines, prog.n));
+		EXPECT(run_until_spindle(&r, 12000, 10));
+		EXPECT_OK(mill_hold(r.m));
+		uint64_t end = mono_usec() + 5000000;
+		while (!(mill_status(r.m)->state == MILL_HOLD && mill_status(r.m)->hold_complete) && mono_usec() < end)
+			run_until(&r, -1, 0, 0.02);
+		EXPECT(mill_status(r.m)->hold_complete);
+		expect_spindle_stopped(&r, 4);
+		EXPECT_OK(mill_spindle_stop(r.m));  /* a second stop in the same hold must not toggle it on */
+		EXPECT(command_done(&r, 5, MILL_REQUEST_SPINDLE_STOP, 5) != NULL);
+		run_until(&r, -1, 0, 0.6);
+		EXPECT_NEAR(mill_status(r.m)->spindle, 0, 0);
+		EXPECT_OK(mill_resume(r.m));
+		EXPECT(run_until_spindle(&r, 12000, 5));
+
+		/* Run: held first (GRBL ignores 0x9E in motion), then as in Hold */
+		EXPECT(run_until_state(&r, MILL_RUN, 5));
+		expect_spindle_stopped(&r, 6);
+		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_HOLD);
+		EXPECT_INT_EQ(r.count[MILL_EVENT_DONE], 0);
+		free_program(&prog);
+	}
+	finish(&r, &s);
+}
+
+/* The daemon's way with an alarm: cancel at once. */
+static void cancel_on_alarm(struct run *r, const mill_event_t *ev)
+{
+	if (ev->kind == MILL_EVENT_ALARM)
+		EXPECT_OK(mill_cancel(r->m));
+}
+
+TEST(connecting_while_the_controller_homes_cancels_without_a_false_timeout)
+{
+	struct sim s = { 0 };
+	struct run r = { 0 };
+	const char *const extra[] = { "--homing", NULL };
+	if (sim_start(&s, "1", extra) == 0 && open_driver(&r, &s, MILL_STREAM_COUNTING, false) == 0) {
+		EXPECT(run_until(&r, MILL_EVENT_CONNECTED, 1, 10));
+		EXPECT_OK(mill_home(r.m));  /* about 40 s at --speed 1 */
+		run_until(&r, -1, 0, 0.3);
+		mill_close(r.m);
+		/* A new connection finds no banner and no answer to `?` (GRBL is
+		 * silent while homing), resets — ALARM:6 — and connects. */
+		struct run r2 = { .hook = cancel_on_alarm };
+		EXPECT_OK(open_driver(&r2, &s, MILL_STREAM_COUNTING, false));
+		EXPECT(run_until(&r2, MILL_EVENT_CONNECTED, 1, 15));
+		EXPECT_INT_EQ(r2.last[MILL_EVENT_ALARM].code, 6);
+		EXPECT_INT_EQ(r2.count[MILL_EVENT_CANCELLED], 1);
+		EXPECT_INT_EQ(r2.last[MILL_EVENT_CANCELLED].code, 0);
+		EXPECT_MSG(strstr(r2.text[MILL_EVENT_CANCELLED], "not answering") == NULL, "cancel: %s",
+			   r2.text[MILL_EVENT_CANCELLED]);
+		run_until(&r2, -1, 0, 3.0);  /* no late timeout either */
+		EXPECT_INT_EQ(r2.count[MILL_EVENT_CANCELLED], 1);
+		EXPECT_INT_EQ(mill_status(r2.m)->state, MILL_ALARM);
+		r.m = r2.m;
+	}
+	finish(&r, &s);
 }
