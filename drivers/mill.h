@@ -197,7 +197,8 @@ int mill_command(mill_t *m, const char *line);
  * Jogs (GRBL 1.1 `$J=G21 G91|G90 X.. Y.. Z.. F..`) the axes in `axes_mask`
  * (bit 0 X, bit 1 Y, bit 2 Z) to `target` (work coordinates) or, with
  * `relative`, by `target`, at `feed_mm_min`. Only from Idle or Jog (jogs
- * queue behind each other). The jog never leaves the machine's envelope:
+ * queue behind each other). Before the first WCO report an absolute target
+ * goes in machine coordinates (G53) instead, as the work offset is unknown. The jog never leaves the machine's envelope:
  * GRBL's machine coordinates run from -$13x to 0 on each axis (GRBL puts
  * machine zero at the homed end and the travel below it, whatever the homing
  * direction, unless built with HOMING_FORCE_SET_ORIGIN); a target past an
@@ -216,16 +217,22 @@ int mill_jog(mill_t *m, const double target[3], unsigned axes_mask, bool relativ
 int mill_jog_cancel(mill_t *m);
 /*
  * Touches off Z: G38.2 down by at most `max_travel_mm` (clipped to the
- * envelope) at `feed_mm_min`, relative; on contact ([PRB:x,y,z:1]) Z rises
- * by `retract_mm` (G0, clipped to Z's top), and the modal state GRBL had
+ * envelope) at `feed_mm_min`; on contact ([PRB:x,y,z:1]) Z rises by
+ * `retract_mm` (G0, clipped to Z's top), and the modal state GRBL had
  * before (distance mode, units, plane, coordinate system, from `$G`) is set
- * again. Only from Idle. MILL_EVENT_PROBE then carries code 0 and the contact
- * point in probe[] (machine coordinates); without contact GRBL raises
- * ALARM:5 (code -ENOENT), with the probe touching before it moved ALARM:4
- * (-EIO); both come after the ALARM event and leave the controller in Alarm
- * ($X to go on). A GRBL error for the probe line is -EINVAL with its text; a
- * reset, disconnect, cancel or another alarm meanwhile is -ECANCELED.
- * The feed (F) stays what the probe set.
+ * again. The probe and retract targets go as absolute work coordinates
+ * (`G21 G90 G38.2 Z..`, not G91 as in a hand-typed touch-off): a failed
+ * probe leaves GRBL in Alarm with the modal state the probe line set, and
+ * G90 G21 is what pitmill's programs assume, where a G91 left behind would
+ * make the next absolute move relative. Only from Idle, and once the work
+ * offset is known (-EAGAIN before the first WCO report). MILL_EVENT_PROBE
+ * then carries code 0 and the contact point in probe[] (machine
+ * coordinates); without contact GRBL raises ALARM:5 (code -ENOENT), with the
+ * probe touching before it moved ALARM:4 (-EIO); the PROBE event comes just
+ * before that ALARM event, and the controller stays in Alarm ($X to go on).
+ * A GRBL error for a probe line is -EINVAL with its text; a reset,
+ * disconnect, cancel or another alarm meanwhile is -ECANCELED. The feed (F)
+ * stays what the probe set.
  */
 int mill_probe(mill_t *m, double max_travel_mm, double feed_mm_min, double retract_mm);
 /*

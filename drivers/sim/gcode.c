@@ -156,6 +156,20 @@ static int start_probe(sim_t *sim, const double target[3])
 #define HAS(c) (w.has[(c) - 'A'])
 #define VAL(c) (w.v[(c) - 'A'])
 
+/* The machine target of a line's axis words in coordinate system `cs`. */
+static void axis_target(const sim_t *sim, const struct words *w, bool g53, bool incremental, double unit, int cs,
+			double target[3])
+{
+	const double *pos = sim->gc.pos;
+	for (int i = 0; i < 3; i++) {
+		target[i] = pos[i];
+		if (!w->has['X' - 'A' + i])
+			continue;
+		double v = w->v['X' - 'A' + i] * unit;
+		target[i] = g53 ? v : incremental ? pos[i] + v : v + sim->coord[cs][i] + sim->g92[i];
+	}
+}
+
 int sim_gcode_execute(sim_t *sim, const char *line)
 {
 	struct words w = { 0 };
@@ -216,17 +230,9 @@ int sim_gcode_execute(sim_t *sim, const char *line)
 
 	/* targets */
 	int cs = coord != -2 ? coord : gc->coord;
-	double wco[3], target[3];
-	for (int i = 0; i < 3; i++)
-		wco[i] = sim->coord[cs][i] + sim->g92[i];
 	bool incremental = dist != -2 ? dist == 91 : gc->incremental;
-	for (int i = 0; i < 3; i++) {
-		target[i] = gc->pos[i];
-		if (!w.has['X' - 'A' + i])
-			continue;
-		double v = w.v['X' - 'A' + i] * unit;
-		target[i] = g53 ? v : incremental ? gc->pos[i] + v : v + wco[i];
-	}
+	double target[3];
+	axis_target(sim, &w, g53, incremental, unit, cs, target);
 	if (probe && !memcmp(target, gc->pos, sizeof target))
 		return GRBL_ERR_GCODE_INVALID_TARGET;
 	if ((moves || ((nonmodal == NM_G28 || nonmodal == NM_G30) && axes)) && sim->setting[20] != 0 &&
@@ -326,15 +332,14 @@ int sim_gcode_execute(sim_t *sim, const char *line)
 int sim_jog_execute(sim_t *sim, const char *line)
 {
 	struct words w = { 0 };
-	int motion = -2, nonmodal = -2, dist = -2, units = -2, coord = -2, plane = -2;
-	int mflow = -2, mspindle = -2, mcool = -2;
+	/* one slot for every group a jog may not name: they all have to stay empty */
+	int other = -2, dist = -2, units = -2;
 	bool g53 = false;
-	int r = read_words(line, &w, &motion, &nonmodal, &g53, &dist, &units, &coord, &plane, &mflow, &mspindle, &mcool);
+	int r = read_words(line, &w, &other, &other, &g53, &dist, &units, &other, &other, &other, &other, &other);
+	if (r == GRBL_ERR_GCODE_MODAL_GROUP_VIOLATION || (!r && other != -2))
+		return GRBL_ERR_INVALID_JOG_COMMAND;
 	if (r)
 		return r;
-	if (motion != -2 || nonmodal != -2 || coord != -2 || plane != -2 || mflow != -2 || mspindle != -2 ||
-	    mcool != -2)
-		return GRBL_ERR_INVALID_JOG_COMMAND;
 	for (const char *c = "IJKLPRST"; *c; c++)
 		if (HAS(*c))
 			return GRBL_ERR_INVALID_JOG_COMMAND;
@@ -347,15 +352,8 @@ int sim_jog_execute(sim_t *sim, const char *line)
 	sim_gc_t *gc = &sim->gc;
 	double unit = units == 20 ? 25.4 : units == 21 ? 1 : gc->unit;
 	bool incremental = dist != -2 ? dist == 91 : gc->incremental;
-	double wco[3], target[3];
-	sim_wco(sim, wco);
-	for (int i = 0; i < 3; i++) {
-		target[i] = gc->pos[i];
-		if (!w.has['X' - 'A' + i])
-			continue;
-		double v = w.v['X' - 'A' + i] * unit;
-		target[i] = g53 ? v : incremental ? gc->pos[i] + v : v + wco[i];
-	}
+	double target[3];
+	axis_target(sim, &w, g53, incremental, unit, gc->coord, target);
 	if (sim->setting[20] != 0 && sim_outside_travel(sim, target))
 		return GRBL_ERR_TRAVEL_EXCEEDED;  /* a jog is refused, not an alarm */
 	sim_plan_line(sim, target, VAL('F') * unit, false);
