@@ -28,7 +28,7 @@
 #include "drivers/mill.h"
 #include "drivers/spindle.h"
 #include "drivers/usb.h"
-#include "planner/gcode.h"
+#include "planner/output/gcode.h"
 
 #include <sys/types.h>
 
