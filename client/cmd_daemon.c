@@ -436,17 +436,30 @@ int cmd_status(int argc, char **argv)
 	return EXIT_OK;
 }
 
+/* Every watch line starts with the local time: a night's log reads back. */
 static void print_event(const json_t *ev)
 {
 	const char *name = str(ev, "event");
 	json_t *job = json_object_get(ev, "job");
+	char when[32];
+	time_t now = time(NULL);
+	struct tm tm;
+	strftime(when, sizeof when, "%Y-%m-%d %H:%M:%S", localtime_r(&now, &tm));
+	printf("%s  ", when);
 	if (!strcmp(name, "job")) {
 		printf("job %lld: %s%s%s\n", (long long)json_integer_value(json_object_get(job, "id")), str(job, "state"),
 		       *str(job, "reason") ? ": " : "", str(job, "reason"));
 	} else if (!strcmp(name, "progress")) {
-		char p[64];
-		progress_text(json_object_get(ev, "progress"), p, sizeof p);
-		printf("job %lld: %s %s\n", (long long)json_integer_value(job), str(ev, "state"), p);
+		char p[64], eta[48] = "";
+		json_t *progress = json_object_get(ev, "progress");
+		progress_text(progress, p, sizeof p);
+		json_t *eta_s = json_object_get(progress, "eta_seconds");
+		if (eta_s) {
+			char t[32];
+			format_duration(json_number_value(eta_s), t, sizeof t);
+			snprintf(eta, sizeof eta, "  ETA %s", t);
+		}
+		printf("job %lld: %s %s%s\n", (long long)json_integer_value(job), str(ev, "state"), p, eta);
 	} else {
 		char *s = json_dumps(ev, JSON_COMPACT);
 		printf("%s: %s\n", name, s ? s : "");
@@ -465,13 +478,30 @@ static bool wait_is_over(const char *state, bool no_machine)
 	       (no_machine && !strcmp(state, "planned"));
 }
 
+/* A wait for a job exits 0 only when it completed: a script that loops
+ * on the status learns why it did not (pitmill(1), EXIT STATUS). */
+static int exit_status_of(const char *state)
+{
+	static const struct {
+		const char *state;
+		int status;
+	} map[] = {
+		{ "completed", EXIT_OK },	  { "failed", EXIT_JOB_FAILED },
+		{ "stopped", EXIT_JOB_STOPPED },  { "cancelled", EXIT_JOB_CANCELLED },
+	};
+	for (size_t i = 0; i < ARRAY_SIZE(map); i++)
+		if (!strcmp(state, map[i].state))
+			return map[i].status;
+	return EXIT_JOB_WAITING;
+}
+
 /* Follows events until the job (0 = none: forever) settles (wait_is_over)
  * or the user interrupts. Returns the exit status. */
 static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, const json_t *job_now,
 		  bool no_machine)
 {
 	progress_bar_t bar;
-	progress_init(&bar);
+	progress_init(&bar, !o->json);
 	bool quiet_bar = o->json || !job_id;
 	char final[32] = "", reason[256] = "";
 	const char *job_state = str(job_now, "state");
@@ -516,17 +546,20 @@ static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, c
 			fprintf(stderr, "pitmill: stopped waiting; the job goes on in pitmilld\n");
 		return EXIT_INTERRUPTED;
 	}
-	return !final[0] || (strcmp(final, "failed") && strcmp(final, "cancelled")) ? EXIT_OK : EXIT_JOB_FAILED;
+	return job_id ? exit_status_of(final) : EXIT_OK;
 }
 
 int cmd_watch(int argc, char **argv)
 {
 	common_opts_t o;
-	int r = parse_common(argc, argv, "", &o);
+	int r = parse_common(argc, argv, "[ID]", &o);
 	if (r >= 0)
 		return r;
-	if (optind != argc)
-		return usage_error(argv[0], "");
+	if (argc - optind > 1)
+		return usage_error(argv[0], "[ID]");
+	json_int_t id = 0;
+	if (optind < argc && (r = parse_id(argv[optind], &id)) >= 0)
+		return r;
 	daemon_conn_t c;
 	if ((r = daemon_conn_open(&c, o.socket)) != 0)
 		return r;
@@ -541,12 +574,36 @@ int cmd_watch(int argc, char **argv)
 	}
 	if (o.json)
 		print_json(reply);
-	else
+	else if (!id)
 		print_status(json_object_get(reply, "status"));
 	json_decref(reply);
-	r = follow(&c, &o, 0, NULL, false);
+	if (!id) {
+		r = follow(&c, &o, 0, NULL, false);
+		daemon_conn_close(&c);
+		return r == EXIT_INTERRUPTED ? EXIT_OK : r;
+	}
+	/* One job, as `submit --wait` follows it: its exit status says how it ended. */
+	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);
+	if (r >= 0 && !json_is_true(json_object_get(reply, "ok")))
+		r = daemon_conn_report_error(reply);
+	else
+		r = r < 0 ? daemon_conn_report_lost(r, "job") : follow(&c, &o, id, json_object_get(reply, "job"), false);
+	json_decref(reply);
 	daemon_conn_close(&c);
-	return r == EXIT_INTERRUPTED ? EXIT_OK : r;
+	return r;
+}
+
+/* A job submitted to a paused queue, or behind a used plate, waits for a
+ * person: the wait says so at once, with what to run. */
+static void say_what_it_waits_for(daemon_conn_t *c)
+{
+	json_t *reply;
+	if (daemon_conn_call(c, "status", NULL, -1, &reply) < 0)
+		return;
+	json_t *q = json_object_get(reply, "queue");
+	if (json_is_true(json_object_get(q, "paused")) || json_integer_value(json_object_get(q, "plate_used_by")))
+		fprintf(stderr, "pitmill: the job waits: %s\n", str(reply, "next"));
+	json_decref(reply);
 }
 
 static const char submit_usage[] =
@@ -722,6 +779,7 @@ int cmd_submit(int argc, char **argv)
 	}
 	fflush(stdout);
 	catch_interrupts();
+	say_what_it_waits_for(&c);
 	/* The job may have moved on before the reply: ask where it is now; later
 	 * events on this connection come after this answer. */
 	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);

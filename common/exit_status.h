@@ -16,8 +16,11 @@ enum {
 	EXIT_USAGE = 2,       /* bad command line */
 	EXIT_NO_DAEMON = 3,   /* cannot reach pitmilld */
 	EXIT_DENIED = 4,      /* pitmilld refused: not permitted */
-	EXIT_JOB_FAILED = 5,  /* with --wait: the job failed or was cancelled */
+	EXIT_JOB_FAILED = 5,  /* with --wait / watch ID: the job failed */
 	EXIT_INTERRUPTED = 6, /* stopped by the user (Ctrl-C), machine left safe */
+	EXIT_JOB_STOPPED = 7, /* with --wait / watch ID: the job stopped on a fault; it waits for `resume` */
+	EXIT_JOB_CANCELLED = 8, /* with --wait / watch ID: the job was cancelled */
+	EXIT_JOB_WAITING = 9, /* with --wait / watch ID: the job waits for a person (approval, no machine) */
 };
 
 #endif

@@ -2,7 +2,8 @@
  * log.h — levelled logging to stderr.
  *
  * Under systemd stderr goes to the journal, which understands the "<N>"
- * syslog prefix; on a terminal the prefix is a word instead. Every program
+ * syslog prefix; on a terminal the prefix is a word instead, after the
+ * local time when the program asks for timestamps (pitmilld does). Every program
  * (daemon, client, simulator) logs through here so the format is one thing.
  */
 #ifndef PITMILL_COMMON_LOG_H
@@ -10,11 +11,19 @@
 
 #include "common/macro.h"
 
+#include <stdbool.h>
+
 enum log_level { LOG_LEVEL_ERR = 3, LOG_LEVEL_WARNING = 4, LOG_LEVEL_NOTICE = 5,
                  LOG_LEVEL_INFO = 6, LOG_LEVEL_DEBUG = 7 };
 
 void log_set_max_level(enum log_level level);
 void log_set_ident(const char *ident);
+/* Whether stderr is the journal: JOURNAL_STREAM names stderr's device and
+ * inode (systemd sets it for a service whose stderr goes to the journal). */
+bool log_stderr_is_journal(void);
+/* Prefix every line with the local time ("2026-12-20 11:55:02.123"):
+ * for a daemon whose stderr is a file or a terminal, not the journal. */
+void log_set_timestamps(bool on);
 /* Logs and returns `error` (a negative errno) so callers can `return log_error(r, ...)`. */
 int log_at(enum log_level level, int error, const char *fmt, ...) _printf_(3, 4);
 

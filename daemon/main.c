@@ -34,6 +34,9 @@ int main(int argc, char **argv)
 		{ 0 },
 	};
 	log_set_ident("pitmilld");
+	/* A foreground daemon's log in a file or on a terminal needs its times;
+	 * the journal keeps its own. */
+	log_set_timestamps(!log_stderr_is_journal());
 	const char *config = PITMILL_DEFAULT_CONFIG;
 	bool explicit_config = false;
 	for (int c; (c = getopt_long(argc, argv, "c:fdh", options, NULL)) != -1;) {

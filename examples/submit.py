@@ -8,12 +8,19 @@ The image travels as an open file descriptor (socket.send_fds, SCM_RIGHTS):
 pitmilld never opens a path a client names. The protocol is
 docs/protocol.md: one JSON object per line; requests carry an "id" the
 reply repeats; events have "class": "event".
+
+It exits as `pitmill submit --wait` does (pitmill(1), EXIT STATUS): 0 only
+when the job completed; 5 failed, 7 stopped on a fault (it waits for
+`pitmill resume`), 8 cancelled, 9 waiting for a person (approval).
 """
 import argparse
 import json
 import os
 import socket
 import sys
+
+# The states a wait ends in, and the exit status each gives (client/commands.h).
+EXIT_STATUS = {"completed": 0, "failed": 5, "stopped": 7, "cancelled": 8, "awaiting_approval": 9}
 
 
 class Pitmilld:
@@ -72,13 +79,16 @@ def main():
     with open(a.image, "rb") as f:
         job = d.call("submit", fds=[f.fileno()], image_fd=True, name=os.path.basename(a.image), **params)["job"]
     print("submitted job %d" % job)
+    status = d.call("status")
+    if status["queue"]["paused"] or status["queue"].get("plate_used_by"):
+        print("the job waits: %s" % status["next"])
     state = d.call("job", job=job)["job"]["state"]
-    while state not in ("completed", "failed", "cancelled"):
+    while state not in EXIT_STATUS:
         event = d.read()
         show(event)
         if event.get("event") == "job" and event["job"]["id"] == job:
             state = event["job"]["state"]
-    return 0 if state == "completed" else 1
+    return EXIT_STATUS[state]
 
 
 if __name__ == "__main__":
