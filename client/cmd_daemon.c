@@ -354,7 +354,8 @@ static void print_status(const json_t *s)
 }
 
 static const char machine_usage[] =
-	"unlock | home | goto [X..] [Y..] [Z..] | zero [X[..]] [Y[..]] [Z[..]] | spindle on RPM | spindle off";
+	"unlock | home | goto [X..] [Y..] [Z..] | zero [X[..]] [Y[..]] [Z[..]] | probe | spindle on RPM | spindle off\n"
+	"       | jog [--by] [--feed MM/MIN] X.. [Y..] [Z..] | jog --hold X+|X-|Y+|Y-|Z+|Z- ... | jog stop";
 
 /* "X12.5" (or "x12.5") into the request; a bare letter only where `bare`
  * (zero: that axis becomes 0). */
@@ -379,9 +380,74 @@ static int axis_word(const char *word, bool bare, json_t *args)
 	return -1;
 }
 
+/* "X+" / "Z-": a continuous jog's direction on an axis. */
+static int direction_word(const char *word, json_t *args)
+{
+	const char *axis = word[0] ? strchr("xyzXYZ", word[0]) : NULL;
+	if (!axis || (strcmp(word + 1, "+") && strcmp(word + 1, "-"))) {
+		fprintf(stderr, "pitmill machine jog --hold: '%s' is not a direction; use X+, X-, Y+, Y-, Z+ or Z-\n", word);
+		return EXIT_USAGE;
+	}
+	char key[2] = { "xyz"[(axis - "xyzXYZ") % 3], 0 };
+	json_object_set_new(args, key, json_real(word[1] == '+' ? 1 : -1));
+	return -1;
+}
+
+/* A continuous jog runs while this connection is open: until Enter, the
+ * end of stdin or Ctrl-C, then jog_stop (a lost connection stops it too). */
+static int hold_jog(const common_opts_t *o, json_t *args)
+{
+	daemon_conn_t c;
+	int r = daemon_conn_open(&c, o->socket);
+	if (r != 0)
+		return json_decref(args), r;
+	json_t *reply;
+	r = daemon_conn_call(&c, "machine", args, -1, &reply);
+	if (r < 0 || !json_is_true(json_object_get(reply, "ok"))) {
+		r = r < 0 ? daemon_conn_report_lost(r, "machine") : daemon_conn_report_error(reply);
+		json_decref(reply);
+		daemon_conn_close(&c);
+		return r;
+	}
+	json_decref(reply);
+	catch_interrupts();
+	if (!o->json)
+		fprintf(stderr, "jogging; Enter (or Ctrl-C) stops\n");
+	for (int ch; !interrupted && (ch = getchar()) != EOF && ch != '\n';)
+		;
+	r = daemon_conn_call(&c, "machine", json_pack("{s:s}", "action", "jog_stop"), -1, &reply);
+	daemon_conn_close(&c);
+	if (r < 0 || !json_is_true(json_object_get(reply, "ok"))) {
+		r = r < 0 ? daemon_conn_report_lost(r, "machine") : daemon_conn_report_error(reply);
+		json_decref(reply);
+		return r;
+	}
+	if (o->json)
+		print_json(reply);
+	else
+		print_machine(json_object_get(reply, "machine"));
+	json_decref(reply);
+	return EXIT_OK;
+}
+
 /* pitmill machine ACTION ...: answered once the controller has confirmed it. */
 int cmd_machine(int argc, char **argv)
 {
+	/* The jog's own flags first: parse_common knows only the common ones. */
+	bool by = false, hold = false;
+	const char *feed = NULL;
+	int n = 0;
+	for (int i = 0; i < argc; i++) {
+		if (i > 0 && !strcmp(argv[i], "--by"))
+			by = true;
+		else if (i > 0 && !strcmp(argv[i], "--hold"))
+			hold = true;
+		else if (i > 0 && !strcmp(argv[i], "--feed") && i + 1 < argc)
+			feed = argv[++i];
+		else
+			argv[n++] = argv[i];
+	}
+	argc = n;
 	common_opts_t o;
 	int r = parse_common(argc, argv, machine_usage, &o);
 	if (r >= 0)
@@ -389,8 +455,36 @@ int cmd_machine(int argc, char **argv)
 	if (optind >= argc)
 		return usage_error(argv[0], machine_usage);
 	const char *action = argv[optind++];
+	if ((by || hold || feed) && strcmp(action, "jog"))
+		return usage_error(argv[0], machine_usage);
+	if (!strcmp(action, "jog") && optind < argc && !strcmp(argv[optind], "stop") && argc - optind == 1) {
+		action = "jog_stop";
+		optind++;
+	}
 	json_t *args = json_pack("{s:s}", "action", action);
-	if (!strcmp(action, "goto") || !strcmp(action, "zero")) {
+	if (!strcmp(action, "jog") && !hold) {
+		json_object_set_new(args, "relative", json_boolean(by));
+		for (; optind < argc; optind++)
+			if ((r = axis_word(argv[optind], false, args)) >= 0)
+				return json_decref(args), r;
+	} else if (!strcmp(action, "jog")) {
+		json_object_set_new(args, "continuous", json_true());
+		for (; optind < argc; optind++)
+			if ((r = direction_word(argv[optind], args)) >= 0)
+				return json_decref(args), r;
+	}
+	double feed_mm;
+	if (feed && parse_real(feed, 1, 50000, &feed_mm) < 0) {
+		fprintf(stderr, "pitmill machine jog: --feed '%s' is not a feed in mm/min (1 to 50000)\n", feed);
+		return json_decref(args), EXIT_USAGE;
+	}
+	if (feed)
+		json_object_set_new(args, "feed", json_real(feed_mm));
+	if (hold)
+		return hold_jog(&o, args);
+	if (!strcmp(action, "jog") || !strcmp(action, "jog_stop")) {
+		/* the members are set */
+	} else if (!strcmp(action, "goto") || !strcmp(action, "zero")) {
 		for (; optind < argc; optind++)
 			if ((r = axis_word(argv[optind], !strcmp(action, "zero"), args)) >= 0)
 				return json_decref(args), r;
@@ -414,7 +508,7 @@ int cmd_machine(int argc, char **argv)
 	if (o.json)
 		print_json(reply);
 	else {
-		printf("machine %s: done\n", action);
+		printf("machine %s: done\n", strcmp(action, "jog_stop") ? action : "jog stop");
 		print_machine(json_object_get(reply, "machine"));
 	}
 	json_decref(reply);

@@ -1,7 +1,8 @@
 /*
  * commands_machine.c — the protocol's commands for the machine between
  * jobs: `ready` (the plate cycle: a fresh plate is loaded) and `machine`
- * (unlock, home, goto, zero, spindle: machine_control.c).
+ * (unlock, home, jog, jog_stop, goto, zero, probe, spindle:
+ * machine_control.c).
  *
  * They are the operator's (the operator group, or root). `machine`
  * answers when the controller has confirmed the request, which may be
@@ -108,12 +109,14 @@ static int machine_args(const json_t *args, machine_request_t *m, char *err, siz
 	static const char *const axes[] = { "action", "x", "y", "z", NULL };
 	static const char *const zero[] = { "action", "x", "y", "z", "axes", NULL };
 	static const char *const spindle[] = { "action", "on", "rpm", NULL };
+	static const char *const jog[] = { "action", "x", "y", "z", "relative", "continuous", "feed", NULL };
 	const char *action;
 	int r = proto_get_string(args, "action", true, &action, err, errsz);
 	if (r < 0)
 		return r;
 	if (machine_action_from_name(action, &m->action) < 0) {
-		snprintf(err, errsz, "unknown machine action \"%.32s\"; allowed: unlock, home, goto, zero, spindle", action);
+		snprintf(err, errsz, "unknown machine action \"%.32s\"; allowed: unlock, home, jog, jog_stop, goto, zero, "
+			 "probe, spindle", action);
 		return -EINVAL;
 	}
 	switch (m->action) {
@@ -122,6 +125,22 @@ static int machine_args(const json_t *args, machine_request_t *m, char *err, siz
 		if (r >= 0 && (r = get_axes(args, m, 0, err, errsz)) == -ENOENT)
 			snprintf(err, errsz, "goto needs a position: one or more of \"x\", \"y\", \"z\" (work coordinates, mm)");
 		return r;
+	case MACHINE_JOG:
+		r = check_members(args, jog, err, errsz);
+		if (r >= 0)
+			r = proto_get_bool(args, "relative", false, &m->relative, err, errsz);
+		if (r >= 0)
+			r = proto_get_bool(args, "continuous", false, &m->continuous, err, errsz);
+		if (r >= 0)
+			r = proto_get_number(args, "feed", false, 1, 50000, &m->feed, err, errsz);
+		if (r >= 0 && (r = get_axes(args, m, 0, err, errsz)) == -ENOENT)
+			snprintf(err, errsz, "jog needs one or more of \"x\", \"y\", \"z\": a work position, a distance "
+				 "(relative) or a direction (continuous: the sign)");
+		if (r >= 0 && m->relative && m->continuous) {
+			snprintf(err, errsz, "a jog is relative or continuous, not both");
+			r = -EINVAL;
+		}
+		return r < 0 ? r : 0;
 	case MACHINE_ZERO:
 		r = check_members(args, zero, err, errsz);
 		if (r >= 0 && (r = get_axes(args, m, 0, err, errsz)) == -ENOENT)

@@ -19,9 +19,12 @@
  * Shutdown (SIGTERM, SIGINT): a streaming job is held first (a stop that
  * does not decelerate loses the position), recorded stopped, then the
  * spindle is stopped — the VFD by its driver; a spindle the program drives
- * (M3) by a soft reset once the hold is complete, because GRBL executes no
- * M5 during a feed hold and a reset from a complete hold keeps the
- * position. pitmilld leaves once the controller has confirmed it.
+ * (M3) by mill_spindle_stop(), which in a completed hold uses GRBL's
+ * spindle-stop override (GRBL executes no M5 during a feed hold) and
+ * answers once a status report shows it stopped. The held program is then
+ * flushed by a soft reset (from the standstill of a hold it keeps the
+ * position), so the board waits Idle and a resume after the restart starts
+ * on a clean planner. pitmilld leaves once the controller has confirmed it.
  */
 #include "daemon/session_internal.h"
 #include "daemon/program.h"
@@ -343,10 +346,9 @@ int session_cancel(daemon_t *d, char *err, size_t errsz)
 
 /* ---------------------------------------------------------------- shutdown */
 
-/* A spindle the program drives may still turn: in a feed hold (GRBL runs
- * no M5 then) or commanded on while idle. A soft reset stops it; from a
- * completed hold or from rest it keeps the position. 1 when a reset was
- * sent and its CANCELLED is awaited. */
+/* A spindle the program drives may still turn: in a feed hold or
+ * commanded on while idle. 1 when the stop was sent and its answer is
+ * awaited. */
 static int stop_gcode_spindle(session_t *s)
 {
 	if (s->spindle || !s->mill || !s->connected)
@@ -354,13 +356,29 @@ static int stop_gcode_spindle(session_t *s)
 	const mill_status_t *st = mill_status(s->mill);
 	if (st->state != MILL_HOLD && !(st->spindle > 0))
 		return 0;
-	log_notice("machine: stopping the spindle (soft reset from the completed hold)");
-	int r = mill_cancel(s->mill);
+	log_notice("machine: stopping the spindle");
+	int r = mill_spindle_stop(s->mill);
 	session_rearm(s);
 	if (r < 0)
 		return log_warning(r, "machine: cannot stop the spindle: %s; check the machine", strerror(-r));
 	s->shutdown_spindle = true;
 	return 1;
+}
+
+/* The spindle stop answered: a held program is flushed (soft reset, the
+ * position kept), then pitmilld leaves. */
+void run_shutdown_spindle_stopped(session_t *s, const mill_event_t *ev)
+{
+	if (ev->code)
+		log_warning(ev->code < 0 ? ev->code : -EIO, "machine: the spindle stop was not confirmed: %s; check the "
+			    "machine", ev->text ? ev->text : "");
+	else
+		log_notice("machine: the spindle is stopped (%.0f rpm reported)", ev->status.spindle);
+	if (ev->status.state == MILL_HOLD && mill_cancel(s->mill) >= 0) {
+		session_rearm(s);
+		return;  /* CANCELLED ends the shutdown */
+	}
+	s->shutdown_spindle = false;
 }
 
 void run_finish_shutdown(session_t *s)

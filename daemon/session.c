@@ -189,15 +189,6 @@ void session_schedule_reconnect(session_t *s)
 	sd_event_source_set_enabled(s->reconnect, SD_EVENT_ONESHOT);
 }
 
-/* The controller's words for an alarm without the "ALARM:N: " the driver
- * puts first: the reason says "alarm N: ..." once. */
-static const char *alarm_words(const mill_event_t *ev)
-{
-	const char *text = ev->text ? ev->text : "";
-	const char *colon = !strncmp(text, "ALARM:", 6) ? strstr(text + 6, ": ") : NULL;
-	return colon ? colon + 2 : text;
-}
-
 static void emit_machine(session_t *s)
 {
 	daemon_emit(s->d, "machine", json_pack("{s:o}", "machine", session_status_json(s->d)));
@@ -218,6 +209,7 @@ static void on_state(session_t *s, const mill_event_t *ev)
 		s->job->run_started_pits = s->job->pits_done;
 		daemon_set_state(d, s->job, JOB_RUNNING, NULL);
 	}
+	machine_control_state(s, ev->status.state);
 	if (ev->status.state == MILL_IDLE) {
 		recovery_idle(s);
 		session_kick(s);
@@ -242,10 +234,15 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 		on_state(s, ev);
 		break;
 	case MILL_EVENT_COMMAND_DONE:
-		if (s->rec_job)
+		if (s->shutdown_spindle && ev->request == MILL_REQUEST_SPINDLE_STOP)
+			run_shutdown_spindle_stopped(s, ev);
+		else if (s->rec_job)
 			recovery_command_done(s, ev);
 		else
 			machine_control_command_done(s, ev);
+		break;
+	case MILL_EVENT_PROBE:
+		machine_control_probe_done(s, ev);
 		break;
 	case MILL_EVENT_PROGRESS:
 		if (s->job)
@@ -266,7 +263,7 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 			run_end(s, END_CANCELLED, "cancelled on the machine");
 		if (s->shutdown_spindle) {
 			s->shutdown_spindle = false;
-			log_notice("machine: %s; the spindle is stopped", text);
+			log_notice("machine: %s", text);
 		}
 		break;
 	case MILL_EVENT_LINE_ERROR:
@@ -279,12 +276,12 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 		}
 		break;
 	case MILL_EVENT_ALARM:
-		log_warning(0, "machine: %s", text);
+		log_warning(0, "machine: ALARM:%d %s", ev->code, text);
 		daemon_emit(d, "alarm", json_pack("{s:o,s:i,s:s}", "job", s->job ? json_integer(s->job->id) : json_null(),
-						  "code", ev->code, "text", alarm_words(ev)));
+						  "code", ev->code, "text", text));
 		hooks_run(d->event, &d->cfg.hooks, HOOK_ALARM, s->job ? s->job->id : 0,
 			  s->job ? "stopped" : "alarm", text);
-		run_stop(s, END_STOPPED_FAULT, "alarm %d: %s", ev->code, alarm_words(ev));
+		run_stop(s, END_STOPPED_FAULT, "alarm %d: %s", ev->code, text);
 		machine_control_abort(s, text);
 		/* GRBL takes nothing after a limit alarm until a soft reset; the
 		 * reset moves nothing, and leaves the machine locked for `resume`. */
@@ -321,8 +318,6 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 		break;
 	case MILL_EVENT_MESSAGE:
 		log_info("machine: %s", text);
-		break;
-	case MILL_EVENT_PROBE:  /* machine control (issue 14) comes with the operator's commands */
 		break;
 	}
 	if (s->shutting_down && !session_shutdown_waits(s))
@@ -402,6 +397,8 @@ int session_new(daemon_t *d, session_t **ret)
 	}
 	s->auto_resume = pol.auto_resume;
 	s->homing_timeout_usec = pol.homing_timeout_usec;
+	s->probe = pol.probe;
+	s->jog_feed = pol.jog_feed;
 	s->via_usb = pol.via_usb;
 	s->usb = pol.usb;
 	r = sd_event_add_time(d->event, &s->timer, CLOCK_MONOTONIC, 0, 0, on_timer, s);
@@ -462,6 +459,8 @@ void session_reconfigure(daemon_t *d)
 	}
 	s->auto_resume = pol.auto_resume;
 	s->homing_timeout_usec = pol.homing_timeout_usec;
+	s->probe = pol.probe;
+	s->jog_feed = pol.jog_feed;
 	/* The port and the drive are not swapped under a job: on_kick applies
 	 * the new settings once it has left the machine. */
 	if (s->job || s->rec_job) {

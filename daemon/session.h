@@ -73,8 +73,11 @@ json_t *session_spindle_json(daemon_t *d);
 typedef enum machine_action {
 	MACHINE_UNLOCK,     /* $X */
 	MACHINE_HOME,       /* $H */
+	MACHINE_JOG,        /* $J=: to a work position, by a distance, or on until jog_stop */
+	MACHINE_JOG_STOP,   /* jog cancel: answered once the machine is Idle */
 	MACHINE_GOTO,       /* G0 to a work position (safe height first) */
 	MACHINE_ZERO,       /* G10 L20 P1: the current position becomes the given work coordinates */
+	MACHINE_PROBE,      /* Z touch-off onto the touch plate, then Z work zero on the plate's surface */
 	MACHINE_SPINDLE,    /* on at rpm, or off: a check */
 	_MACHINE_ACTION_MAX,
 } machine_action_t;
@@ -82,7 +85,11 @@ typedef enum machine_action {
 typedef struct machine_request {
 	machine_action_t action;
 	unsigned axes;          /* bit 0 X, bit 1 Y, bit 2 Z: which of target[] are given */
-	double target[3];       /* goto: work position; zero: the work coordinates here (usually 0) */
+	double target[3];       /* goto, jog: work position (or distance, or direction); zero: the work
+				 * coordinates here (usually 0) */
+	bool relative;          /* jog: target is a distance */
+	bool continuous;        /* jog: target's signs are the direction; on until jog_stop or disconnect */
+	double feed;            /* jog: mm/min, 0 for [machine] jog_feed */
 	bool spindle_on;
 	double rpm;
 } machine_request_t;

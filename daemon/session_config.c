@@ -12,9 +12,24 @@
 #include "daemon/program.h"
 #include "common/parse.h"
 
+#include <stddef.h>
 #include <string.h>
 
 #define HOMING_TIMEOUT_DEFAULT_USEC (120 * 1000000ull)
+
+/* The numbers among them: name, where, range, what it is. */
+static const struct number_key {
+	const char *key;
+	size_t offset;
+	double lo, hi;
+	const char *what;
+} number_keys[] = {
+	{ "probe_thickness", offsetof(machine_policy_t, probe.thickness), 0.01, 100, "the touch plate's thickness, mm" },
+	{ "probe_feed", offsetof(machine_policy_t, probe.feed), 1, 2000, "the touch-off's feed, mm/min" },
+	{ "probe_travel", offsetof(machine_policy_t, probe.travel), 0.1, 500, "how far down the touch-off looks, mm" },
+	{ "probe_retract", offsetof(machine_policy_t, probe.retract), 0, 100, "the rise after contact, mm" },
+	{ "jog_feed", offsetof(machine_policy_t, jog_feed), 1, 50000, "a jog's feed when it names none, mm/min" },
+};
 
 static int policy_set(machine_policy_t *pol, const char *key, const char *value, char *msg, size_t msgsz)
 {
@@ -35,6 +50,16 @@ static int policy_set(machine_policy_t *pol, const char *key, const char *value,
 			 value);
 		return -EINVAL;
 	}
+	for (size_t i = 0; i < ARRAY_SIZE(number_keys); i++) {
+		const struct number_key *k = &number_keys[i];
+		if (strcmp(key, k->key))
+			continue;
+		if (parse_real(value, k->lo, k->hi, (double *)((char *)pol + k->offset)) == 0)
+			return 0;
+		snprintf(msg, msgsz, "%s = \"%s\" is not valid; allowed: %s from %g to %g", key, value, k->what, k->lo,
+			 k->hi);
+		return -EINVAL;
+	}
 	return -ENOENT;
 }
 
@@ -43,7 +68,9 @@ int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *enabled,
 {
 	mill_config_defaults(mc);
 	*enabled = false;
-	*pol = (machine_policy_t){ .homing_timeout_usec = HOMING_TIMEOUT_DEFAULT_USEC };
+	*pol = (machine_policy_t){ .homing_timeout_usec = HOMING_TIMEOUT_DEFAULT_USEC,
+				   .probe = { .feed = 50, .travel = 25, .retract = 2 },
+				   .jog_feed = 1000 };
 	gcode_options_t program;
 	int r = daemon_gcode_options(cfg, &program, err, errsz);
 	if (r < 0)
@@ -60,7 +87,8 @@ int machine_config(const daemon_config_t *cfg, mill_config_t *mc, bool *enabled,
 		r = policy_set(pol, p->key, p->value, msg, sizeof msg);
 		if (r == -ENOENT && (r = mill_config_set(mc, p->key, p->value, msg, sizeof msg)) == -ENOENT)
 			snprintf(msg + strlen(msg), sizeof msg - strlen(msg),
-				 "; pitmilld's own: profile, dialect, auto_resume, homing_timeout, and the program's "
+				 "; pitmilld's own: profile, dialect, auto_resume, homing_timeout, probe_thickness, "
+				 "probe_feed, probe_travel, probe_retract, jog_feed, and the program's "
 				 "retract, safe_height, long_move, peck, dwell, plunge_feed, spindle_rpm");
 		if (r < 0) {
 			snprintf(err, errsz, "line %u: [machine] %s", p->line, msg);

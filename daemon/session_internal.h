@@ -42,10 +42,18 @@ typedef struct journal {
 	size_t next_pit;            /* the first pit not journaled yet */
 } journal_t;
 
+/* Z touch-off onto a touch plate (machine_control.c): [machine] probe_*. */
+typedef struct touch_off {
+	double thickness;           /* the touch plate, mm; 0: not configured, no probe */
+	double feed, travel, retract;
+} touch_off_t;
+
 /* The [machine] keys that are pitmilld's, not the driver's (session_config.c). */
 typedef struct machine_policy {
 	bool auto_resume;
 	uint64_t homing_timeout_usec;
+	touch_off_t probe;
+	double jog_feed;             /* mm/min, when a jog names none */
 	bool via_usb;                /* device = usb:VID:PID[:SERIAL] */
 	usb_match_t usb;
 } machine_policy_t;
@@ -79,6 +87,9 @@ typedef enum job_end {
 struct machine_op {
 	machine_action_t action;
 	unsigned commands_left;     /* COMMAND_DONE still awaited */
+	bool await_idle;            /* jog_stop: answered once the controller reports Idle */
+	bool await_probe;           /* probe: MILL_EVENT_PROBE, then the work zero */
+	double contact[3];          /* probe: where it touched, machine coordinates */
 	machine_answer_fn answer;   /* NULL: none pending */
 	void *owner;                /* NULL once the client is gone */
 	json_t *id;
@@ -125,6 +136,9 @@ struct session {
 
 	bool auto_resume;
 	uint64_t homing_timeout_usec;
+	touch_off_t probe;
+	double jog_feed;
+	void *jog_owner;            /* the client whose continuous jog runs, or NULL */
 
 	/* The recovery sequence of a resume, before the job streams again. */
 	job_t *rec_job;
@@ -166,6 +180,8 @@ void run_stop(session_t *s, job_end_t how, const char *fmt, ...) _printf_(3, 4);
  * stopped, and the daemon leaves. */
 void run_finish_shutdown(session_t *s);
 void run_release_program(session_t *s);
+/* Shutting down: the spindle stop answered. */
+void run_shutdown_spindle_stopped(session_t *s, const mill_event_t *ev);
 /* Shutting down and still waiting: a job to hold, or the spindle to stop. */
 bool session_shutdown_waits(const session_t *s);
 
@@ -203,6 +219,10 @@ bool machine_control_busy(const session_t *s);
 void machine_control_command_done(session_t *s, const mill_event_t *ev);
 /* An alarm, a reset, a lost port: the pending request fails with `why`. */
 void machine_control_abort(session_t *s, const char *why);
+/* MILL_EVENT_PROBE: the touch-off's contact, or why there was none. */
+void machine_control_probe_done(session_t *s, const mill_event_t *ev);
+/* The controller reports `state`: a jog that ended, a jog stop answered. */
+void machine_control_state(session_t *s, mill_state_t state);
 
 /* usb_hotplug.c */
 int usb_resolve_device(session_t *s);
