@@ -354,7 +354,8 @@ static void print_status(const json_t *s)
 }
 
 static const char machine_usage[] =
-	"unlock | home | goto [X..] [Y..] [Z..] | zero [X[..]] [Y[..]] [Z[..]] | spindle on RPM | spindle off";
+	"unlock | home | goto [X..] [Y..] [Z..] | zero [X[..]] [Y[..]] [Z[..]] | probe | spindle on RPM | spindle off\n"
+	"       | jog [--by] [--feed MM/MIN] X.. [Y..] [Z..] | jog --hold X+|X-|Y+|Y-|Z+|Z- ... | jog stop";
 
 /* "X12.5" (or "x12.5") into the request; a bare letter only where `bare`
  * (zero: that axis becomes 0). */
@@ -379,9 +380,74 @@ static int axis_word(const char *word, bool bare, json_t *args)
 	return -1;
 }
 
+/* "X+" / "Z-": a continuous jog's direction on an axis. */
+static int direction_word(const char *word, json_t *args)
+{
+	const char *axis = word[0] ? strchr("xyzXYZ", word[0]) : NULL;
+	if (!axis || (strcmp(word + 1, "+") && strcmp(word + 1, "-"))) {
+		fprintf(stderr, "pitmill machine jog --hold: '%s' is not a direction; use X+, X-, Y+, Y-, Z+ or Z-\n", word);
+		return EXIT_USAGE;
+	}
+	char key[2] = { "xyz"[(axis - "xyzXYZ") % 3], 0 };
+	json_object_set_new(args, key, json_real(word[1] == '+' ? 1 : -1));
+	return -1;
+}
+
+/* A continuous jog runs while this connection is open: until Enter, the
+ * end of stdin or Ctrl-C, then jog_stop (a lost connection stops it too). */
+static int hold_jog(const common_opts_t *o, json_t *args)
+{
+	daemon_conn_t c;
+	int r = daemon_conn_open(&c, o->socket);
+	if (r != 0)
+		return json_decref(args), r;
+	json_t *reply;
+	r = daemon_conn_call(&c, "machine", args, -1, &reply);
+	if (r < 0 || !json_is_true(json_object_get(reply, "ok"))) {
+		r = r < 0 ? daemon_conn_report_lost(r, "machine") : daemon_conn_report_error(reply);
+		json_decref(reply);
+		daemon_conn_close(&c);
+		return r;
+	}
+	json_decref(reply);
+	catch_interrupts();
+	if (!o->json)
+		fprintf(stderr, "jogging; Enter (or Ctrl-C) stops\n");
+	for (int ch; !interrupted && (ch = getchar()) != EOF && ch != '\n';)
+		;
+	r = daemon_conn_call(&c, "machine", json_pack("{s:s}", "action", "jog_stop"), -1, &reply);
+	daemon_conn_close(&c);
+	if (r < 0 || !json_is_true(json_object_get(reply, "ok"))) {
+		r = r < 0 ? daemon_conn_report_lost(r, "machine") : daemon_conn_report_error(reply);
+		json_decref(reply);
+		return r;
+	}
+	if (o->json)
+		print_json(reply);
+	else
+		print_machine(json_object_get(reply, "machine"));
+	json_decref(reply);
+	return EXIT_OK;
+}
+
 /* pitmill machine ACTION ...: answered once the controller has confirmed it. */
 int cmd_machine(int argc, char **argv)
 {
+	/* The jog's own flags first: parse_common knows only the common ones. */
+	bool by = false, hold = false;
+	const char *feed = NULL;
+	int n = 0;
+	for (int i = 0; i < argc; i++) {
+		if (i > 0 && !strcmp(argv[i], "--by"))
+			by = true;
+		else if (i > 0 && !strcmp(argv[i], "--hold"))
+			hold = true;
+		else if (i > 0 && !strcmp(argv[i], "--feed") && i + 1 < argc)
+			feed = argv[++i];
+		else
+			argv[n++] = argv[i];
+	}
+	argc = n;
 	common_opts_t o;
 	int r = parse_common(argc, argv, machine_usage, &o);
 	if (r >= 0)
@@ -389,8 +455,36 @@ int cmd_machine(int argc, char **argv)
 	if (optind >= argc)
 		return usage_error(argv[0], machine_usage);
 	const char *action = argv[optind++];
+	if ((by || hold || feed) && strcmp(action, "jog"))
+		return usage_error(argv[0], machine_usage);
+	if (!strcmp(action, "jog") && optind < argc && !strcmp(argv[optind], "stop") && argc - optind == 1) {
+		action = "jog_stop";
+		optind++;
+	}
 	json_t *args = json_pack("{s:s}", "action", action);
-	if (!strcmp(action, "goto") || !strcmp(action, "zero")) {
+	if (!strcmp(action, "jog") && !hold) {
+		json_object_set_new(args, "relative", json_boolean(by));
+		for (; optind < argc; optind++)
+			if ((r = axis_word(argv[optind], false, args)) >= 0)
+				return json_decref(args), r;
+	} else if (!strcmp(action, "jog")) {
+		json_object_set_new(args, "continuous", json_true());
+		for (; optind < argc; optind++)
+			if ((r = direction_word(argv[optind], args)) >= 0)
+				return json_decref(args), r;
+	}
+	double feed_mm;
+	if (feed && parse_real(feed, 1, 50000, &feed_mm) < 0) {
+		fprintf(stderr, "pitmill machine jog: --feed '%s' is not a feed in mm/min (1 to 50000)\n", feed);
+		return json_decref(args), EXIT_USAGE;
+	}
+	if (feed)
+		json_object_set_new(args, "feed", json_real(feed_mm));
+	if (hold)
+		return hold_jog(&o, args);
+	if (!strcmp(action, "jog") || !strcmp(action, "jog_stop")) {
+		/* the members are set */
+	} else if (!strcmp(action, "goto") || !strcmp(action, "zero")) {
 		for (; optind < argc; optind++)
 			if ((r = axis_word(argv[optind], !strcmp(action, "zero"), args)) >= 0)
 				return json_decref(args), r;
@@ -414,7 +508,7 @@ int cmd_machine(int argc, char **argv)
 	if (o.json)
 		print_json(reply);
 	else {
-		printf("machine %s: done\n", action);
+		printf("machine %s: done\n", strcmp(action, "jog_stop") ? action : "jog stop");
 		print_machine(json_object_get(reply, "machine"));
 	}
 	json_decref(reply);
@@ -436,17 +530,30 @@ int cmd_status(int argc, char **argv)
 	return EXIT_OK;
 }
 
+/* Every watch line starts with the local time: a night's log reads back. */
 static void print_event(const json_t *ev)
 {
 	const char *name = str(ev, "event");
 	json_t *job = json_object_get(ev, "job");
+	char when[32];
+	time_t now = time(NULL);
+	struct tm tm;
+	strftime(when, sizeof when, "%Y-%m-%d %H:%M:%S", localtime_r(&now, &tm));
+	printf("%s  ", when);
 	if (!strcmp(name, "job")) {
 		printf("job %lld: %s%s%s\n", (long long)json_integer_value(json_object_get(job, "id")), str(job, "state"),
 		       *str(job, "reason") ? ": " : "", str(job, "reason"));
 	} else if (!strcmp(name, "progress")) {
-		char p[64];
-		progress_text(json_object_get(ev, "progress"), p, sizeof p);
-		printf("job %lld: %s %s\n", (long long)json_integer_value(job), str(ev, "state"), p);
+		char p[64], eta[48] = "";
+		json_t *progress = json_object_get(ev, "progress");
+		progress_text(progress, p, sizeof p);
+		json_t *eta_s = json_object_get(progress, "eta_seconds");
+		if (eta_s) {
+			char t[32];
+			format_duration(json_number_value(eta_s), t, sizeof t);
+			snprintf(eta, sizeof eta, "  ETA %s", t);
+		}
+		printf("job %lld: %s %s%s\n", (long long)json_integer_value(job), str(ev, "state"), p, eta);
 	} else {
 		char *s = json_dumps(ev, JSON_COMPACT);
 		printf("%s: %s\n", name, s ? s : "");
@@ -465,13 +572,30 @@ static bool wait_is_over(const char *state, bool no_machine)
 	       (no_machine && !strcmp(state, "planned"));
 }
 
+/* A wait for a job exits 0 only when it completed: a script that loops
+ * on the status learns why it did not (pitmill(1), EXIT STATUS). */
+static int exit_status_of(const char *state)
+{
+	static const struct {
+		const char *state;
+		int status;
+	} map[] = {
+		{ "completed", EXIT_OK },	  { "failed", EXIT_JOB_FAILED },
+		{ "stopped", EXIT_JOB_STOPPED },  { "cancelled", EXIT_JOB_CANCELLED },
+	};
+	for (size_t i = 0; i < ARRAY_SIZE(map); i++)
+		if (!strcmp(state, map[i].state))
+			return map[i].status;
+	return EXIT_JOB_WAITING;
+}
+
 /* Follows events until the job (0 = none: forever) settles (wait_is_over)
  * or the user interrupts. Returns the exit status. */
 static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, const json_t *job_now,
 		  bool no_machine)
 {
 	progress_bar_t bar;
-	progress_init(&bar);
+	progress_init(&bar, !o->json);
 	bool quiet_bar = o->json || !job_id;
 	char final[32] = "", reason[256] = "";
 	const char *job_state = str(job_now, "state");
@@ -516,17 +640,20 @@ static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, c
 			fprintf(stderr, "pitmill: stopped waiting; the job goes on in pitmilld\n");
 		return EXIT_INTERRUPTED;
 	}
-	return !final[0] || (strcmp(final, "failed") && strcmp(final, "cancelled")) ? EXIT_OK : EXIT_JOB_FAILED;
+	return job_id ? exit_status_of(final) : EXIT_OK;
 }
 
 int cmd_watch(int argc, char **argv)
 {
 	common_opts_t o;
-	int r = parse_common(argc, argv, "", &o);
+	int r = parse_common(argc, argv, "[ID]", &o);
 	if (r >= 0)
 		return r;
-	if (optind != argc)
-		return usage_error(argv[0], "");
+	if (argc - optind > 1)
+		return usage_error(argv[0], "[ID]");
+	json_int_t id = 0;
+	if (optind < argc && (r = parse_id(argv[optind], &id)) >= 0)
+		return r;
 	daemon_conn_t c;
 	if ((r = daemon_conn_open(&c, o.socket)) != 0)
 		return r;
@@ -541,12 +668,36 @@ int cmd_watch(int argc, char **argv)
 	}
 	if (o.json)
 		print_json(reply);
-	else
+	else if (!id)
 		print_status(json_object_get(reply, "status"));
 	json_decref(reply);
-	r = follow(&c, &o, 0, NULL, false);
+	if (!id) {
+		r = follow(&c, &o, 0, NULL, false);
+		daemon_conn_close(&c);
+		return r == EXIT_INTERRUPTED ? EXIT_OK : r;
+	}
+	/* One job, as `submit --wait` follows it: its exit status says how it ended. */
+	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);
+	if (r >= 0 && !json_is_true(json_object_get(reply, "ok")))
+		r = daemon_conn_report_error(reply);
+	else
+		r = r < 0 ? daemon_conn_report_lost(r, "job") : follow(&c, &o, id, json_object_get(reply, "job"), false);
+	json_decref(reply);
 	daemon_conn_close(&c);
-	return r == EXIT_INTERRUPTED ? EXIT_OK : r;
+	return r;
+}
+
+/* A job submitted to a paused queue, or behind a used plate, waits for a
+ * person: the wait says so at once, with what to run. */
+static void say_what_it_waits_for(daemon_conn_t *c)
+{
+	json_t *reply;
+	if (daemon_conn_call(c, "status", NULL, -1, &reply) < 0)
+		return;
+	json_t *q = json_object_get(reply, "queue");
+	if (json_is_true(json_object_get(q, "paused")) || json_integer_value(json_object_get(q, "plate_used_by")))
+		fprintf(stderr, "pitmill: the job waits: %s\n", str(reply, "next"));
+	json_decref(reply);
 }
 
 static const char submit_usage[] =
@@ -722,6 +873,7 @@ int cmd_submit(int argc, char **argv)
 	}
 	fflush(stdout);
 	catch_interrupts();
+	say_what_it_waits_for(&c);
 	/* The job may have moved on before the reply: ask where it is now; later
 	 * events on this connection come after this answer. */
 	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);
