@@ -11,6 +11,7 @@
 #include "client/commands.h"
 #include "client/daemon_conn.h"
 #include "client/progress.h"
+#include "common/cli_options.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 #include "common/parse.h"
@@ -29,7 +30,7 @@ typedef struct common_opts {
 	bool json;
 } common_opts_t;
 
-enum { OPT_SOCKET = 0x100, OPT_JSON, OPT_WAIT, OPT_NAME, OPT_INLINE, OPT_PARAM };
+enum { OPT_SOCKET = 0x100, OPT_JSON, OPT_WAIT, OPT_NAME, OPT_INLINE, OPT_PARAM, OPT_PLAN /* + plan_option_id_t */ };
 
 #define COMMON_OPTIONS                                                  \
 	{ "socket", required_argument, NULL, OPT_SOCKET },              \
@@ -195,6 +196,8 @@ int cmd_resume(int argc, char **argv)
 			   json_pack("{s:b}", "machine_unmoved", unmoved));
 }
 int cmd_cancel(int argc, char **argv) { return simple(argc, argv, "cancel", "ID", 1, false); }
+/* The plate cycle: a fresh plate is on the machine. */
+int cmd_ready(int argc, char **argv) { return simple(argc, argv, "ready", "", 0, true); }
 int cmd_approve(int argc, char **argv) { return simple(argc, argv, "approve", "ID", 1, false); }
 int cmd_move(int argc, char **argv) { return simple(argc, argv, "move", "ID POSITION", 2, false); }
 
@@ -298,10 +301,28 @@ int cmd_job(int argc, char **argv)
 	return EXIT_OK;
 }
 
+static double number_at(const json_t *array, size_t i)
+{
+	return json_number_value(json_array_get(array, i));
+}
+
+static void print_machine(const json_t *m)
+{
+	printf("machine   %s%s%s\n", str(m, "state"), *str(m, "device") ? " on " : "", str(m, "device"));
+	json_t *wpos = json_object_get(m, "wpos"), *mpos = json_object_get(m, "mpos");
+	if (json_is_array(wpos) && json_is_array(mpos))
+		printf("position  work X%.3f Y%.3f Z%.3f, machine X%.3f Y%.3f Z%.3f\n", number_at(wpos, 0),
+		       number_at(wpos, 1), number_at(wpos, 2), number_at(mpos, 0), number_at(mpos, 1), number_at(mpos, 2));
+	if (json_object_get(m, "feed"))
+		printf("motion    feed %.0f mm/min, spindle %.0f rpm%s%s\n", json_number_value(json_object_get(m, "feed")),
+		       json_number_value(json_object_get(m, "spindle")), *str(m, "request") ? "; doing: " : "",
+		       str(m, "request"));
+}
+
 static void print_status(const json_t *s)
 {
 	json_t *m = json_object_get(s, "machine"), *q = json_object_get(s, "queue"), *j = json_object_get(s, "job");
-	printf("machine   %s%s%s\n", str(m, "state"), *str(m, "device") ? " on " : "", str(m, "device"));
+	print_machine(m);
 	if (json_is_object(j)) {
 		char p[64];
 		progress_text(json_object_get(j, "progress"), p, sizeof p);
@@ -322,9 +343,176 @@ static void print_status(const json_t *s)
 	printf("queue     %lld waiting%s%s%s\n", (long long)json_integer_value(json_object_get(q, "waiting")),
 	       json_is_true(json_object_get(q, "paused")) ? ", paused: " : "", str(q, "reason"),
 	       json_is_true(json_object_get(q, "autostart")) ? "" : " (autostart off)");
+	json_int_t plate = json_integer_value(json_object_get(q, "plate_used_by"));
+	if (plate)
+		printf("plate     used by job %lld: load a fresh plate, then `pitmill ready`\n", (long long)plate);
 	json_t *spindle = json_object_get(s, "spindle");
 	if (json_is_object(spindle))
 		printf("spindle   %s\n", str(spindle, "state"));
+	if (*str(s, "next"))
+		printf("next      %s\n", str(s, "next"));
+}
+
+static const char machine_usage[] =
+	"unlock | home | goto [X..] [Y..] [Z..] | zero [X[..]] [Y[..]] [Z[..]] | probe | spindle on RPM | spindle off\n"
+	"       | jog [--by] [--feed MM/MIN] X.. [Y..] [Z..] | jog --hold X+|X-|Y+|Y-|Z+|Z- ... | jog stop";
+
+/* "X12.5" (or "x12.5") into the request; a bare letter only where `bare`
+ * (zero: that axis becomes 0). */
+static int axis_word(const char *word, bool bare, json_t *args)
+{
+	const char *axis = strchr("xyzXYZ", word[0]);
+	if (!word[0] || !axis) {
+		fprintf(stderr, "pitmill machine: '%s' is not an axis word; use X, Y or Z followed by mm (X10.5)\n", word);
+		return EXIT_USAGE;
+	}
+	char key[2] = { "xyz"[(axis - "xyzXYZ") % 3], 0 };
+	double v = 0;
+	if (!word[1] && !bare) {
+		fprintf(stderr, "pitmill machine: '%s' needs a position in mm (%s10.5)\n", word, word);
+		return EXIT_USAGE;
+	}
+	if (word[1] && parse_real(word + 1, -1e4, 1e4, &v) < 0) {
+		fprintf(stderr, "pitmill machine: '%s': '%s' is not a number of mm\n", word, word + 1);
+		return EXIT_USAGE;
+	}
+	json_object_set_new(args, key, json_real(v));
+	return -1;
+}
+
+/* "X+" / "Z-": a continuous jog's direction on an axis. */
+static int direction_word(const char *word, json_t *args)
+{
+	const char *axis = word[0] ? strchr("xyzXYZ", word[0]) : NULL;
+	if (!axis || (strcmp(word + 1, "+") && strcmp(word + 1, "-"))) {
+		fprintf(stderr, "pitmill machine jog --hold: '%s' is not a direction; use X+, X-, Y+, Y-, Z+ or Z-\n", word);
+		return EXIT_USAGE;
+	}
+	char key[2] = { "xyz"[(axis - "xyzXYZ") % 3], 0 };
+	json_object_set_new(args, key, json_real(word[1] == '+' ? 1 : -1));
+	return -1;
+}
+
+/* A continuous jog runs while this connection is open: until Enter, the
+ * end of stdin or Ctrl-C, then jog_stop (a lost connection stops it too). */
+static int hold_jog(const common_opts_t *o, json_t *args)
+{
+	daemon_conn_t c;
+	int r = daemon_conn_open(&c, o->socket);
+	if (r != 0)
+		return json_decref(args), r;
+	json_t *reply;
+	r = daemon_conn_call(&c, "machine", args, -1, &reply);
+	if (r < 0 || !json_is_true(json_object_get(reply, "ok"))) {
+		r = r < 0 ? daemon_conn_report_lost(r, "machine") : daemon_conn_report_error(reply);
+		json_decref(reply);
+		daemon_conn_close(&c);
+		return r;
+	}
+	json_decref(reply);
+	catch_interrupts();
+	if (!o->json)
+		fprintf(stderr, "jogging; Enter (or Ctrl-C) stops\n");
+	for (int ch; !interrupted && (ch = getchar()) != EOF && ch != '\n';)
+		;
+	r = daemon_conn_call(&c, "machine", json_pack("{s:s}", "action", "jog_stop"), -1, &reply);
+	daemon_conn_close(&c);
+	if (r < 0 || !json_is_true(json_object_get(reply, "ok"))) {
+		r = r < 0 ? daemon_conn_report_lost(r, "machine") : daemon_conn_report_error(reply);
+		json_decref(reply);
+		return r;
+	}
+	if (o->json)
+		print_json(reply);
+	else
+		print_machine(json_object_get(reply, "machine"));
+	json_decref(reply);
+	return EXIT_OK;
+}
+
+/* pitmill machine ACTION ...: answered once the controller has confirmed it. */
+int cmd_machine(int argc, char **argv)
+{
+	/* The jog's own flags first: parse_common knows only the common ones. */
+	bool by = false, hold = false;
+	const char *feed = NULL;
+	int n = 0;
+	for (int i = 0; i < argc; i++) {
+		if (i > 0 && !strcmp(argv[i], "--by"))
+			by = true;
+		else if (i > 0 && !strcmp(argv[i], "--hold"))
+			hold = true;
+		else if (i > 0 && !strcmp(argv[i], "--feed") && i + 1 < argc)
+			feed = argv[++i];
+		else
+			argv[n++] = argv[i];
+	}
+	argc = n;
+	common_opts_t o;
+	int r = parse_common(argc, argv, machine_usage, &o);
+	if (r >= 0)
+		return r;
+	if (optind >= argc)
+		return usage_error(argv[0], machine_usage);
+	const char *action = argv[optind++];
+	if ((by || hold || feed) && strcmp(action, "jog"))
+		return usage_error(argv[0], machine_usage);
+	if (!strcmp(action, "jog") && optind < argc && !strcmp(argv[optind], "stop") && argc - optind == 1) {
+		action = "jog_stop";
+		optind++;
+	}
+	json_t *args = json_pack("{s:s}", "action", action);
+	if (!strcmp(action, "jog") && !hold) {
+		json_object_set_new(args, "relative", json_boolean(by));
+		for (; optind < argc; optind++)
+			if ((r = axis_word(argv[optind], false, args)) >= 0)
+				return json_decref(args), r;
+	} else if (!strcmp(action, "jog")) {
+		json_object_set_new(args, "continuous", json_true());
+		for (; optind < argc; optind++)
+			if ((r = direction_word(argv[optind], args)) >= 0)
+				return json_decref(args), r;
+	}
+	double feed_mm;
+	if (feed && parse_real(feed, 1, 50000, &feed_mm) < 0) {
+		fprintf(stderr, "pitmill machine jog: --feed '%s' is not a feed in mm/min (1 to 50000)\n", feed);
+		return json_decref(args), EXIT_USAGE;
+	}
+	if (feed)
+		json_object_set_new(args, "feed", json_real(feed_mm));
+	if (hold)
+		return hold_jog(&o, args);
+	if (!strcmp(action, "jog") || !strcmp(action, "jog_stop")) {
+		/* the members are set */
+	} else if (!strcmp(action, "goto") || !strcmp(action, "zero")) {
+		for (; optind < argc; optind++)
+			if ((r = axis_word(argv[optind], !strcmp(action, "zero"), args)) >= 0)
+				return json_decref(args), r;
+	} else if (!strcmp(action, "spindle")) {
+		bool on = optind < argc && !strcmp(argv[optind], "on");
+		if (optind >= argc || (!on && strcmp(argv[optind], "off")) || argc - optind != (on ? 2 : 1))
+			return json_decref(args), usage_error(argv[0], machine_usage);
+		json_object_set_new(args, "on", json_boolean(on));
+		double rpm;
+		if (on && parse_real(argv[optind + 1], 1, 1e6, &rpm) < 0) {
+			fprintf(stderr, "pitmill machine spindle on: '%s' is not a speed in rpm\n", argv[optind + 1]);
+			return json_decref(args), EXIT_USAGE;
+		}
+		if (on)
+			json_object_set_new(args, "rpm", json_real(rpm));
+	} else if (optind != argc)
+		return json_decref(args), usage_error(argv[0], machine_usage);
+	json_t *reply;
+	if ((r = call(&o, "machine", args, -1, &reply)) >= 0)
+		return r;
+	if (o.json)
+		print_json(reply);
+	else {
+		printf("machine %s: done\n", strcmp(action, "jog_stop") ? action : "jog stop");
+		print_machine(json_object_get(reply, "machine"));
+	}
+	json_decref(reply);
+	return EXIT_OK;
 }
 
 int cmd_status(int argc, char **argv)
@@ -342,17 +530,30 @@ int cmd_status(int argc, char **argv)
 	return EXIT_OK;
 }
 
+/* Every watch line starts with the local time: a night's log reads back. */
 static void print_event(const json_t *ev)
 {
 	const char *name = str(ev, "event");
 	json_t *job = json_object_get(ev, "job");
+	char when[32];
+	time_t now = time(NULL);
+	struct tm tm;
+	strftime(when, sizeof when, "%Y-%m-%d %H:%M:%S", localtime_r(&now, &tm));
+	printf("%s  ", when);
 	if (!strcmp(name, "job")) {
 		printf("job %lld: %s%s%s\n", (long long)json_integer_value(json_object_get(job, "id")), str(job, "state"),
 		       *str(job, "reason") ? ": " : "", str(job, "reason"));
 	} else if (!strcmp(name, "progress")) {
-		char p[64];
-		progress_text(json_object_get(ev, "progress"), p, sizeof p);
-		printf("job %lld: %s %s\n", (long long)json_integer_value(job), str(ev, "state"), p);
+		char p[64], eta[48] = "";
+		json_t *progress = json_object_get(ev, "progress");
+		progress_text(progress, p, sizeof p);
+		json_t *eta_s = json_object_get(progress, "eta_seconds");
+		if (eta_s) {
+			char t[32];
+			format_duration(json_number_value(eta_s), t, sizeof t);
+			snprintf(eta, sizeof eta, "  ETA %s", t);
+		}
+		printf("job %lld: %s %s%s\n", (long long)json_integer_value(job), str(ev, "state"), p, eta);
 	} else {
 		char *s = json_dumps(ev, JSON_COMPACT);
 		printf("%s: %s\n", name, s ? s : "");
@@ -371,13 +572,30 @@ static bool wait_is_over(const char *state, bool no_machine)
 	       (no_machine && !strcmp(state, "planned"));
 }
 
+/* A wait for a job exits 0 only when it completed: a script that loops
+ * on the status learns why it did not (pitmill(1), EXIT STATUS). */
+static int exit_status_of(const char *state)
+{
+	static const struct {
+		const char *state;
+		int status;
+	} map[] = {
+		{ "completed", EXIT_OK },	  { "failed", EXIT_JOB_FAILED },
+		{ "stopped", EXIT_JOB_STOPPED },  { "cancelled", EXIT_JOB_CANCELLED },
+	};
+	for (size_t i = 0; i < ARRAY_SIZE(map); i++)
+		if (!strcmp(state, map[i].state))
+			return map[i].status;
+	return EXIT_JOB_WAITING;
+}
+
 /* Follows events until the job (0 = none: forever) settles (wait_is_over)
  * or the user interrupts. Returns the exit status. */
 static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, const json_t *job_now,
 		  bool no_machine)
 {
 	progress_bar_t bar;
-	progress_init(&bar);
+	progress_init(&bar, !o->json);
 	bool quiet_bar = o->json || !job_id;
 	char final[32] = "", reason[256] = "";
 	const char *job_state = str(job_now, "state");
@@ -422,17 +640,20 @@ static int follow(daemon_conn_t *c, const common_opts_t *o, json_int_t job_id, c
 			fprintf(stderr, "pitmill: stopped waiting; the job goes on in pitmilld\n");
 		return EXIT_INTERRUPTED;
 	}
-	return !final[0] || (strcmp(final, "failed") && strcmp(final, "cancelled")) ? EXIT_OK : EXIT_JOB_FAILED;
+	return job_id ? exit_status_of(final) : EXIT_OK;
 }
 
 int cmd_watch(int argc, char **argv)
 {
 	common_opts_t o;
-	int r = parse_common(argc, argv, "", &o);
+	int r = parse_common(argc, argv, "[ID]", &o);
 	if (r >= 0)
 		return r;
-	if (optind != argc)
-		return usage_error(argv[0], "");
+	if (argc - optind > 1)
+		return usage_error(argv[0], "[ID]");
+	json_int_t id = 0;
+	if (optind < argc && (r = parse_id(argv[optind], &id)) >= 0)
+		return r;
 	daemon_conn_t c;
 	if ((r = daemon_conn_open(&c, o.socket)) != 0)
 		return r;
@@ -447,21 +668,72 @@ int cmd_watch(int argc, char **argv)
 	}
 	if (o.json)
 		print_json(reply);
-	else
+	else if (!id)
 		print_status(json_object_get(reply, "status"));
 	json_decref(reply);
-	r = follow(&c, &o, 0, NULL, false);
+	if (!id) {
+		r = follow(&c, &o, 0, NULL, false);
+		daemon_conn_close(&c);
+		return r == EXIT_INTERRUPTED ? EXIT_OK : r;
+	}
+	/* One job, as `submit --wait` follows it: its exit status says how it ended. */
+	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);
+	if (r >= 0 && !json_is_true(json_object_get(reply, "ok")))
+		r = daemon_conn_report_error(reply);
+	else
+		r = r < 0 ? daemon_conn_report_lost(r, "job") : follow(&c, &o, id, json_object_get(reply, "job"), false);
+	json_decref(reply);
 	daemon_conn_close(&c);
-	return r == EXIT_INTERRUPTED ? EXIT_OK : r;
+	return r;
+}
+
+/* A job submitted to a paused queue, or behind a used plate, waits for a
+ * person: the wait says so at once, with what to run. */
+static void say_what_it_waits_for(daemon_conn_t *c)
+{
+	json_t *reply;
+	if (daemon_conn_call(c, "status", NULL, -1, &reply) < 0)
+		return;
+	json_t *q = json_object_get(reply, "queue");
+	if (json_is_true(json_object_get(q, "paused")) || json_integer_value(json_object_get(q, "plate_used_by")))
+		fprintf(stderr, "pitmill: the job waits: %s\n", str(reply, "next"));
+	json_decref(reply);
 }
 
 static const char submit_usage[] =
 	"IMAGE [--name NAME] [--material M] [--size WxH] [--pits N] [--lambda L] [--method hex|paper|ccpd] [--seed S] "
-	"[--inline] [--wait]";
+	"[plan options] [--inline] [--wait]";
+
+static void print_submit_help(void)
+{
+	printf("usage: pitmill submit %s\n\nplan options, as for `pitmill plan` (the daemon plans with them):\n",
+	       submit_usage);
+	for (size_t i = 0; i < PLAN_OPT__COUNT; i++)
+		printf("  --%-16s %s\n", plan_option_specs[i].name, plan_option_specs[i].help);
+}
+
+/* One of `pitmill plan`'s options into the submit's "options" object, typed
+ * as the protocol wants it (numbers as numbers, words as strings). */
+static int add_plan_option(json_t *args, plan_option_id_t id, const char *text)
+{
+	const plan_option_spec_t *spec = &plan_option_specs[id];
+	char why[256];
+	double v;
+	if (plan_option_parse(spec, text, &v, why, sizeof why) < 0)
+		return cli_error("submit", EXIT_USAGE, "--%s: %s", spec->name, why), -EINVAL;
+	json_t *options = json_object_get(args, "options");
+	if (!options)
+		json_object_set_new(args, "options", options = json_object());
+	json_object_set_new(options, spec->json_name,
+			    spec->kind == PLAN_OPT_WORD    ? json_string(text)
+			    : spec->kind == PLAN_OPT_WHOLE ? json_integer((json_int_t)v)
+							   : json_real(v));
+	return 0;
+}
 
 int cmd_submit(int argc, char **argv)
 {
-	static const struct option options[] = {
+	static const struct option base_options[] = {
 		COMMON_OPTIONS,
 		{ "wait", no_argument, NULL, OPT_WAIT },
 		{ "name", required_argument, NULL, OPT_NAME },
@@ -472,14 +744,26 @@ int cmd_submit(int argc, char **argv)
 		{ "lambda", required_argument, NULL, OPT_PARAM },
 		{ "method", required_argument, NULL, OPT_PARAM },
 		{ "seed", required_argument, NULL, OPT_PARAM },
-		{ 0 },
 	};
+	/* the base options, then every shared plan option, then the end */
+	struct option options[ARRAY_SIZE(base_options) + PLAN_OPT__COUNT + 1] = { { 0 } };
+	memcpy(options, base_options, sizeof base_options);
+	for (size_t i = 0; i < PLAN_OPT__COUNT; i++)
+		options[ARRAY_SIZE(base_options) + i] =
+			(struct option){ plan_option_specs[i].name, required_argument, NULL, OPT_PLAN + (int)i };
 	common_opts_t o = { 0 };
 	bool wait = false, inline_image = false, no_machine = false;
 	json_t *args = json_object();
 	optind = 1;
 	int idx;
 	for (int c; (c = getopt_long(argc, argv, "h", options, &idx)) != -1;) {
+		if (c >= OPT_PLAN && c < OPT_PLAN + PLAN_OPT__COUNT) {
+			if (add_plan_option(args, (plan_option_id_t)(c - OPT_PLAN), optarg) < 0) {
+				json_decref(args);
+				return EXIT_USAGE;
+			}
+			continue;
+		}
 		switch (c) {
 		case OPT_SOCKET: o.socket = optarg; break;
 		case OPT_JSON: o.json = true; break;
@@ -501,7 +785,7 @@ int cmd_submit(int argc, char **argv)
 			break;
 		}
 		case 'h':
-			printf("usage: pitmill submit %s\n", submit_usage);
+			print_submit_help();
 			json_decref(args);
 			return EXIT_OK;
 		default:
@@ -589,6 +873,7 @@ int cmd_submit(int argc, char **argv)
 	}
 	fflush(stdout);
 	catch_interrupts();
+	say_what_it_waits_for(&c);
 	/* The job may have moved on before the reply: ask where it is now; later
 	 * events on this connection come after this answer. */
 	r = daemon_conn_call(&c, "job", json_pack("{s:I}", "job", id), -1, &reply);

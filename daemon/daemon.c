@@ -133,13 +133,17 @@ static void start_planning(daemon_t *d)
 	worker_limits_t limits = { .address_space = d->cfg.planner_address_space,
 				   .cpu_seconds = d->cfg.planner_cpu_seconds,
 				   .timeout_usec = d->cfg.planner_timeout_usec };
-	plan_job_ctx_t ctx;
+	/* large (its paths and arguments): static, as only one job plans at a time */
+	static plan_job_ctx_t ctx;
 	char err[512];
 	int r = plan_job_prepare(d, job, &ctx, err, sizeof err);
-	if (r >= 0)
-		r = worker_start(d->event, &limits, plan_job_run, &ctx, on_plan_progress, on_plan_done, d, &d->worker);
 	if (r < 0) {
-		daemon_set_state(d, job, JOB_FAILED, "cannot start planning: %s", r == -EINVAL ? err : strerror(-r));
+		daemon_set_state(d, job, JOB_FAILED, "cannot start planning: %s", err);
+		return;
+	}
+	r = worker_start(d->event, &limits, plan_job_run, &ctx, on_plan_progress, on_plan_done, d, &d->worker);
+	if (r < 0) {
+		daemon_set_state(d, job, JOB_FAILED, "cannot start planning: %s", strerror(-r));
 		return;
 	}
 	d->planning_job = job;
@@ -258,9 +262,12 @@ json_t *daemon_status(daemon_t *d)
 	for (size_t i = 0; i < d->queue.n; i++)
 		waiting += d->queue.jobs[i]->state == JOB_QUEUED || d->queue.jobs[i]->state == JOB_PLANNED ||
 			   d->queue.jobs[i]->state == JOB_AWAITING_APPROVAL;
-	json_t *o = json_pack("{s:o,s:{s:b,s:s,s:I,s:b,s:b}}", "machine", session_status_json(d), "queue", "paused",
-			      d->queue.paused, "reason", d->queue.pause_reason, "waiting", (json_int_t)waiting,
-			      "autostart", d->cfg.autostart, "approval_required", d->cfg.approval_required);
+	char next[512];
+	session_next_step(d, next, sizeof next);
+	json_t *o = json_pack("{s:o,s:{s:b,s:s,s:I,s:b,s:b,s:b,s:I},s:s}", "machine", session_status_json(d), "queue",
+			      "paused", d->queue.paused, "reason", d->queue.pause_reason, "waiting", (json_int_t)waiting,
+			      "autostart", d->cfg.autostart, "approval_required", d->cfg.approval_required, "plate_cycle",
+			      d->cfg.plate_cycle, "plate_used_by", (json_int_t)d->queue.plate_used_by, "next", next);
 	if (!o)
 		return NULL;
 	json_object_set_new(o, "spindle", session_spindle_json(d));
@@ -527,6 +534,7 @@ void daemon_done(daemon_t *d)
 {
 	worker_free(d->worker);
 	session_free(d->session);
+	d->session = NULL;  /* the clients freed next ask it to forget them */
 	server_free(d->server);
 	sd_event_source_disable_unref(d->progress_timer);
 	sd_event_source_disable_unref(d->cleanup_timer);
