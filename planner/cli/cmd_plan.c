@@ -173,7 +173,7 @@ static const option_spec_t options[] = {
 	{ "--margin", NULL, "MM", opt_shared, false, NULL },
 	{ "--fit", NULL, "contain|cover|stretch", opt_shared, false, NULL },
 	{ "--method", NULL, "ccpd|paper|hex", opt_method, true, "placement (default ccpd)" },
-	{ "--lambda", NULL, "L", opt_lambda, false, "edge avoidance exp(-L E) (default 4)" },
+	{ "--lambda", NULL, "L", opt_lambda, false, "edge avoidance exp(-L E / mean E) (default 4)" },
 	{ "--iterations", NULL, "K", opt_shared, false, NULL },
 	{ "--seed", NULL, "S", opt_seed, false, "random seed (default 1)" },
 	{ "--tone", NULL, "linear|local", opt_shared, false, NULL },

@@ -24,8 +24,9 @@
  *                     residual P - target in the image's flat regions (E
  *                     below half its mean): the largest value of its power
  *                     spectrum at 0.3-1.5 cycles a pitch over the mean there.
- *                     Noise gives ~10 (the largest of a few thousand
- *                     exponential samples); a lattice's residual ~100s
+ *                     White noise gives ~10-20 (the largest of a few thousand
+ *                     exponential samples), a grating hundreds; real plates
+ *                     20-300 (docs/compare.md)
  * `pitch` is sqrt(working area / N), the side of a square of one cell's area.
  */
 #ifndef PITMILL_PLANNER_METRICS_H
