@@ -471,6 +471,26 @@ TEST(placement_ccpd_is_irregular_everywhere)
 	}
 }
 
+/* δ_X stays ≥ 0.75 when diameter + wall alone would let a strong λ crowd
+ * pits far closer (here to 0.6 of the hex spacing, against an edge). */
+TEST(placement_ccpd_keeps_its_spread_under_a_strong_lambda)
+{
+	_cleanup_raster_ raster_t e;
+	step_edge_error_map(&e);
+	place_params_t p;
+	base_params(&p, 900);
+	p.diameter = 0.6;
+	p.wall = 0.1;
+	p.lambda = 20 / 0.2;
+	p.error_map = &e;
+	_cleanup_place_result_ place_result_t r;
+	char err[256];
+	ASSERT_OK(place_pits(&p, &r, err, sizeof err));
+	EXPECT_MSG(r.min_spacing_norm >= 0.75, "δ_X %g", r.min_spacing_norm);
+	EXPECT_LE(r.capacity_error, 1e-6);
+	expect_manufacturable(&p, &r);
+}
+
 /* The hex baseline for a count: whole rows of one length (no partial row
  * along an edge), a count within a row of the request, equal areas. The
  * old grid laid full rows and a partial last one, whose cells were up to
