@@ -10,10 +10,12 @@
  *          states (§5.4): a triangle-fan centroid weighted by exp(-λE) and
  *          the ±dA² weight rule. Kept for comparison; its areas never
  *          converge.
- *   ccpd   (default) an equal-area centroidal power diagram: every Lloyd
- *          step moves each pit towards the exp(-λE)-weighted centroid of its
+ *   ccpd   (default) an equal-area centroidal power diagram: from a
+ *          dart-throwing start (irregular, no lattice), every Lloyd step
+ *          moves each pit towards the exp(-λE)-weighted centroid of its
  *          cell and solves the power weights by damped Newton so that all
- *          cells have the same area.
+ *          cells have the same area; few enough steps that it stays
+ *          irregular (planner/place/pattern.h measures how much).
  *
  * Every method ends the same way: pits are kept at least diameter/2 inside
  * the domain and diameter + wall apart (spacing is enforced during the
@@ -45,7 +47,8 @@ typedef struct place_params {
 	double diameter, wall;         /* pit diameter, minimum wall between pits, mm */
 	size_t n_pits;                 /* requested count, or 0 to derive it from pitch */
 	double pitch;                  /* mm, used when n_pits == 0: the count of a hex grid of this pitch */
-	double lambda;                 /* weight of the image term exp(-lambda E); 0 = image independent */
+	double lambda;                 /* weight of the image term exp(-lambda E), E in the map's own units (the
+	                                  planner passes its λ over the image's mean E); 0 = image independent */
 	unsigned iterations;           /* Lloyd steps; 0 = the method's default */
 	uint64_t seed;                 /* the random start; same seed, same result */
 	unsigned threads;              /* worker threads; 0 = one per online CPU */
