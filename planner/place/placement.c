@@ -131,12 +131,10 @@ static size_t hex_pitch_grid(const place_domain_t *d, double h, size_t max, doub
 	return hex_layout(d, h, hex_layout(d, h, true, 0, NULL, NULL) > 0, max, x, y);
 }
 
-/* The `hex` baseline for a requested count: a lattice of whole rows, all
- * of the same length, whose pitch is chosen so that its count comes
- * nearest n (a partial last row would leave a band of cells up to 1.9 x
- * the mean area along one edge, holding every clamped pit, and make the
- * baseline look worse than it is). Writes the pitch; returns the count. */
-static size_t hex_whole_rows(size_t n, const place_domain_t *d, bool *ret_tiling, double *ret_pitch)
+/* Whether the grid for n points can be a tiling (inset half a cell), and
+ * the largest pitch at which it holds n (lo) with one just above that
+ * holds fewer (hi). */
+static bool hex_pitch_holding(size_t n, const place_domain_t *d, double *ret_lo, double *ret_hi)
 {
 	const bool tiling = hex_layout(d, d->spacing, true, 0, NULL, NULL) >= n;
 	double lo = d->spacing, hi = 2 * place_hex_spacing(n, place_domain_area(d)) + d->spacing;
@@ -147,6 +145,20 @@ static size_t hex_whole_rows(size_t n, const place_domain_t *d, bool *ret_tiling
 		else
 			hi = mid;
 	}
+	*ret_lo = lo;
+	*ret_hi = hi;
+	return tiling;
+}
+
+/* The `hex` baseline for a requested count: a lattice of whole rows, all
+ * of the same length, whose pitch is chosen so that its count comes
+ * nearest n (a partial last row would leave a band of cells up to 1.9 x
+ * the mean area along one edge, holding every clamped pit, and make the
+ * baseline look worse than it is). Writes the pitch; returns the count. */
+static size_t hex_whole_rows(size_t n, const place_domain_t *d, bool *ret_tiling, double *ret_pitch)
+{
+	double lo, hi;
+	const bool tiling = hex_pitch_holding(n, d, &lo, &hi);
 	/* lo holds at least n, hi fewer: the nearer of the two counts */
 	const size_t above = hex_layout(d, lo, tiling, 0, NULL, NULL), below = hex_layout(d, hi, tiling, 0, NULL, NULL);
 	const bool fewer = below > 0 && n - below < above - n;
@@ -164,6 +176,7 @@ static uint64_t splitmix64(uint64_t *state)
 }
 
 static double uniform(uint64_t *state) { return (double)(splitmix64(state) >> 11) * 0x1.0p-53; }
+
 
 /* Dart throwing: uniform candidates in the centre box, each kept when no
  * kept point lies within `radius` (a grid of cells radius/√2 wide holds at
@@ -205,9 +218,28 @@ int place_initial_layout(size_t n, const place_domain_t *d, uint64_t seed, doubl
 	 * back into (a jittered hex grid did: ψ6 0.99 after 40 steps). When a
 	 * box too small or narrow for that density runs out of trials, the
 	 * radius shrinks and the throwing goes on from the points it has. */
+	uint64_t state = seed;
+	if (place_dense(n, d)) {
+		/* Too dense for an irregular set: no random arrangement relaxes
+		 * to a packing that close to the hexagonal one (measured: 390 pits
+		 * at 0.97 h on 19 x 19 mm kept conflicts through every step, and
+		 * the repair dropped 238 of them). Start from the grid of exactly
+		 * n points, jittered within its slack; at that density it is
+		 * nearly a lattice whatever the start. */
+		double lo, hi;
+		const bool tiling = hex_pitch_holding(n, d, &lo, &hi);
+		hex_layout(d, lo, tiling, n, x, y);
+		/* each point moves at most (lo - spacing) / 2: the start is clean */
+		const double amp = (lo - d->spacing) / (2 * sqrt(2.0));
+		for (size_t i = 0; i < n; i++) {
+			x[i] += amp * (2 * uniform(&state) - 1);
+			y[i] += amp * (2 * uniform(&state) - 1);
+		}
+		int r = spacing_relax(x, y, n, d, 4, NULL);
+		return r < 0 ? r : 0;
+	}
 	const double box = MAX((d->cx1 - d->cx0) * (d->cy1 - d->cy0), 1e-12);
 	double radius = 0.7 * place_hex_spacing(n, box);
-	uint64_t state = seed;
 	size_t have = 0;
 	while (have < n) {
 		const double cell = radius / sqrt(2.0);

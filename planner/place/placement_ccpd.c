@@ -21,7 +21,15 @@
  *      resolution, not one sample per triangle;
  *   3. the sites move to those centroids, then spacing_relax() projects them
  *      back onto the manufacturable set (inside the centre box, diameter +
- *      wall apart), so that large λ cannot pile pits up along an edge;
+ *      wall apart), so that large λ cannot pile pits up along an edge. A
+ *      few dozen pairs may stay too close after the step's sweeps; the
+ *      next steps and the final repair free them (10k pits on a photo:
+ *      about 120 pits moved by the repair, none dropped). On a plate packed
+ *      close to the hexagonal limit (place_dense()) they would not be
+ *      freed, so there a move that leaves conflicts is not taken and the
+ *      loop ends on the last clean layout (without that, 380 pits on
+ *      19 x 19 mm at λ = 4 kept conflicts to the end and the repair dropped
+ *      130 of them);
  *   4. the diagram of the moved sites with the same weights (if that hides
  *      a cell, from zero weights: the Voronoi diagram, where no distinct
  *      interior site has an empty cell).
@@ -177,6 +185,9 @@ int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t 
 	int r = place_initial_layout(n, d, p->seed, x, y);
 	if (r < 0)
 		return r;
+	/* on a dense plate, whether x, y keep the spacing (no sweep: only counts) */
+	const bool dense = place_dense(n, d);
+	bool clean = dense && spacing_relax(x, y, n, &spread, 0, NULL) == 0;
 	_cleanup_power_diagram_ power_diagram_t pd = { 0 };
 	r = place_build_nonempty(x, y, w, n, d, NULL, &pd);
 	if (r < 0)
@@ -194,6 +205,9 @@ int place_ccpd(const place_params_t *p, const place_domain_t *d, place_result_t 
 		r = spacing_relax(cx, cy, n, &spread, STEP_SWEEPS, NULL);
 		if (r < 0)
 			return r;
+		if (dense && r > 0 && clean) /* a move the projection cannot free: keep the last clean layout */
+			break;
+		clean = dense && r == 0;
 		double moved = 0;
 		for (size_t i = 0; i < n; i++) {
 			moved = MAX(moved, hypot(cx[i] - x[i], cy[i] - y[i]));

@@ -68,9 +68,20 @@ int place_build_nonempty(const double *x, const double *y, double *w, size_t n, 
  * marks every point it moved. */
 int spacing_relax(double *x, double *y, size_t n, const place_domain_t *d, unsigned max_sweeps, bool *moved);
 
+/* Whether n pits are packed so close to the hexagonal limit (diameter +
+ * wall above 0.9 of the hex spacing) that no irregular set fits: dart-
+ * throwing starts relaxed cleanly up to 0.93 (361 pits on 19 x 19 mm) and
+ * not at 0.97 (390, where the repair then dropped 238 pits). Such a plate
+ * starts from its jittered grid and keeps only moves it can keep clean. */
+static inline bool place_dense(size_t n, const place_domain_t *d)
+{
+	return d->spacing > 0.9 * place_hex_spacing(n, place_domain_area(d));
+}
+
 /* The starting layout of the iterative methods: exactly n points by dart
  * throwing (an irregular, well-spaced set, no lattice), from a seeded
- * generator, then projected onto the spacing. */
+ * generator, then projected onto the spacing; on a dense plate the hex
+ * grid of n points jittered within its slack, which keeps the spacing. */
 int place_initial_layout(size_t n, const place_domain_t *d, uint64_t seed, double *x, double *y);
 
 /* Lloyd loops. They fill out->x, y, w, n (allocated by the caller for n

@@ -524,3 +524,30 @@ TEST(placement_hex_for_a_count_lays_whole_rows_of_equal_cells)
 		expect_manufacturable(&p, &r);
 	}
 }
+
+/* A plate packed near the hexagonal limit (diameter + wall at 0.95 of the
+ * hex spacing) keeps every pit it asked for, at λ = 0 and under a strong
+ * λ: there the dart-throwing start could not be relaxed, the Lloyd moves
+ * kept conflicts to the end, and the repair dropped a third of the pits. */
+TEST(placement_ccpd_keeps_every_pit_on_a_dense_plate)
+{
+	_cleanup_raster_ raster_t e;
+	step_edge_error_map(&e);
+	for (int weighted = 0; weighted < 2; weighted++) {
+		place_params_t p;
+		base_params(&p, 380);
+		p.width = p.height = 20;
+		p.margin = 0.5;
+		if (weighted) {
+			p.lambda = 20;
+			p.error_map = &e;
+		}
+		_cleanup_place_result_ place_result_t r;
+		char err[256];
+		ASSERT_OK(place_pits(&p, &r, err, sizeof err));
+		EXPECT_INT_EQ(r.n, 380);
+		EXPECT_INT_EQ(r.dropped, 0);
+		EXPECT_LE(r.capacity_error, 1e-6);
+		expect_manufacturable(&p, &r);
+	}
+}
