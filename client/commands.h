@@ -17,6 +17,8 @@
 
 /* mill: client/cmd_send.c */
 PITMILL_COMMAND(cmd_send);
+/* surface probing: client/cmd_surface.c */
+PITMILL_COMMAND(cmd_surface);
 /* usb: client/cmd_devices.c */
 PITMILL_COMMAND(cmd_devices);
 /* daemon: client/cmd_daemon.c */

@@ -35,6 +35,7 @@ static const struct command commands[] = {
 	{ "probe", NULL, "PLAN.json -o probe.nc --grid G.json   a program that probes the plate's surface" },
 	{ "stl", NULL, "PLAN.json -o plate.stl   write the plate as a binary STL" },
 	{ "send", cmd_send, "PROGRAM.nc --device TTY   stream a program to a controller" },
+	{ "surface", cmd_surface, "GRID.json --device TTY -o MAP.json   probe the plate at every node of a grid" },
 	{ "devices", cmd_devices, "                   list USB controllers and their ttys" },
 	{ "calibrate", NULL, "pattern|measure ...   make a material table" },
 	{ "submit", cmd_submit, "IMAGE [--wait]      submit a job to pitmilld" },
