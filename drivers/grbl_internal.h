@@ -173,6 +173,7 @@ typedef struct grbl {
 	double coord[6][3];      /* G54..G59 */
 	double tlo;              /* [TLO:] */
 	int modal_cs;            /* 0..5 for G54..G59 from the last [GC:], -1 unknown */
+	bool wco_stale;          /* an offset changed (a G10's `ok`); no WCO field or `$#` since */
 
 	/* machine control (grbl_machine.c) */
 	double jog_end[3];       /* machine position where the jogs sent so far end */

@@ -355,6 +355,7 @@ static void work_offset_from_offsets(mill_t *m)
 		m->status.wpos[i] = m->status.mpos[i] - g->wco[i];
 	}
 	g->have_wco = true;
+	g->wco_stale = false;
 }
 
 /* ---------------------------------------------------------------- answers */
@@ -366,6 +367,13 @@ void grbl_command_answered(mill_t *m, const struct sent *line, int code)
 	bool is_probe = line->request == MILL_REQUEST_PROBE;
 	if ((is_probe && !g->probe_active) || (line->request == MILL_REQUEST_WORK_ZERO && !g->zero_active))
 		return;  /* answered already (a probe at its alarm) */
+	if (line->homing) {
+		/* GRBL answers no `?` while it homes: the poll sent meanwhile is
+		 * lost, and without a new one the status would stay the one from
+		 * before homing until the lost reply is given up on */
+		g->status_sent_at = 0;
+		grbl_send_realtime(m, RT_STATUS);
+	}
 	if (is_jog(line) && g->jog_recancel) {
 		g->jog_recancel--;
 		grbl_send_realtime(m, RT_JOG_CANCEL_AND_STATUS);  /* it was parsed after the cancel */
@@ -384,6 +392,8 @@ void grbl_command_answered(mill_t *m, const struct sent *line, int code)
 	}
 	if (line->setting[0])
 		grbl_setting_acknowledged(m, line->setting);
+	if (line->sets_offset)
+		g->wco_stale = true;
 	switch ((enum action)line->action) {
 	case ACT_STEP:
 		return;

@@ -80,6 +80,7 @@ static void status_received(mill_t *m, char *body)
 		} else if (!strncmp(f, "WCO:", 4)) {
 			parse_triplet(f + 4, g->wco);
 			g->have_wco = true;
+			g->wco_stale = false;
 		} else if (!strncmp(f, "Bf:", 3)) {
 			int blocks, bytes;
 			if (sscanf(f + 3, "%d,%d", &blocks, &bytes) == 2) {
@@ -93,13 +94,20 @@ static void status_received(mill_t *m, char *body)
 			sscanf(f + 2, "%lf", &m->status.feed);
 		}
 	}
+	/* WPos reports after an offset changed, before a WCO field or `$#` says
+	 * by how much: a machine standing still has not moved (G10 moves
+	 * nothing), so its machine position holds and gives the new offset */
+	bool still = state == MILL_IDLE || state == MILL_ALARM;
 	for (int i = 0; i < 3; i++) {
 		if (have_mpos) {
 			m->status.mpos[i] = pos[i];
 			m->status.wpos[i] = pos[i] - g->wco[i];
 		} else if (have_wpos) {
 			m->status.wpos[i] = pos[i];
-			m->status.mpos[i] = pos[i] + g->wco[i];
+			if (g->wco_stale && still)
+				g->wco[i] = m->status.mpos[i] - pos[i];
+			else
+				m->status.mpos[i] = pos[i] + g->wco[i];
 		}
 	}
 	if (g->phase == PHASE_QUERY) {

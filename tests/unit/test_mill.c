@@ -1334,6 +1334,22 @@ TEST(work_zero_sets_g54_and_the_work_position_at_once)
 		EXPECT_NEAR(mill_status(r.m)->wpos[2], 5, 1e-3);
 		run_until(&r, -1, 0, 1.0);  /* and the reports agree */
 		EXPECT_NEAR(mill_status(r.m)->wpos[0], 2, 1e-3);
+		/* reports in work coordinates ($10 = 2: WPos and Bf), and a G10 sent
+		 * as a plain command, as an operator's tool would: the machine
+		 * position holds, the work position follows the new offset */
+		EXPECT_OK(mill_command(r.m, "$10=2"));
+		EXPECT_OK(mill_command(r.m, "G10 L20 P1 X0 Y0 Z0"));
+		EXPECT_OK(mill_command(r.m, "$#"));
+		EXPECT(run_until(&r, MILL_EVENT_COMMAND_DONE, 6, 5));
+		for (int i = 0; i < 4; i++) {  /* report by report */
+			unsigned states = r.count[MILL_EVENT_STATE];
+			run_until(&r, -1, 0, 0.25);
+			EXPECT_NEAR(mill_status(r.m)->mpos[0], -12.5, 1e-3);
+			EXPECT_NEAR(mill_status(r.m)->mpos[2], -3, 1e-3);
+			EXPECT_NEAR(mill_status(r.m)->wpos[0], 0, 1e-3);
+			EXPECT_NEAR(mill_status(r.m)->wpos[2], 0, 1e-3);
+			EXPECT_INT_EQ(r.count[MILL_EVENT_STATE], states);
+		}
 	}
 	finish(&r, &s);
 }
@@ -1352,6 +1368,7 @@ TEST(home_and_unlock_from_alarm)
 		const mill_event_t *done = command_done(&r, 1, MILL_REQUEST_HOME, 10);
 		EXPECT(done && done->code == 0);
 		EXPECT(run_until_state(&r, MILL_IDLE, 5));
+		EXPECT_NEAR(mill_status(r.m)->mpos[0], -1, 1e-9);
 		EXPECT_OK(mill_start(r.m, (const char *const *)prog.lines, prog.n));
 		const double by[3] = { -1, 0, 0 };
 		EXPECT_INT_EQ(mill_jog(r.m, by, 1, true, 100), -EBUSY);  /* a program streams */
