@@ -229,6 +229,27 @@ static void progress_text(const json_t *progress, char *buf, size_t bufsz)
 			 (long long)json_integer_value(json_object_get(progress, "pits_total")));
 }
 
+/* "ETA 6:25" for a running job; "12-20 02:14, 1:02:03" (start, time on
+ * the machine) for one that ran; "-" otherwise. */
+static void time_text(const json_t *j, char *buf, size_t bufsz)
+{
+	json_t *eta = json_object_get(json_object_get(j, "progress"), "eta_seconds");
+	json_int_t started = json_integer_value(json_object_get(j, "started_usec"));
+	char t[24];
+	if (eta && !strcmp(str(j, "state"), "running")) {
+		format_duration(json_number_value(eta), t, sizeof t);
+		snprintf(buf, bufsz, "ETA %s", t);
+	} else if (started > 0) {
+		time_t when = (time_t)(started / 1000000);
+		struct tm tm;
+		char day[16];
+		strftime(day, sizeof day, "%m-%d %H:%M", localtime_r(&when, &tm));
+		format_duration(json_number_value(json_object_get(j, "run_seconds")), t, sizeof t);
+		snprintf(buf, bufsz, "%s, %s", day, t);
+	} else
+		snprintf(buf, bufsz, "-");
+}
+
 int cmd_jobs(int argc, char **argv)
 {
 	common_opts_t o;
@@ -241,15 +262,16 @@ int cmd_jobs(int argc, char **argv)
 	} else {
 		json_t *jobs = json_object_get(reply, "jobs"), *j;
 		size_t i;
-		printf("%-6s %-18s %-4s %-14s %s\n", "ID", "STATE", "POS", "PITS", "NAME");
+		printf("%-6s %-18s %-4s %-14s %-20s %s\n", "ID", "STATE", "POS", "PITS", "TIME", "NAME");
 		json_array_foreach(jobs, i, j) {
-			char pits[64], pos[24] = "-";
+			char pits[64], pos[24] = "-", when[48];
+			time_text(j, when, sizeof when);
 			progress_text(json_object_get(j, "progress"), pits, sizeof pits);
 			json_int_t p = json_integer_value(json_object_get(j, "position"));
 			if (p > 0)
 				snprintf(pos, sizeof pos, "%lld", (long long)p);
-			printf("%-6lld %-18s %-4s %-14s %s\n", (long long)json_integer_value(json_object_get(j, "id")),
-			       str(j, "state"), pos, pits, str(j, "name"));
+			printf("%-6lld %-18s %-4s %-14s %-20s %s\n", (long long)json_integer_value(json_object_get(j, "id")),
+			       str(j, "state"), pos, pits, when, str(j, "name"));
 		}
 	}
 	json_decref(reply);

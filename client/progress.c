@@ -63,10 +63,12 @@ static void progress_line(progress_bar_t *p, unsigned job, const char *state, co
 		n = snprintf(line, sizeof line, "job %u %s  %lld/%lld pits (%.0f%%)", job, state, (long long)done,
 			     (long long)total, 100 * f);
 	json_t *rate = json_object_get(progress, "pits_per_second"), *eta = json_object_get(progress, "eta_seconds");
-	if (rate && eta && n > 0 && (size_t)n < sizeof line) {
+	if (rate && n > 0 && (size_t)n < sizeof line)
+		n += snprintf(line + n, sizeof line - (size_t)n, "  %.1f pits/s", json_number_value(rate));
+	if (eta && n > 0 && (size_t)n < sizeof line) {
 		char t[32];
 		format_duration(json_number_value(eta), t, sizeof t);
-		snprintf(line + n, sizeof line - (size_t)n, "  %.1f pits/s  ETA %s", json_number_value(rate), t);
+		snprintf(line + n, sizeof line - (size_t)n, "  ETA %s", t);
 	}
 	printf("%s  %s\n", when, line);
 	fflush(stdout);

@@ -55,9 +55,24 @@ void daemon_pause_queue(daemon_t *d, const char *reason)
 	daemon_emit(d, "queue", json_pack("{s:b,s:s}", "paused", 1, "reason", reason));
 }
 
+/* The job's time on the machine, kept in the spool: when it first ran,
+ * and how long it has run (a run segment ends when it leaves running). */
+static void account_run_time(daemon_t *d, job_t *job, job_state_t was, job_state_t state)
+{
+	if (state == JOB_RUNNING && !job->started_usec)
+		job->started_usec = realtime_usec();
+	if (was == JOB_RUNNING && state != JOB_RUNNING && job->run_started_usec) {
+		uint64_t now;
+		sd_event_now(d->event, CLOCK_MONOTONIC, &now);
+		job->run_seconds += (double)(now - MIN(now, job->run_started_usec)) / 1e6;
+		job->run_started_usec = 0;
+	}
+}
+
 void daemon_set_state(daemon_t *d, job_t *job, job_state_t state, const char *reason_fmt, ...)
 {
 	job_state_t was = job->state;
+	account_run_time(d, job, was, state);
 	job->state = state;
 	job->reason[0] = 0;
 	if (reason_fmt) {
@@ -74,7 +89,8 @@ void daemon_set_state(daemon_t *d, job_t *job, job_state_t state, const char *re
 		log_error(r, "job %u: cannot save its state: %s", job->id, strerror(-r));
 	log_notice("job %u: %s -> %s%s%s", job->id, job_state_name(was), job_state_name(state),
 		   job->reason[0] ? ": " : "", job->reason);
-	daemon_emit(d, "job", json_pack("{s:o,s:s}", "job", job_to_json(job), "from", job_state_name(was)));
+	daemon_emit(d, "job", json_pack("{s:o,s:s,s:o}", "job", job_to_json(job), "from", job_state_name(was),
+					"progress", daemon_job_progress(d, job)));
 	if (state != was)  /* a new reason alone (stopped -> stopped) is no new event */
 		hooks_job_changed(d->event, &d->cfg.hooks, job);
 	daemon_notify_status(d);
@@ -203,6 +219,7 @@ json_t *daemon_job_progress(daemon_t *d, const job_t *job)
 				 job->plan_fraction);
 	json_t *o = json_pack("{s:I,s:I}", "pits_done", (json_int_t)job->pits_done, "pits_total",
 			      (json_int_t)job->pits_total);
+	size_t left = job->pits_total - MIN(job->pits_done, job->pits_total);
 	if (job->state == JOB_RUNNING && job->run_started_usec) {
 		uint64_t now;
 		sd_event_now(d->event, CLOCK_MONOTONIC, &now);
@@ -211,9 +228,11 @@ json_t *daemon_job_progress(daemon_t *d, const job_t *job)
 		if (secs > 0.5 && done > 0) {
 			double rate = (double)done / secs;
 			json_object_set_new(o, "pits_per_second", json_real(rate));
+			json_object_set_new(o, "eta_seconds", json_real((double)left / rate));
+		} else if (job->estimate_seconds > 0 && job->pits_total > 0)
+			/* No rate measured yet: the plan's estimate for the pits left. */
 			json_object_set_new(o, "eta_seconds",
-					    json_real((double)(job->pits_total - job->pits_done) / rate));
-		}
+					    json_real(job->estimate_seconds * (double)left / (double)job->pits_total));
 	}
 	return o;
 }

@@ -34,12 +34,13 @@ int job_state_from_name(const char *name, job_state_t *ret)
 
 json_t *job_state_to_json(const job_t *job)
 {
-	return json_pack("{s:i,s:s,s:i,s:s,s:s,s:b,s:I,s:I,s:I,s:I,s:I,s:f}", "id", (json_int_t)job->id, "name",
-			 job->name, "owner", (json_int_t)job->owner, "state", job_state_name(job->state), "reason",
-			 job->reason, "approved", job->approved, "created_usec", (json_int_t)job->created_usec,
+	return json_pack("{s:i,s:s,s:i,s:s,s:s,s:b,s:I,s:I,s:I,s:I,s:I,s:f,s:I,s:f}", "id", (json_int_t)job->id,
+			 "name", job->name, "owner", (json_int_t)job->owner, "state", job_state_name(job->state),
+			 "reason", job->reason, "approved", job->approved, "created_usec", (json_int_t)job->created_usec,
 			 "updated_usec", (json_int_t)job->updated_usec, "finished_usec",
 			 (json_int_t)job->finished_usec, "pits_total", (json_int_t)job->pits_total, "pits_done",
-			 (json_int_t)job->pits_done, "estimate_seconds", job->estimate_seconds);
+			 (json_int_t)job->pits_done, "estimate_seconds", job->estimate_seconds, "started_usec",
+			 (json_int_t)job->started_usec, "run_seconds", job->run_seconds);
 }
 
 static const char *const stop_cause_names[_JOB_STOP_CAUSE_MAX] = {
@@ -131,6 +132,16 @@ int job_state_from_json(job_t *job, const json_t *obj, char *err, size_t errsz)
 	job->pits_total = (size_t)total;
 	job->pits_done = (size_t)done;
 	job->estimate_seconds = estimate;
+	/* Written since pitmilld kept them: absent in an older spool. */
+	json_int_t started = 0;
+	double run = 0;
+	if (json_unpack_ex((json_t *)obj, &jerr, 0, "{s?I,s?F}", "started_usec", &started, "run_seconds", &run) < 0 ||
+	    started < 0 || run < 0) {
+		snprintf(err, errsz, "state.json: started_usec or run_seconds: %s", started < 0 || run < 0 ? "negative" : jerr.text);
+		return -EINVAL;
+	}
+	job->started_usec = (uint64_t)started;
+	job->run_seconds = run;
 	return recovery_from_json(job, obj, err, errsz);
 }
 

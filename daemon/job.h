@@ -82,7 +82,9 @@ typedef struct job {
 	/* machine */
 	size_t pits_total, pits_done;
 	double estimate_seconds;   /* whole program, from the planner's estimate; 0 if unknown */
-	uint64_t run_started_usec; /* CLOCK_MONOTONIC, of the current run segment */
+	uint64_t started_usec;     /* CLOCK_REALTIME: when it first ran on the machine; 0 if never */
+	double run_seconds;        /* time it has run on the machine, holds and stops not counted */
+	uint64_t run_started_usec; /* CLOCK_MONOTONIC, of the current run segment; 0 in none */
 	size_t run_started_pits;
 	/* recovery (state.json only) */
 	job_stop_cause_t stop_cause;

@@ -151,6 +151,8 @@ static int begin_recovery(session_t *s, job_t *job, enum recover_step first, cha
 	}
 	s->rec_job = job;
 	s->rec_step = first;
+	job->run_started_usec = session_now(s);  /* bringing the machine back is time spent on the job */
+	job->run_started_pits = job->pits_done;
 	job->pits_done = spool_journaled_pits(s->d->cfg.spool_dir, job->id);
 	if (first == RECOVER_HOMING)
 		sd_event_add_time_relative(s->d->event, &s->homing_timer, CLOCK_MONOTONIC, s->homing_timeout_usec, 0,
