@@ -76,6 +76,22 @@ static int check_plate_fits(const plan_t *plan, const machine_t *m, char *err, s
 	return 0;
 }
 
+/* The generator runs a material's speed the machine cannot reach at the
+ * nearest one it can; on the daemon's machine that would cut the plate at
+ * a speed nobody chose. The job is refused instead, naming both. */
+static int check_spindle_reaches(const plan_t *plan, const machine_t *m, const gcode_options_t *o, char *err,
+				 size_t errsz)
+{
+	double rpm = o->spindle_rpm > 0 ? o->spindle_rpm : plan->spindle_rpm;
+	if (!(rpm > 0) || !(m->spindle_max > 0) || (rpm >= m->spindle_min && rpm <= m->spindle_max))
+		return 0;
+	snprintf(err, errsz, "the job's spindle speed is %.0f rpm (%s), but machine '%s' reaches %.0f-%.0f rpm: set "
+		 "[machine] profile to this machine's profile (the default is a controller at GRBL's defaults), or "
+		 "[machine] spindle_rpm to a speed it reaches", rpm, o->spindle_rpm > 0 ? "[machine] spindle_rpm" :
+		 plan->material, m->name, m->spindle_min, m->spindle_max);
+	return -ERANGE;
+}
+
 int job_program_build(daemon_t *d, job_t *job, size_t first_pit, gcode_program_t *ret, char *err, size_t errsz)
 {
 	char path[PATH_MAX];
@@ -103,6 +119,9 @@ int job_program_build(daemon_t *d, job_t *job, size_t first_pit, gcode_program_t
 		return r;
 	gcode_options_t o;
 	r = daemon_gcode_options(&d->cfg, &o, err, errsz);
+	if (r < 0)
+		return r;
+	r = check_spindle_reaches(&plan, &machine, &o, err, errsz);
 	if (r < 0)
 		return r;
 	o.first_pit = MIN(first_pit, plan.n_pits);

@@ -168,7 +168,10 @@ void session_start_next(daemon_t *d, job_t *job, bool operator)
 	session_t *s = d->session;
 	if (!s || !s->enabled)
 		return;
-	if (operator && job && job->state == JOB_PLANNED && session_machine_ready(s) && !queue_on_machine(&d->queue)) {
+	char why[256];
+	/* Everything on_kick asks, the spindle drive's link included: a job
+	 * started while the drive does not answer would fail, not wait. */
+	if (operator && job && job->state == JOB_PLANNED && session_can_start(d, why, sizeof why) == 0) {
 		char err[512];
 		if (run_start(s, job, 0, err, sizeof err) < 0)
 			daemon_set_state(d, job, JOB_FAILED, "cannot start: %s", err);
