@@ -278,6 +278,27 @@ int cmd_jobs(int argc, char **argv)
 	return EXIT_OK;
 }
 
+/* The plan's numbers a person reads (--json has them all): the program's
+ * estimate and how close the plate comes to the image. */
+static void print_metrics(const json_t *metrics)
+{
+	json_t *est = json_object_get(metrics, "estimate"), *planner = json_object_get(metrics, "planner");
+	if (json_is_object(est)) {
+		char total[32];
+		format_duration(json_number_value(json_object_get(est, "total_s")), total, sizeof total);
+		printf("  program   %lld lines, %s: cutting %.0f s, travel %.0f s over %.0f mm\n",
+		       (long long)json_integer_value(json_object_get(est, "program_lines")), total,
+		       json_number_value(json_object_get(est, "cutting_s")), json_number_value(json_object_get(est, "travel_s")),
+		       json_number_value(json_object_get(est, "travel_mm")));
+	}
+	if (json_is_object(planner))
+		printf("  fit       rmse %.4f, ssim %.3f (seen from 1 m), pitch %.2f mm, %lld pits clamped\n",
+		       json_number_value(json_object_get(planner, "rmse")),
+		       json_number_value(json_object_get(planner, "ssim_eye_1")),
+		       json_number_value(json_object_get(planner, "pitch")),
+		       (long long)json_integer_value(json_object_get(planner, "clamped")));
+}
+
 int cmd_job(int argc, char **argv)
 {
 	common_opts_t o;
@@ -312,12 +333,7 @@ int cmd_job(int argc, char **argv)
 			printf("  estimate  %s\n", t);
 		}
 		printf("  spool     %s\n", str(j, "spool"));
-		json_t *metrics = json_object_get(j, "metrics");
-		if (metrics) {
-			char *m = json_dumps(metrics, JSON_COMPACT);
-			printf("  metrics   %s\n", m ? m : "");
-			free(m);
-		}
+		print_metrics(json_object_get(j, "metrics"));
 	}
 	json_decref(reply);
 	return EXIT_OK;
