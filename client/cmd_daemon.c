@@ -287,7 +287,6 @@ int cmd_job(int argc, char **argv)
 			format_duration(est, t, sizeof t);
 			printf("  estimate  %s\n", t);
 		}
-		printf("  spool     %s\n", str(j, "spool"));
 		json_t *metrics = json_object_get(j, "metrics");
 		if (metrics) {
 			char *m = json_dumps(metrics, JSON_COMPACT);
@@ -537,7 +536,7 @@ int cmd_submit(int argc, char **argv)
 				json_decref(args);
 				return EXIT_USAGE;
 			}
-			json_object_set_new(args, options[idx].name, json_string(optarg));
+			json_object_set_new(args, options[idx].name, params_member_json(&p, options[idx].name));
 			break;
 		}
 		case 'h':

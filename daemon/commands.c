@@ -19,7 +19,7 @@
 #include <sys/stat.h>
 #include <time.h>
 
-enum role { ROLE_SUBMIT, ROLE_OPERATE };
+enum role { ROLE_ANYONE, ROLE_SUBMIT, ROLE_OPERATE };
 
 typedef struct command_ctx {
 	daemon_t *d;
@@ -46,6 +46,13 @@ static int fail(command_ctx_t *ctx, const char *code, const char *fmt, ...)
 	return -EINVAL;
 }
 
+/* A typed getter's refusal (protocol/message.h): bad_request for a missing
+ * member or a wrong JSON type, invalid_argument for a value out of range. */
+static int arg_fail(command_ctx_t *ctx, int r)
+{
+	return fail(ctx, proto_error_code(r), "%s", ctx->err);
+}
+
 /* Every member must be one the command knows. */
 static int only_members(command_ctx_t *ctx, const char *const *known)
 {
@@ -63,20 +70,24 @@ static int only_members(command_ctx_t *ctx, const char *const *known)
 	return 0;
 }
 
-/* The job named by the "job" member. */
+/* The job named by the "job" member. Ids are 1..UINT32_MAX: a value
+ * outside that is invalid_argument; 0, which no job ever has, and an id
+ * not in the queue (any more) are no_such_job. */
 static int get_job(command_ctx_t *ctx, bool required, job_t **ret)
 {
-	uint64_t id;
-	int r = proto_get_uint(ctx->args, "job", required, UINT32_MAX, &id, ctx->err, sizeof ctx->err);
+	int64_t id;
+	*ret = NULL;
+	int r = proto_get_int(ctx->args, "job", required, INT64_MIN, INT64_MAX, &id, ctx->err, sizeof ctx->err);
 	if (r < 0)
-		return fail(ctx, PROTO_E_BAD_REQUEST, "%s", ctx->err);
-	if (r > 0) {
-		*ret = NULL;
+		return arg_fail(ctx, r);
+	if (r > 0)
 		return 0;
-	}
+	if (id < 0 || id > UINT32_MAX)
+		return fail(ctx, PROTO_E_INVALID, "\"job\" is %" PRId64 "; job ids are 1..%u", id, UINT32_MAX);
 	*ret = queue_find(&ctx->d->queue, (unsigned)id);
 	if (!*ret)
-		return fail(ctx, PROTO_E_NO_SUCH_JOB, "there is no job %" PRIu64, id);
+		return fail(ctx, PROTO_E_NO_SUCH_JOB, "there is no job %" PRId64 "%s", id,
+			    id == 0 ? "; job ids start at 1" : "");
 	return 0;
 }
 
@@ -167,20 +178,26 @@ static int cmd_submit(command_ctx_t *ctx)
 		return r;
 	const char *name = "", *inline_image = NULL;
 	bool use_fd = false;
-	if (proto_get_string(ctx->args, "name", false, &name, ctx->err, sizeof ctx->err) < 0 ||
-	    proto_get_bool(ctx->args, "image_fd", false, &use_fd, ctx->err, sizeof ctx->err) < 0 ||
-	    proto_get_string(ctx->args, "image_base64", false, &inline_image, ctx->err, sizeof ctx->err) < 0)
-		return fail(ctx, PROTO_E_BAD_REQUEST, "%s", ctx->err);
+	if ((r = proto_get_string(ctx->args, "name", false, &name, ctx->err, sizeof ctx->err)) < 0 ||
+	    (r = proto_get_bool(ctx->args, "image_fd", false, &use_fd, ctx->err, sizeof ctx->err)) < 0 ||
+	    (r = proto_get_string(ctx->args, "image_base64", false, &inline_image, ctx->err, sizeof ctx->err)) < 0)
+		return arg_fail(ctx, r);
 	if (strlen(name) >= sizeof ((job_t *)0)->name)
 		return fail(ctx, PROTO_E_INVALID, "\"name\" is longer than %zu bytes", sizeof ((job_t *)0)->name - 1);
 	if (use_fd == (inline_image != NULL))
 		return fail(ctx, PROTO_E_BAD_REQUEST,
 			    "give the image either as a passed descriptor (\"image_fd\":true) or inline (\"image_base64\"), exactly one");
+	size_t n_fds = client_line_fds(ctx->c);
+	if (n_fds > (use_fd ? 1u : 0u))
+		return fail(ctx, PROTO_E_BAD_REQUEST, "%zu file descriptors came with the submit; pass %s", n_fds,
+			    use_fd ? "exactly one, the image" : "none with \"image_base64\"");
 	_cleanup_free_ job_t *job = calloc(1, sizeof *job);
 	if (!job)
 		return fail(ctx, PROTO_E_INTERNAL, "out of memory");
 	job->params = d->cfg.job;
-	if (params_from_json(&job->params, ctx->args, ctx->err, sizeof ctx->err) < 0)
+	if ((r = params_from_json(&job->params, ctx->args, ctx->err, sizeof ctx->err)) < 0)
+		return arg_fail(ctx, r);
+	if ((r = params_check_material(job->params.material, ctx->err, sizeof ctx->err)) < 0)
 		return fail(ctx, PROTO_E_INVALID, "%s", ctx->err);
 	if (queue_count_unfinished(&d->queue) >= d->cfg.max_queued)
 		return fail(ctx, PROTO_E_BUSY, "%" PRIu64 " jobs are waiting already (max_queued)", d->cfg.max_queued);
@@ -208,8 +225,8 @@ static int cmd_submit(command_ctx_t *ctx)
 		d->queue.next_id++;
 	}
 	if (r < 0)
-		return fail(ctx, PROTO_E_INTERNAL, "cannot write the job to the spool %s: %s; make room there and submit "
-			    "again", d->cfg.spool_dir, strerror(-r));
+		return fail(ctx, PROTO_E_INTERNAL, "cannot write the job to the spool: %s; ask the operator to make room "
+			    "there, then submit again", strerror(-r));
 	if (queue_append(&d->queue, job) < 0) {
 		spool_remove_job(d->cfg.spool_dir, job->id);
 		return fail(ctx, PROTO_E_INTERNAL, "out of memory");
@@ -259,12 +276,34 @@ static int cmd_job(command_ctx_t *ctx)
 	size_t len;
 	if (spool_read(ctx->d->cfg.spool_dir, job->id, SPOOL_METRICS, 1 << 20, &metrics, &len) == 0)
 		json_object_set_new(o, "metrics", json_loadb(metrics, len, 0, NULL));
-	/* Where the job's files are, for a person on this machine; clients
-	 * never name paths, the daemon only reports its own. */
-	char dir[4096];
-	if (spool_path(ctx->d->cfg.spool_dir, job->id, NULL, dir, sizeof dir) == 0)
-		json_object_set_new(o, "spool", json_string(dir));
 	json_object_set_new(ctx->reply, "job", o);
+	return 0;
+}
+
+/* The client states the protocol it speaks; the reply is the daemon's hello
+ * again. A minor version above the daemon's is fine (minor versions only
+ * add); another major version is refused, before the client relies on it. */
+static int cmd_hello(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "version", NULL };
+	int r = only_members(ctx, known);
+	if (r < 0)
+		return r;
+	json_t *v = json_object_get(ctx->args, "version");
+	if (!v)
+		return fail(ctx, PROTO_E_BAD_REQUEST, "missing \"version\": the [major, minor] the client speaks, e.g. [%d,%d]",
+			    PROTOCOL_VERSION_MAJOR, PROTOCOL_VERSION_MINOR);
+	if (!json_is_array(v) || json_array_size(v) != 2 || !json_is_integer(json_array_get(v, 0)) ||
+	    !json_is_integer(json_array_get(v, 1)))
+		return fail(ctx, PROTO_E_BAD_REQUEST, "\"version\" must be an array of two integers [major, minor], e.g. [%d,%d]",
+			    PROTOCOL_VERSION_MAJOR, PROTOCOL_VERSION_MINOR);
+	json_int_t major = json_integer_value(json_array_get(v, 0)), minor = json_integer_value(json_array_get(v, 1));
+	if (major != PROTOCOL_VERSION_MAJOR || minor < 0)
+		return fail(ctx, PROTO_E_VERSION,
+			    "this pitmilld speaks protocol version %d.%d; version %" JSON_INTEGER_FORMAT ".%" JSON_INTEGER_FORMAT
+			    " is not spoken here: use a client of protocol version %d",
+			    PROTOCOL_VERSION_MAJOR, PROTOCOL_VERSION_MINOR, major, minor, PROTOCOL_VERSION_MAJOR);
+	json_object_update_new(ctx->reply, client_hello_fields(ctx->c));
 	return 0;
 }
 
@@ -317,8 +356,8 @@ static int cmd_resume(command_ctx_t *ctx)
 	if (r < 0)
 		return r;
 	bool unmoved = false;
-	if (proto_get_bool(ctx->args, "machine_unmoved", false, &unmoved, ctx->err, sizeof ctx->err) < 0)
-		return fail(ctx, PROTO_E_BAD_REQUEST, "%s", ctx->err);
+	if ((r = proto_get_bool(ctx->args, "machine_unmoved", false, &unmoved, ctx->err, sizeof ctx->err)) < 0)
+		return arg_fail(ctx, r);
 	if (!job)
 		job = queue_on_machine(&d->queue);
 	if (job && job->state == JOB_HELD) {
@@ -385,14 +424,12 @@ static int cmd_move(command_ctx_t *ctx)
 {
 	static const char *const known[] = { "job", "position", NULL };
 	job_t *job;
-	uint64_t pos;
+	int64_t pos;
 	int r = job_args(ctx, known, true, &job);
 	if (r < 0)
 		return r;
-	if (proto_get_uint(ctx->args, "position", true, UINT32_MAX, &pos, ctx->err, sizeof ctx->err) < 0)
-		return fail(ctx, PROTO_E_BAD_REQUEST, "%s", ctx->err);
-	if (pos == 0)
-		return fail(ctx, PROTO_E_INVALID, "\"position\" counts from 1");
+	if ((r = proto_get_int(ctx->args, "position", true, 1, UINT32_MAX, &pos, ctx->err, sizeof ctx->err)) < 0)
+		return arg_fail(ctx, r);
 	if (job_state_finished(job->state) || job_state_on_machine(job->state))
 		return fail(ctx, PROTO_E_BAD_STATE, "job %u is %s; only waiting jobs can be moved", job->id,
 			    job_state_name(job->state));
@@ -436,6 +473,7 @@ static const struct command {
 	bool changes;             /* acts on jobs or the machine (logged at info) */
 	command_fn fn;
 } commands[] = {
+	{ "hello", ROLE_ANYONE, false, cmd_hello },
 	{ "submit", ROLE_SUBMIT, true, cmd_submit },   { "jobs", ROLE_SUBMIT, false, cmd_jobs },
 	{ "job", ROLE_SUBMIT, false, cmd_job },        { "status", ROLE_SUBMIT, false, cmd_status },
 	{ "watch", ROLE_SUBMIT, false, cmd_watch },    { "preview", ROLE_SUBMIT, false, cmd_preview },
@@ -453,12 +491,13 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 	if (!cmd) {
 		client_log_refusal(c, LOG_LEVEL_INFO, "unknown command \"%.64s\"", req->cmd);
 		client_error(c, req->id, PROTO_E_UNKNOWN_CMD,
-			     "unknown command \"%.64s\"; known: submit, jobs, job, status, watch, hold, resume, cancel, "
-			     "approve, move, preview",
+			     "unknown command \"%.64s\"; known: hello, submit, jobs, job, status, watch, hold, resume, "
+			     "cancel, approve, move, preview",
 			     req->cmd);
 		return;
 	}
-	bool allowed = cmd->role == ROLE_OPERATE ? client_may_operate(c, &d->cfg) : client_may_submit(c, &d->cfg);
+	bool allowed = cmd->role == ROLE_ANYONE ||
+		       (cmd->role == ROLE_OPERATE ? client_may_operate(c, &d->cfg) : client_may_submit(c, &d->cfg));
 	if (!allowed) {
 		const char *group = cmd->role == ROLE_OPERATE ? d->cfg.operator_group : d->cfg.submit_group;
 		client_log_refusal(c, LOG_LEVEL_NOTICE, "%s refused (not permitted)", cmd->name);
@@ -468,7 +507,12 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 		return;
 	}
 	command_ctx_t ctx = { .d = d, .c = c, .args = req->root, .reply = json_object() };
-	int r = ctx.reply ? cmd->fn(&ctx) : fail(&ctx, PROTO_E_INTERNAL, "out of memory");
+	size_t n_fds = client_line_fds(c);
+	int r = !ctx.reply ? fail(&ctx, PROTO_E_INTERNAL, "out of memory")
+		: n_fds > 0 && cmd->fn != cmd_submit
+			? fail(&ctx, PROTO_E_BAD_REQUEST, "%zu file descriptor%s came with a %s request, which takes none",
+			       n_fds, n_fds == 1 ? "" : "s", cmd->name)
+			: cmd->fn(&ctx);
 	if (r < 0) {
 		client_log_refusal(c, LOG_LEVEL_INFO, "%s failed: %s", cmd->name, ctx.err);
 		client_error(c, req->id, ctx.code, "%s", ctx.err);

@@ -3,9 +3,12 @@
  */
 #include "daemon/params.h"
 #include "common/macro.h"
+#include "common/material_path.h"
 #include "common/parse.h"
 
 #include <ctype.h>
+#include <dirent.h>
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
@@ -129,30 +132,70 @@ int params_set(job_params_t *p, const char *key, const char *value, char *err, s
 	return -ENOENT;
 }
 
+/* The JSON type each member must have: numbers as numbers, names and the
+ * size as strings. `seed` may also be a string of digits, the form job
+ * objects and params.json give it in, since a 64-bit unsigned number does
+ * not fit every JSON reader's integers. */
+static const struct json_param {
+	const char *key;
+	json_type type;       /* JSON_REAL: any number */
+	const char *want;
+} json_params[] = {
+	{ "material", JSON_STRING, "a string (a material name)" },
+	{ "size", JSON_STRING, "a string \"WIDTHxHEIGHT\" in mm" },
+	{ "pits", JSON_INTEGER, "an integer" },
+	{ "lambda", JSON_REAL, "a number" },
+	{ "method", JSON_STRING, "a string (hex, paper or ccpd)" },
+	{ "seed", JSON_INTEGER, "an integer" },
+};
+
+static bool json_param_typed_right(const struct json_param *k, const json_t *v)
+{
+	if (k->type == JSON_REAL)
+		return json_is_number(v);
+	if (!strcmp(k->key, "seed") && json_is_string(v))
+		return true;
+	return json_typeof(v) == k->type;
+}
+
 int params_from_json(job_params_t *p, const json_t *obj, char *err, size_t errsz)
 {
-	static const char *const keys[] = { "material", "size", "pits", "lambda", "method", "seed" };
-	for (size_t i = 0; i < ARRAY_SIZE(keys); i++) {
-		json_t *v = json_object_get(obj, keys[i]);
+	for (size_t i = 0; i < ARRAY_SIZE(json_params); i++) {
+		const struct json_param *k = &json_params[i];
+		json_t *v = json_object_get(obj, k->key);
 		if (!v || json_is_null(v))
 			continue;
+		if (!json_param_typed_right(k, v)) {
+			snprintf(err, errsz, "\"%s\" must be %s", k->key, k->want);
+			return -EINVAL;
+		}
 		char text[64];
 		if (json_is_string(v))
 			snprintf(text, sizeof text, "%s", json_string_value(v));
 		else if (json_is_integer(v))
 			snprintf(text, sizeof text, "%" JSON_INTEGER_FORMAT, json_integer_value(v));
-		else if (json_is_real(v) && !strcmp(keys[i], "lambda"))
+		else
 			snprintf(text, sizeof text, "%.17g", json_real_value(v));
-		else {
-			snprintf(err, errsz, "\"%s\" has the wrong type", keys[i]);
-			return -EINVAL;
-		}
-		int r = params_set(p, keys[i], text, err, errsz);
+		int r = params_set(p, k->key, text, err, errsz);
 		if (r < 0)
-			return -EINVAL;
+			return -ERANGE;
 	}
 	json_t *options = json_object_get(obj, "options");
 	return options ? plan_options_from_json(&p->options, options, err, errsz) : 0;
+}
+
+json_t *params_member_json(const job_params_t *p, const char *key)
+{
+	if (!strcmp(key, "pits"))
+		return json_integer((json_int_t)p->pits);
+	if (!strcmp(key, "lambda"))
+		return json_real(p->lambda);
+	if (!strcmp(key, "seed") && p->seed <= INT64_MAX)
+		return json_integer((json_int_t)p->seed);
+	json_t *all = params_to_json(p);
+	json_t *v = json_incref(json_object_get(all, key));
+	json_decref(all);
+	return v;
 }
 
 json_t *params_to_json(const job_params_t *p)
@@ -164,4 +207,45 @@ json_t *params_to_json(const job_params_t *p)
 	return json_pack("{s:s,s:s,s:f,s:f,s:i,s:f,s:s,s:s,s:o}", "material", p->material, "size", size, "width",
 			 p->width, "height", p->height, "pits", (json_int_t)p->pits, "lambda", p->lambda, "method",
 			 p->method, "seed", seed, "options", plan_options_to_json(&p->options));
+}
+
+/* Appends NAME of each DIR/NAME.material to `list` ("a, b"), once each. */
+static void list_materials(const char *dir, char *list, size_t size)
+{
+	DIR *d = opendir(dir);
+	if (!d)
+		return;
+	for (struct dirent *de; (de = readdir(d));) {
+		size_t n = strlen(de->d_name);
+		if (n <= 9 || strcmp(de->d_name + n - 9, ".material"))
+			continue;
+		char name[NAME_MAX + 3];
+		snprintf(name, sizeof name, "%.*s", (int)(n - 9), de->d_name);
+		char quoted[sizeof name + 2];
+		snprintf(quoted, sizeof quoted, " %s,", name);
+		char padded[4096 + 2];
+		snprintf(padded, sizeof padded, " %s,", list);
+		if (strstr(padded, quoted))
+			continue;
+		size_t used = strlen(list);
+		snprintf(list + used, size - used, "%s%s", used ? ", " : "", name);
+	}
+	closedir(d);
+}
+
+int params_check_material(const char *name, char *err, size_t errsz)
+{
+	char dirs[3 * PATH_MAX + 64];
+	material_search_path(dirs, sizeof dirs);
+	char known[4096] = "";
+	for (char *save = NULL, *dir = strtok_r(dirs, ":", &save); dir; dir = strtok_r(NULL, ":", &save)) {
+		char path[PATH_MAX + 128];
+		snprintf(path, sizeof path, "%s/%s.material", dir, name);
+		if (access(path, R_OK) == 0)
+			return 0;
+		list_materials(dir, known, sizeof known);
+	}
+	snprintf(err, errsz, "material = \"%s\" is not one this pitmilld knows; known: %s", name,
+		 known[0] ? known : "none (the operator has installed no material files)");
+	return -ENOENT;
 }

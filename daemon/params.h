@@ -33,9 +33,17 @@ void params_defaults(job_params_t *p);
 int params_set(job_params_t *p, const char *key, const char *value, char *err, size_t errsz);
 /* Overrides from a JSON object's members of the same names (a submit request
  * or params.json), and its "options" object; members it does not know are
- * left to the caller. */
+ * left to the caller. -EINVAL for a member of the wrong JSON type, -ERANGE
+ * for a right-typed value that is not allowed (the protocol's bad_request
+ * and invalid_argument). */
 int params_from_json(job_params_t *p, const json_t *obj, char *err, size_t errsz);
 json_t *params_to_json(const job_params_t *p);
+/* One parameter as a submit carries it: numbers as numbers (a seed past
+ * INT64_MAX as its digits), the rest as strings. */
+json_t *params_member_json(const job_params_t *p, const char *key);
+/* Whether the planner will find the material by this name (on the search
+ * path of common/material_path.h); -ENOENT with the known ones in err. */
+int params_check_material(const char *name, char *err, size_t errsz);
 
 /* Units on top of common/parse.h, shared with the config file. */
 /* "1048576", "64K", "512M", "2G" -> bytes. */

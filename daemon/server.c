@@ -7,6 +7,7 @@
 #include "common/macro.h"
 
 #include <acl/libacl.h>
+#include <ctype.h>
 #include <fcntl.h>
 #include <grp.h>
 #include <stdarg.h>
@@ -26,6 +27,7 @@ struct server {
 	size_t n_clients;
 	unsigned next_serial;
 	log_ratelimit_t refusals;   /* client_log_refusal's */
+	char *spool_text;           /* the spool directory as it reads inside a JSON string */
 };
 
 /* Requests one client may have answered in one turn of the loop; the rest
@@ -109,8 +111,77 @@ static int on_reap(sd_event_source *s, void *userdata)
 	return 0;
 }
 
+static bool path_char(char ch)
+{
+	return isalnum((unsigned char)ch) || strchr("._-/", ch);
+}
+
+/* What a client reads instead of a path under the spool: a path names the
+ * daemon's machine, not anything a client can use, and says more about the
+ * server than it needs to. The planner child's messages name the image it
+ * read ("…/spool/jobs/7/image"); any other spool path reads as the job's
+ * file or directory, or "the spool". */
+static size_t describe_spool_path(const char *rest, char *out, size_t outsz)
+{
+	unsigned job;
+	int n = 0;
+	if (sscanf(rest, "/jobs/%u%n", &job, &n) == 1 && n > 6) {
+		const char *name = rest + n;
+		size_t name_len = 0;
+		if (*name == '/')
+			while (path_char(name[1 + name_len]) && name[1 + name_len] != '/')
+				name_len++;
+		size_t used = name_len ? 1 + name_len : 0;
+		if (name_len == strlen("image") && !strncmp(name + 1, "image", name_len))
+			snprintf(out, outsz, "the submitted image");
+		else if (name_len)
+			snprintf(out, outsz, "%.*s of job %u", (int)name_len, name + 1, job);
+		else
+			snprintf(out, outsz, "job %u's directory", job);
+		return (size_t)n + used;
+	}
+	size_t len = 0;
+	while (path_char(rest[len]))
+		len++;
+	snprintf(out, outsz, "the spool");
+	return len;
+}
+
+/* The line with every spool path replaced (stolen; a new line, or the
+ * same one when it names none). */
+static char *without_spool_paths(const server_t *s, char *line)
+{
+	if (!line || !s->spool_text || !strstr(line, s->spool_text))
+		return line;
+	size_t plen = strlen(s->spool_text);
+	_cleanup_free_ char *in = line;
+	char *out = NULL;
+	size_t out_len = 0;
+	FILE *f = open_memstream(&out, &out_len);
+	if (!f)
+		return NULL;
+	for (const char *p = in, *hit; *p; p = hit) {
+		hit = strstr(p, s->spool_text);
+		if (!hit) {
+			fputs(p, f);
+			break;
+		}
+		fwrite(p, 1, (size_t)(hit - p), f);
+		char what[128];
+		hit += plen;
+		hit += describe_spool_path(hit, what, sizeof what);
+		fputs(what, f);
+	}
+	if (fclose(f) != 0) {
+		free(out);
+		return NULL;
+	}
+	return out;
+}
+
 void client_send(client_t *c, char *line)
 {
+	line = without_spool_paths(c->server, line);
 	if (c->dead) {
 		free(line);
 		return;
@@ -172,6 +243,11 @@ void server_broadcast(server_t *s, const char *line)
 int client_take_fd(client_t *c)
 {
 	return frame_take_fd(&c->in);
+}
+
+size_t client_line_fds(const client_t *c)
+{
+	return frame_line_fds(&c->in);
 }
 
 static bool in_group(const client_t *c, gid_t gid)
@@ -310,7 +386,7 @@ static void read_credentials(client_t *c)
 	}
 }
 
-static void send_hello(client_t *c)
+json_t *client_hello_fields(client_t *c)
 {
 	const daemon_config_t *cfg = &c->server->daemon->cfg;
 	json_t *roles = json_array();
@@ -318,10 +394,14 @@ static void send_hello(client_t *c)
 		json_array_append_new(roles, json_string("submit"));
 	if (client_may_operate(c, cfg))
 		json_array_append_new(roles, json_string("operate"));
-	client_send(c, proto_encode_hello("pitmilld", json_pack("{s:I,s:I,s:I,s:o}", "max_line",
-								 (json_int_t)cfg->max_line, "max_inline_line",
-								 (json_int_t)cfg->max_inline_line, "uid",
-								 (json_int_t)c->uid, "roles", roles)));
+	return json_pack("{s:[i,i],s:s,s:I,s:I,s:I,s:o}", "version", PROTOCOL_VERSION_MAJOR, PROTOCOL_VERSION_MINOR,
+			 "server", "pitmilld", "max_line", (json_int_t)cfg->max_line, "max_inline_line",
+			 (json_int_t)cfg->max_inline_line, "uid", (json_int_t)c->uid, "roles", roles);
+}
+
+static void send_hello(client_t *c)
+{
+	client_send(c, proto_encode_hello(client_hello_fields(c)));
 }
 
 static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userdata)
@@ -487,6 +567,22 @@ static int open_listener(server_t *s, daemon_t *d)
 	return 0;
 }
 
+/* The spool directory as jansson writes it inside a string, to find it in
+ * encoded lines. */
+static void server_learn_spool(server_t *s)
+{
+	free(s->spool_text);
+	s->spool_text = NULL;
+	json_t *str = json_string(s->daemon->cfg.spool_dir);
+	char *text = str ? json_dumps(str, JSON_ENCODE_ANY) : NULL;
+	json_decref(str);
+	if (text && strlen(text) > 2) {
+		text[strlen(text) - 1] = 0;
+		s->spool_text = strdup(text + 1);
+	}
+	free(text);
+}
+
 int server_new(daemon_t *d, server_t **ret)
 {
 	server_t *s = calloc(1, sizeof *s);
@@ -494,6 +590,7 @@ int server_new(daemon_t *d, server_t **ret)
 		return -ENOMEM;
 	s->daemon = d;
 	s->listen_fd = -1;
+	server_learn_spool(s);
 	int r = open_listener(s, d);
 	if (r >= 0)
 		r = sd_event_add_io(d->event, &s->listen_source, s->listen_fd, EPOLLIN, on_listen, s);
@@ -524,11 +621,13 @@ void server_free(server_t *s)
 		close(s->listen_fd);
 	if (s->owns_path)
 		unlink(s->daemon->cfg.socket_path);
+	free(s->spool_text);
 	free(s);
 }
 
 void server_reconfigure(server_t *s)
 {
+	server_learn_spool(s);
 	for (client_t *c = s->clients; c; c = c->next) {
 		c->in.max_line = s->daemon->cfg.max_line;
 		c->in.max_inline_line = MAX(s->daemon->cfg.max_line, s->daemon->cfg.max_inline_line);

@@ -59,6 +59,10 @@ void client_log_refusal(client_t *c, enum log_level level, const char *fmt, ...)
 void server_broadcast(server_t *s, const char *line);
 /* A passed descriptor from this client, or -1. */
 int client_take_fd(client_t *c);
+/* How many descriptors came with the request being handled. */
+size_t client_line_fds(const client_t *c);
+/* The members of the hello: version, server, limits, uid, roles. */
+json_t *client_hello_fields(client_t *c);
 
 /* Roles: operators may also submit and watch. */
 bool client_may_operate(const client_t *c, const daemon_config_t *cfg);

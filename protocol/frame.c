@@ -179,6 +179,14 @@ int frame_take_fd(frame_reader_t *r)
 	return fd;
 }
 
+size_t frame_line_fds(const frame_reader_t *r)
+{
+	size_t n = 0;
+	while (n < r->n_fds && r->fd_arrived_at[n] < r->line_end)
+		n++;
+	return n;
+}
+
 void frame_drop_line_fds(frame_reader_t *r)
 {
 	while (r->n_fds > 0 && r->fd_arrived_at[0] < r->line_end) {

@@ -62,6 +62,8 @@ int frame_next_line(frame_reader_t *r, char **line, size_t *len);
 /* Takes the oldest descriptor passed with the last line returned (or an
  * earlier one); the caller owns it. -1 if there is none. */
 int frame_take_fd(frame_reader_t *r);
+/* How many descriptors came with the last line returned (or earlier). */
+size_t frame_line_fds(const frame_reader_t *r);
 /* Closes the descriptors the last line returned (and earlier ones) brought
  * and nobody took; those that came with later lines stay. */
 void frame_drop_line_fds(frame_reader_t *r);

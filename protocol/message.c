@@ -62,6 +62,26 @@ int proto_decode_request(const char *line, size_t len, size_t max_small_line,
 	return 0;
 }
 
+static const char *type_name(const json_t *v)
+{
+	switch (json_typeof(v)) {
+	case JSON_OBJECT: return "an object";
+	case JSON_ARRAY: return "an array";
+	case JSON_STRING: return "a string";
+	case JSON_INTEGER: return "an integer";
+	case JSON_REAL: return "a number with a fraction";
+	case JSON_TRUE:
+	case JSON_FALSE: return "a boolean";
+	default: return "null";
+	}
+}
+
+static int wrong_type(const json_t *v, const char *key, const char *want, char *err, size_t errsz)
+{
+	snprintf(err, errsz, "\"%s\" must be %s, not %s", key, want, type_name(v));
+	return -EINVAL;
+}
+
 static int member(const json_t *obj, const char *key, bool required, json_t **ret, char *err, size_t errsz)
 {
 	*ret = json_object_get(obj, key);
@@ -79,10 +99,8 @@ int proto_get_string(const json_t *obj, const char *key, bool required, const ch
 	int r = member(obj, key, required, &v, err, errsz);
 	if (r != 0)
 		return r;
-	if (!json_is_string(v)) {
-		snprintf(err, errsz, "\"%s\" must be a string", key);
-		return -EINVAL;
-	}
+	if (!json_is_string(v))
+		return wrong_type(v, key, "a string", err, errsz);
 	*ret = json_string_value(v);
 	return 0;
 }
@@ -94,14 +112,12 @@ int proto_get_int(const json_t *obj, const char *key, bool required, int64_t min
 	int r = member(obj, key, required, &v, err, errsz);
 	if (r != 0)
 		return r;
-	if (!json_is_integer(v)) {
-		snprintf(err, errsz, "\"%s\" must be an integer", key);
-		return -EINVAL;
-	}
+	if (!json_is_integer(v))
+		return wrong_type(v, key, "an integer", err, errsz);
 	json_int_t x = json_integer_value(v);
 	if (x < min || x > max) {
 		snprintf(err, errsz, "\"%s\" is %" JSON_INTEGER_FORMAT "; allowed %" PRId64 "..%" PRId64, key, x, min, max);
-		return -EINVAL;
+		return -ERANGE;
 	}
 	*ret = x;
 	return 0;
@@ -124,14 +140,12 @@ int proto_get_number(const json_t *obj, const char *key, bool required, double m
 	int r = member(obj, key, required, &v, err, errsz);
 	if (r != 0)
 		return r;
-	if (!json_is_number(v)) {
-		snprintf(err, errsz, "\"%s\" must be a number", key);
-		return -EINVAL;
-	}
+	if (!json_is_number(v))
+		return wrong_type(v, key, "a number", err, errsz);
 	double x = json_number_value(v);
 	if (!isfinite(x) || x < min || x > max) {
 		snprintf(err, errsz, "\"%s\" is %g; allowed %g..%g", key, x, min, max);
-		return -EINVAL;
+		return -ERANGE;
 	}
 	*ret = x;
 	return 0;
@@ -143,10 +157,8 @@ int proto_get_bool(const json_t *obj, const char *key, bool required, bool *ret,
 	int r = member(obj, key, required, &v, err, errsz);
 	if (r != 0)
 		return r;
-	if (!json_is_boolean(v)) {
-		snprintf(err, errsz, "\"%s\" must be true or false", key);
-		return -EINVAL;
-	}
+	if (!json_is_boolean(v))
+		return wrong_type(v, key, "true or false", err, errsz);
 	*ret = json_is_true(v);
 	return 0;
 }
@@ -196,11 +208,9 @@ char *proto_encode_event(const char *event, json_t *fields)
 	return encode_with(json_pack("{s:s,s:s}", "class", "event", "event", event), fields);
 }
 
-char *proto_encode_hello(const char *server, json_t *fields)
+char *proto_encode_hello(json_t *fields)
 {
-	return encode_with(json_pack("{s:s,s:[i,i],s:s}", "class", "hello", "version", PROTOCOL_VERSION_MAJOR,
-				     PROTOCOL_VERSION_MINOR, "server", server),
-			   fields);
+	return encode_with(json_pack("{s:s}", "class", "hello"), fields);
 }
 
 char *proto_encode_request(json_int_t id, const char *cmd, json_t *fields)

@@ -15,6 +15,7 @@
 #ifndef PITMILL_PROTOCOL_MESSAGE_H
 #define PITMILL_PROTOCOL_MESSAGE_H
 
+#include <errno.h>
 #include <jansson.h>
 #include <stdbool.h>
 #include <stddef.h>
@@ -34,6 +35,7 @@
 #define PROTO_E_INVALID        "invalid_argument" /* right type, wrong value */
 #define PROTO_E_BUSY           "busy"             /* a limit was reached (clients, queue) */
 #define PROTO_E_INTERNAL       "internal"
+#define PROTO_E_VERSION        "unsupported_version" /* hello: the client speaks a major version this daemon does not */
 
 typedef struct proto_request {
 	json_t *root;     /* owned */
@@ -51,21 +53,28 @@ void proto_request_done(proto_request_t *req);
 int proto_decode_request(const char *line, size_t len, size_t max_small_line,
 			 proto_request_t *req, const char **code, char *err, size_t errsz);
 
-/* Typed getters over a request's members. Each returns 0 when present and
- * valid, 1 when absent and optional (the output is left untouched),
- * -EINVAL otherwise with the reason in err. */
+/* Typed getters over a request's members, one typing rule for every
+ * command. Each returns 0 when present and valid, 1 when absent (or null)
+ * and optional (the output is left untouched); otherwise the reason is in
+ * err and the return says which error code it is: -EINVAL when the member
+ * is missing or of the wrong JSON type (bad_request: "12" for an integer,
+ * 12.5 for an integer, 130 for a string), -ERANGE when the type is right and
+ * the value out of range (invalid_argument; err names member, value and
+ * range). proto_error_code maps the two. */
 int proto_get_string(const json_t *obj, const char *key, bool required, const char **ret, char *err, size_t errsz);
 int proto_get_uint(const json_t *obj, const char *key, bool required, uint64_t max, uint64_t *ret, char *err, size_t errsz);
 int proto_get_int(const json_t *obj, const char *key, bool required, int64_t min, int64_t max, int64_t *ret, char *err, size_t errsz);
 int proto_get_number(const json_t *obj, const char *key, bool required, double min, double max, double *ret, char *err, size_t errsz);
 int proto_get_bool(const json_t *obj, const char *key, bool required, bool *ret, char *err, size_t errsz);
+static inline const char *proto_error_code(int r) { return r == -ERANGE ? PROTO_E_INVALID : PROTO_E_BAD_REQUEST; }
 
 /* Encoders: each returns a malloc'd, newline-terminated line or NULL when out
  * of memory. `fields` is stolen (may be NULL) and merged into the message. */
 char *proto_encode_reply(const json_t *id, json_t *fields);
 char *proto_encode_error(const json_t *id, const char *code, const char *message);
 char *proto_encode_event(const char *event, json_t *fields);
-char *proto_encode_hello(const char *server, json_t *fields);
+/* {"class":"hello", ...fields}: the server puts version, name and limits in. */
+char *proto_encode_hello(json_t *fields);
 /* A request (for clients). */
 char *proto_encode_request(json_int_t id, const char *cmd, json_t *fields);
 

@@ -115,6 +115,90 @@ TEST(typed_getters_check_type_and_range)
 	json_decref(o);
 }
 
+/* One rule for every command: a wrong JSON type is bad_request (-EINVAL),
+ * a right type out of range invalid_argument (-ERANGE) naming the value
+ * and the range. */
+TEST(a_wrong_type_and_a_value_out_of_range_are_told_apart)
+{
+	json_t *o = json_loads("{\"text\":\"12\",\"frac\":12.5,\"neg\":-5,\"big\":9223372036854775807,"
+			       "\"num\":130,\"nan\":null}", 0, NULL);
+	ASSERT(o != NULL);
+	char err[128];
+	int64_t i;
+	double f;
+	const char *s;
+	EXPECT_INT_EQ(proto_get_int(o, "text", true, 0, 100, &i, err, sizeof err), -EINVAL);
+	EXPECT_STR_EQ(err, "\"text\" must be an integer, not a string");
+	EXPECT_STR_EQ(proto_error_code(-EINVAL), PROTO_E_BAD_REQUEST);
+	EXPECT_INT_EQ(proto_get_int(o, "frac", true, 0, 100, &i, err, sizeof err), -EINVAL);
+	EXPECT_STR_EQ(err, "\"frac\" must be an integer, not a number with a fraction");
+	EXPECT_INT_EQ(proto_get_int(o, "neg", true, 1, 100, &i, err, sizeof err), -ERANGE);
+	EXPECT_STR_EQ(err, "\"neg\" is -5; allowed 1..100");
+	EXPECT_STR_EQ(proto_error_code(-ERANGE), PROTO_E_INVALID);
+	uint64_t u;
+	EXPECT_INT_EQ(proto_get_uint(o, "big", true, UINT32_MAX, &u, err, sizeof err), -ERANGE);
+	EXPECT(strstr(err, "9223372036854775807; allowed 0..4294967295") != NULL);
+	EXPECT_INT_EQ(proto_get_string(o, "num", true, &s, err, sizeof err), -EINVAL);
+	EXPECT_STR_EQ(err, "\"num\" must be a string, not an integer");
+	EXPECT_INT_EQ(proto_get_number(o, "num", true, 0, 100, &f, err, sizeof err), -ERANGE);
+	EXPECT_INT_EQ(proto_get_number(o, "nan", false, 0, 100, &f, err, sizeof err), 1);
+	EXPECT_INT_EQ(proto_get_number(o, "nan", true, 0, 100, &f, err, sizeof err), -EINVAL);
+	json_decref(o);
+}
+
+TEST(buffers_are_released_once_empty_and_descriptors_counted_per_line)
+{
+	frame_reader_t r;
+	frame_reader_init(&r, 64, 64);
+	frame_feed(&r, "{\"a\":1}\n{\"b\"", 12);
+	char *line;
+	size_t len;
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
+	frame_reader_release(&r);
+	EXPECT(r.buf != NULL); /* half a line is still in it */
+	EXPECT_INT_EQ(frame_feed(&r, ":2}\n", 4), 0);
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
+	EXPECT_STR_EQ(line, "{\"b\":2}");
+	frame_reader_release(&r);
+	EXPECT(r.buf == NULL && r.cap == 0);
+	EXPECT_INT_EQ(frame_feed(&r, "{}\n", 3), 0); /* and it grows again */
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
+	frame_reader_free(&r);
+
+	frame_writer_t w;
+	frame_writer_init(&w, 1 << 20);
+	char big[100000];
+	memset(big, 'x', sizeof big);
+	EXPECT_INT_EQ(frame_queue(&w, big, sizeof big), 0);
+	frame_writer_release(&w);
+	EXPECT(w.buf != NULL); /* unsent bytes stay */
+	w.start = w.len = 0;   /* as if flushed */
+	frame_writer_release(&w);
+	EXPECT(w.buf == NULL && w.cap == 0);
+	frame_writer_free(&w);
+
+	int sv[2], p1[2], p2[2];
+	ASSERT(socketpair(AF_UNIX, SOCK_STREAM, 0, sv) == 0);
+	ASSERT(pipe(p1) == 0 && pipe(p2) == 0);
+	int two[2] = { p1[0], p2[0] };
+	ASSERT_OK(frame_send_fds(sv[0], "{\"x\":1}\n", 8, two, 2));
+	ASSERT_OK(frame_send_fds(sv[0], "{\"y\":1}\n", 8, &p1[1], 1));
+	frame_reader_init(&r, 64, 64);
+	EXPECT_INT_EQ(frame_read(&r, sv[1]), 8);
+	EXPECT_INT_EQ(frame_read(&r, sv[1]), 8);
+	EXPECT_INT_EQ(frame_line_fds(&r), 0); /* no line returned yet */
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
+	EXPECT_INT_EQ(frame_line_fds(&r), 2);
+	frame_drop_line_fds(&r);
+	EXPECT_INT_EQ(frame_next_line(&r, &line, &len), 1);
+	EXPECT_INT_EQ(frame_line_fds(&r), 1);
+	frame_reader_free(&r);
+	close(sv[0]);
+	close(sv[1]);
+	for (int i = 0; i < 2; i++)
+		close(p1[i]), close(p2[i]);
+}
+
 TEST(encoders_make_one_line_each)
 {
 	json_t *id = json_integer(3);
@@ -128,8 +212,8 @@ TEST(encoders_make_one_line_each)
 	char *event = proto_encode_event("job", NULL);
 	EXPECT(strstr(event, "\"class\":\"event\"") != NULL);
 	free(event);
-	char *hello = proto_encode_hello("pitmilld", NULL);
-	EXPECT(strstr(hello, "\"version\":[1,0]") != NULL);
+	char *hello = proto_encode_hello(json_pack("{s:s}", "server", "pitmilld"));
+	EXPECT_STR_EQ(hello, "{\"class\":\"hello\",\"server\":\"pitmilld\"}\n");
 	free(hello);
 	json_decref(id);
 }
