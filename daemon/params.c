@@ -209,43 +209,61 @@ json_t *params_to_json(const job_params_t *p)
 			 p->method, "seed", seed, "options", plan_options_to_json(&p->options));
 }
 
-/* Appends NAME of each DIR/NAME.material to `list` ("a, b"), once each. */
-static void list_materials(const char *dir, char *list, size_t size)
+#define MAX_LISTED_MATERIALS 64
+
+typedef struct material_names {
+	char name[MAX_LISTED_MATERIALS][64];
+	size_t n;
+} material_names_t;
+
+static void closedirp(DIR **d)
 {
-	DIR *d = opendir(dir);
+	if (*d)
+		closedir(*d);
+}
+
+/* Adds NAME of each DIR/NAME.material to `names`, once each. */
+static void find_materials(const char *dir, material_names_t *names)
+{
+	_cleanup_(closedirp) DIR *d = opendir(dir);
 	if (!d)
 		return;
-	for (struct dirent *de; (de = readdir(d));) {
+	for (struct dirent *de; (de = readdir(d)) && names->n < MAX_LISTED_MATERIALS;) {
 		size_t n = strlen(de->d_name);
-		if (n <= 9 || strcmp(de->d_name + n - 9, ".material"))
+		if (n <= 9 || n - 9 >= sizeof names->name[0] || strcmp(de->d_name + n - 9, ".material"))
 			continue;
-		char name[NAME_MAX + 3];
+		char name[sizeof names->name[0]];
 		snprintf(name, sizeof name, "%.*s", (int)(n - 9), de->d_name);
-		char quoted[sizeof name + 2];
-		snprintf(quoted, sizeof quoted, " %s,", name);
-		char padded[4096 + 2];
-		snprintf(padded, sizeof padded, " %s,", list);
-		if (strstr(padded, quoted))
-			continue;
-		size_t used = strlen(list);
-		snprintf(list + used, size - used, "%s%s", used ? ", " : "", name);
+		bool seen = false;
+		for (size_t i = 0; i < names->n && !seen; i++)
+			seen = !strcmp(names->name[i], name);
+		if (!seen)
+			memcpy(names->name[names->n++], name, sizeof name);
 	}
-	closedir(d);
+}
+
+static int compare_names(const void *a, const void *b)
+{
+	return strcmp(a, b);
 }
 
 int params_check_material(const char *name, char *err, size_t errsz)
 {
 	char dirs[3 * PATH_MAX + 64];
 	material_search_path(dirs, sizeof dirs);
-	char known[4096] = "";
+	material_names_t known = { .n = 0 };
 	for (char *save = NULL, *dir = strtok_r(dirs, ":", &save); dir; dir = strtok_r(NULL, ":", &save)) {
 		char path[PATH_MAX + 128];
 		snprintf(path, sizeof path, "%s/%s.material", dir, name);
 		if (access(path, R_OK) == 0)
 			return 0;
-		list_materials(dir, known, sizeof known);
+		find_materials(dir, &known);
 	}
+	qsort(known.name, known.n, sizeof known.name[0], compare_names);
+	char list[MAX_LISTED_MATERIALS * 66] = "";
+	for (size_t i = 0, used = 0; i < known.n && used < sizeof list; i++)
+		used += (size_t)snprintf(list + used, sizeof list - used, "%s%s", i ? ", " : "", known.name[i]);
 	snprintf(err, errsz, "material = \"%s\" is not one this pitmilld knows; known: %s", name,
-		 known[0] ? known : "none (the operator has installed no material files)");
+		 known.n ? list : "none (the operator has installed no material files)");
 	return -ENOENT;
 }
