@@ -81,10 +81,9 @@ static int write_all(int fd, const void *data, size_t len)
 	return 0;
 }
 
-int write_file_atomic(const char *path, const void *data, size_t len, int mode)
+int write_file_temp(const char *path, const void *data, size_t len, int mode, char *tmp, size_t tmpsz)
 {
-	char tmp[PATH_MAX];
-	if (snprintf(tmp, sizeof tmp, "%s.tmpXXXXXX", path) >= (int)sizeof tmp)
+	if (snprintf(tmp, tmpsz, "%s.tmpXXXXXX", path) >= (int)tmpsz)
 		return -ENAMETOOLONG;
 	_cleanup_close_ int fd = mkostemp(tmp, O_CLOEXEC);
 	if (fd < 0)
@@ -92,11 +91,21 @@ int write_file_atomic(const char *path, const void *data, size_t len, int mode)
 	int r = write_all(fd, data, len);
 	if (r >= 0 && fchmod(fd, (mode_t)mode) < 0)
 		r = negative_errno();
-	if (r >= 0 && fsync(fd) < 0)
+	if (r >= 0 && fdatasync(fd) < 0)
 		r = negative_errno();
-	if (r >= 0 && rename(tmp, path) < 0)
+	if (r < 0)
+		unlink(tmp);
+	return r;
+}
+
+int write_file_atomic(const char *path, const void *data, size_t len, int mode)
+{
+	char tmp[PATH_MAX];
+	int r = write_file_temp(path, data, len, mode, tmp, sizeof tmp);
+	if (r < 0)
+		return r;
+	if (rename(tmp, path) < 0) {
 		r = negative_errno();
-	if (r < 0) {
 		unlink(tmp);
 		return r;
 	}

@@ -19,6 +19,10 @@ int read_file_full(const char *path, size_t max, char **ret, size_t *ret_len);
 int read_fd_full(int fd, size_t max, char **ret, size_t *ret_len);
 /* Writes `len` bytes to `path` atomically with the given mode. */
 int write_file_atomic(const char *path, const void *data, size_t len, int mode);
+/* The first half of write_file_atomic: the data in a synced temporary file
+ * beside `path` (its name into tmp), for a caller that renames it and
+ * syncs the directory itself — once for many files. */
+int write_file_temp(const char *path, const void *data, size_t len, int mode, char *tmp, size_t tmpsz);
 /* fsync()s the directory that holds `path`. */
 int fsync_parent_dir(const char *path);
 

@@ -522,5 +522,9 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 	/* What changes something is told at info with who asked; reading
 	 * (status, jobs, ...), which a client may repeat at will, at debug. */
 	log_at(cmd->changes ? LOG_LEVEL_INFO : LOG_LEVEL_DEBUG, 0, "uid %u: %s", (unsigned)c->uid, cmd->name);
-	client_reply(c, req->id, ctx.reply);
+	/* Nothing acknowledged is lost: a change is told once it is on disk. */
+	if (cmd->changes)
+		client_reply_durable(c, req->id, ctx.reply);
+	else
+		client_reply(c, req->id, ctx.reply);
 }

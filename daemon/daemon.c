@@ -481,6 +481,11 @@ int daemon_init(daemon_t *d, const char *config_path, bool config_must_exist)
 	r = sd_event_default(&d->event);
 	if (r < 0)
 		return log_error(r, "sd_event_default: %s", strerror(-r));
+	/* After the signals are blocked: the writer thread inherits the mask. */
+	r = durable_new(d->event, &d->durable);
+	if (r < 0)
+		return log_error(r, "cannot start the spool's writer thread: %s", strerror(-r));
+	spool_set_writer(d->durable);
 	r = sd_event_add_signal(d->event, NULL, SIGTERM, on_sigterm, d);
 	if (r >= 0)
 		r = sd_event_add_signal(d->event, NULL, SIGINT, on_sigterm, d);
@@ -531,7 +536,13 @@ void daemon_done(daemon_t *d)
 {
 	worker_free(d->worker);
 	session_free(d->session);
+	/* Every state on disk, and every reply that waited for it sent, before
+	 * the clients go. */
+	if (d->durable)
+		durable_sync(d->durable);
 	server_free(d->server);
+	spool_set_writer(NULL);
+	durable_free(d->durable);
 	sd_event_source_disable_unref(d->progress_timer);
 	sd_event_source_disable_unref(d->cleanup_timer);
 	sd_event_source_disable_unref(d->exit_poll);

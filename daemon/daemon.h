@@ -8,13 +8,15 @@
  * and lets the scheduler (daemon.c) start the next piece of work: planning
  * in a forked worker (plan_job.c) and cutting on the machine session
  * (session.c). Nothing on the loop blocks for long: the slow work is in the
- * worker, the mill driver is non-blocking, clients are buffered.
+ * worker, the mill driver is non-blocking, clients are buffered, and the
+ * state files are synced to disk by a writer thread (durable.h).
  */
 #ifndef PITMILL_DAEMON_DAEMON_H
 #define PITMILL_DAEMON_DAEMON_H
 
 #include "common/macro.h"
 #include "daemon/config.h"
+#include "daemon/durable.h"
 #include "daemon/fdstore.h"
 #include "daemon/queue.h"
 #include "daemon/worker.h"
@@ -33,6 +35,7 @@ typedef struct daemon {
 	queue_t queue;
 	server_t *server;
 	session_t *session;
+	durable_t *durable;             /* the writer thread for state.json and queue.json */
 	listen_fds_t listen;            /* what systemd passed: the socket, the kept serial port */
 	int spool_lock_fd;              /* held while we run: one daemon per spool */
 

@@ -63,9 +63,16 @@ static bool client_output_full(const client_t *c)
 	return c->out.len >= MIN(c->out.max_buffer / 2, (size_t)CLIENT_OUTPUT_HIGH_WATER);
 }
 
+/* Its next request waits: its output is full, or a reply still waits for
+ * the disk (replies go in request order). */
+static bool client_must_wait(const client_t *c)
+{
+	return client_output_full(c) || c->replies_awaiting_disk > 0;
+}
+
 static void client_update_events(client_t *c)
 {
-	bool take_input = !c->closing && !c->dead && !client_output_full(c);
+	bool take_input = !c->closing && !c->dead && !client_must_wait(c);
 	uint32_t ev = take_input ? EPOLLIN : 0;
 	if (frame_pending(&c->out))
 		ev |= EPOLLOUT;
@@ -211,6 +218,53 @@ void client_reply(client_t *c, const json_t *id, json_t *fields)
 	client_send(c, proto_encode_reply(id, fields));
 }
 
+typedef struct reply_awaiting_disk {
+	server_t *server;
+	unsigned serial;  /* the client, if it is still there when the disk is done */
+	char *line;
+} reply_awaiting_disk_t;
+
+static client_t *server_find_client(server_t *s, unsigned serial)
+{
+	for (client_t *c = s->clients; c; c = c->next)
+		if (c->serial == serial && !c->dead)
+			return c;
+	return NULL;
+}
+
+static void on_reply_durable(void *userdata, int result)
+{
+	reply_awaiting_disk_t *p = userdata;
+	client_t *c = server_find_client(p->server, p->serial);
+	/* A failed write was logged as it failed; the change holds in memory
+	 * and the client is told it happened, as it did. */
+	if (c) {
+		c->replies_awaiting_disk--;
+		client_send(c, TAKE_PTR(p->line));
+	}
+	free(p->line);
+	free(p);
+}
+
+void client_reply_durable(client_t *c, const json_t *id, json_t *fields)
+{
+	durable_t *w = c->server->daemon->durable;
+	if (!w || !durable_pending(w)) {
+		client_reply(c, id, fields);
+		return;
+	}
+	reply_awaiting_disk_t *p = calloc(1, sizeof *p);
+	char *line = proto_encode_reply(id, fields);
+	if (!p || !line || durable_barrier(w, on_reply_durable, p) < 0) {
+		free(p);
+		client_send(c, line); /* out of memory: better told now than never */
+		return;
+	}
+	*p = (reply_awaiting_disk_t){ .server = c->server, .serial = c->serial, .line = line };
+	c->replies_awaiting_disk++;
+	client_update_events(c);
+}
+
 void client_error(client_t *c, const json_t *id, const char *code, const char *fmt, ...)
 {
 	char msg[1024];
@@ -316,7 +370,7 @@ static void client_serve(client_t *c)
 		char *line;
 		size_t len;
 		int r = 0;
-		while (!(c->backlog = budget == 0 || client_output_full(c)) &&
+		while (!(c->backlog = budget == 0 || client_must_wait(c)) &&
 		       (r = frame_next_line(&c->in, &line, &len)) == 1) {
 			budget--;
 			if (len > 0)
@@ -348,7 +402,7 @@ static int on_client(sd_event_source *s, int fd, uint32_t revents, void *userdat
 	client_t *c = userdata;
 	if (c->dead)
 		return 0;
-	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing && !client_output_full(c))
+	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing && !client_must_wait(c))
 		client_serve(c);
 	client_flush(c);
 	return 0;

@@ -36,6 +36,7 @@ typedef struct client {
 	size_t n_groups;
 	bool watching;
 	bool backlog;                 /* complete lines wait in `in` for the next turn */
+	unsigned replies_awaiting_disk; /* client_reply_durable's, not sent yet */
 	bool closing;                 /* close once the output is written */
 	bool dead;                    /* dropped: freed by the server's reaper */
 	struct client *next;
@@ -50,6 +51,10 @@ size_t server_count_clients(const server_t *s);
 /* Queue a line (stolen, may be NULL = out of memory) for one client. */
 void client_send(client_t *c, char *line);
 void client_reply(client_t *c, const json_t *id, json_t *fields);
+/* A reply that acknowledges a change: sent once every state write queued
+ * so far is on disk (durable.h), and the client's next request waits for
+ * it. At once when nothing is queued. */
+void client_reply_durable(client_t *c, const json_t *id, json_t *fields);
 void client_error(client_t *c, const json_t *id, const char *code, const char *fmt, ...) _printf_(4, 5);
 /* Logs what a client did wrong, "client N (uid U): ...", through a limiter
  * the whole server shares (common/log.h): a client that repeats a bad

@@ -12,6 +12,40 @@
 #include <string.h>
 #include <sys/stat.h>
 
+/* The writer thread for the files rewritten as jobs and the queue change
+ * (state.json, queue.json); without one (tools, tests) they are written
+ * here and now. */
+static durable_t *writer;
+
+void spool_set_writer(durable_t *w)
+{
+	writer = w;
+}
+
+static void on_state_written(void *userdata, int result)
+{
+	char *path = userdata;
+	if (result < 0)
+		log_error(result, "spool: cannot write %s: %s; the daemon goes on, but a restart would find this "
+			  "change lost", path, strerror(-result));
+	free(path);
+}
+
+/* An atomic replace of a file that is rewritten often: by the writer
+ * thread when there is one. A failure is logged when it happens. */
+static int save_file(const char *path, const char *text)
+{
+	if (!writer)
+		return write_file_atomic(path, text, strlen(text), 0640);
+	char *what = strdup(path);
+	if (!what)
+		return -ENOMEM;
+	int r = durable_write_file(writer, path, text, strlen(text), 0640, on_state_written, what);
+	if (r < 0)
+		free(what);
+	return r;
+}
+
 static int mkdir_exist_ok(const char *path, mode_t mode)
 {
 	if (mkdir(path, mode) == 0 || errno == EEXIST)
@@ -68,7 +102,8 @@ int spool_path(const char *spool, unsigned id, const char *name, char *buf, size
 	return n < 0 || (size_t)n >= bufsz ? -ENAMETOOLONG : 0;
 }
 
-static int write_json(const char *spool, unsigned id, const char *name, json_t *obj)
+/* The job's file NAME from `obj` (stolen), now or through the writer. */
+static int write_json(const char *spool, unsigned id, const char *name, json_t *obj, bool now)
 {
 	if (!obj)
 		return -ENOMEM;
@@ -76,7 +111,11 @@ static int write_json(const char *spool, unsigned id, const char *name, json_t *
 	json_decref(obj);
 	if (!text)
 		return -ENOMEM;
-	return spool_write(spool, id, name, text, strlen(text));
+	if (now)
+		return spool_write(spool, id, name, text, strlen(text));
+	char path[PATH_MAX];
+	int r = spool_path(spool, id, name, path, sizeof path);
+	return r < 0 ? r : save_file(path, text);
 }
 
 int spool_write(const char *spool, unsigned id, const char *name, const void *data, size_t len)
@@ -101,11 +140,14 @@ int spool_create_job(const char *spool, const job_t *job, const void *image, siz
 		return r;
 	if (mkdir(dir, 0750) < 0)
 		return negative_errno();
+	/* All of it on disk before the submit is answered: a submit is
+	 * acknowledged with its reply, and a directory without state.json is
+	 * one that never was. */
 	r = spool_write(spool, job->id, SPOOL_IMAGE, image, image_len);
 	if (r >= 0)
-		r = write_json(spool, job->id, SPOOL_PARAMS, params_to_json(&job->params));
+		r = write_json(spool, job->id, SPOOL_PARAMS, params_to_json(&job->params), true);
 	if (r >= 0)
-		r = spool_save_state(spool, job);
+		r = write_json(spool, job->id, SPOOL_STATE, job_state_save_json(job), true);
 	if (r >= 0)
 		r = fsync_parent_dir(dir);
 	if (r < 0)
@@ -115,7 +157,7 @@ int spool_create_job(const char *spool, const job_t *job, const void *image, siz
 
 int spool_save_state(const char *spool, const job_t *job)
 {
-	return write_json(spool, job->id, SPOOL_STATE, job_state_save_json(job));
+	return write_json(spool, job->id, SPOOL_STATE, job_state_save_json(job), false);
 }
 
 /* Every entry goes, not only the files the spool names: a crash inside an
@@ -127,6 +169,11 @@ int spool_remove_job(const char *spool, unsigned id)
 	int r = spool_path(spool, id, NULL, path, sizeof path);
 	if (r < 0)
 		return r;
+	/* A state write still queued for the job must not land after (and in
+	 * place of) its removal. Removal follows a job's last change by
+	 * keep_finished, so this waits in practice never. */
+	if (writer && durable_pending(writer))
+		durable_sync(writer);
 	DIR *d = opendir(path);
 	if (d) {
 		for (struct dirent *de; (de = readdir(d));)
@@ -257,7 +304,7 @@ int spool_save_queue(const char *spool, const unsigned *ids, size_t n, bool paus
 	char path[PATH_MAX];
 	if ((size_t)snprintf(path, sizeof path, "%s/queue.json", spool) >= sizeof path)
 		return -ENAMETOOLONG;
-	return write_file_atomic(path, text, strlen(text), 0640);
+	return save_file(path, text);
 }
 
 int spool_load_queue(const char *spool, unsigned **ids, size_t *n, bool *paused, char *reason, size_t reasonsz)

@@ -15,12 +15,18 @@
  *
  * Every file is written with write_file_atomic (temp, fsync, rename, fsync
  * the directory), so a power cut leaves either the old or the new file.
+ * The files rewritten as jobs and the queue change — state.json and
+ * queue.json — go through the daemon's writer thread (durable.h) once it is
+ * set, so the loop never waits for the disk; what must be on disk before a
+ * reply (a new job's files) is written at once, and a reply that
+ * acknowledges a change waits for a barrier (server.c).
  * The daemon only ever opens paths it built itself from a job id and one of
  * these names; no path from a client reaches this module.
  */
 #ifndef PITMILL_DAEMON_SPOOL_H
 #define PITMILL_DAEMON_SPOOL_H
 
+#include "daemon/durable.h"
 #include "daemon/job.h"
 
 #include <stddef.h>
@@ -36,6 +42,8 @@
 #define SPOOL_METRICS "metrics.json"
 #define SPOOL_PITLOG "pits.log"
 
+/* state.json and queue.json through this writer from now on (NULL: at once). */
+void spool_set_writer(durable_t *w);
 /* Creates SPOOL and SPOOL/jobs if missing. */
 int spool_prepare(const char *spool, char *err, size_t errsz);
 /* One daemon per spool: locks SPOOL/lock for as long as *ret_fd stays open;
@@ -45,6 +53,8 @@ int spool_lock(const char *spool, int *ret_fd, char *err, size_t errsz);
 int spool_path(const char *spool, unsigned id, const char *name, char *buf, size_t bufsz);
 /* Creates the job's directory with its image, params.json and state.json. */
 int spool_create_job(const char *spool, const job_t *job, const void *image, size_t image_len);
+/* Queues the job's state.json (at once without a writer); a failure of the
+ * queued write is logged when it happens. */
 int spool_save_state(const char *spool, const job_t *job);
 int spool_write(const char *spool, unsigned id, const char *name, const void *data, size_t len);
 int spool_read(const char *spool, unsigned id, const char *name, size_t max, char **ret, size_t *ret_len);
