@@ -9,12 +9,16 @@
  * turn as a job's state changes come. For each way prints the time the
  * calling thread spends per save (what a hold arriving meanwhile waits)
  * and the time until all 400 are on disk; for the writer also how many
- * batches and file writes it took. The figures are in BENCHMARKS.md.
+ * batches and file writes it took. Then the journal of pits the same way:
+ * 400 appended lines, each fdatasync'd on the loop thread, against each
+ * appended on the loop and synced by the writer. The figures are in
+ * BENCHMARKS.md.
  */
 #include "bench/bench.h"
 #include "common/macro.h"
 #include "daemon/durable.h"
 
+#include <fcntl.h>
 #include <sys/stat.h>
 
 #define JOBS 20
@@ -82,6 +86,33 @@ int main(void)
 	bench_report("writer thread: loop time per save", on_loop, SAVES);
 	printf("%-52s %.1f ms for %d saves: %llu batches, %llu files written, %llu superseded\n",
 	       "writer thread: all on disk after", total_new, SAVES, st.batches, st.files_written, st.superseded);
+
+	snprintf(path, sizeof path, "%s/jobs/0/pits.log", dir);
+	int fd = open(path, O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0640);
+	for (size_t i = 0; i < SAVES; i++) {
+		char line[32];
+		int n = snprintf(line, sizeof line, "%zu\n", i);
+		double t = bench_now_ms();
+		(void)!write(fd, line, (size_t)n);
+		fdatasync(fd);
+		on_loop[i] = bench_now_ms() - t;
+		bench_sleep_ms(0.2);
+	}
+	bench_report("journal, fdatasync on the loop: loop time per pit", on_loop, SAVES);
+	for (size_t i = 0; i < SAVES; i++) {
+		char line[32];
+		int n = snprintf(line, sizeof line, "%zu\n", i);
+		double t = bench_now_ms();
+		(void)!write(fd, line, (size_t)n);
+		durable_sync_fd(w, fd, NULL, NULL);
+		on_loop[i] = bench_now_ms() - t;
+		sd_event_run(e, 0);
+		bench_sleep_ms(0.2);
+	}
+	durable_barrier(w, on_all_written, e);
+	sd_event_loop(e);
+	bench_report("journal, synced by the writer: loop time per pit", on_loop, SAVES);
+	close(fd);
 	durable_free(w);
 	sd_event_unref(e);
 	char cmd[128];

@@ -8,6 +8,7 @@
  * client never silently means a default.
  */
 #include "daemon/commands.h"
+#include "daemon/commands_machine.h"
 #include "daemon/session.h"
 #include "daemon/spool.h"
 #include "common/log.h"
@@ -484,6 +485,8 @@ static const struct command {
 
 void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 {
+	if (commands_machine_dispatch(d, c, req))
+		return;
 	const struct command *cmd = NULL;
 	for (size_t i = 0; i < ARRAY_SIZE(commands) && !cmd; i++)
 		if (!strcmp(req->cmd, commands[i].name))
@@ -492,7 +495,7 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 		client_log_refusal(c, LOG_LEVEL_INFO, "unknown command \"%.64s\"", req->cmd);
 		client_error(c, req->id, PROTO_E_UNKNOWN_CMD,
 			     "unknown command \"%.64s\"; known: hello, submit, jobs, job, status, watch, hold, resume, "
-			     "cancel, approve, move, preview",
+			     "cancel, approve, move, preview, ready, machine",
 			     req->cmd);
 		return;
 	}

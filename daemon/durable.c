@@ -5,12 +5,14 @@
  * writer thread takes the whole queue, writes it, and appends the items to
  * `done`; the loop takes `done` when the eventfd says so and runs the
  * callbacks. Order is kept from end to end (one queue, one thread, FIFO),
- * so a barrier completes only after everything queued before it.
+ * so a barrier completes only after everything queued before it. A batch
+ * syncs the descriptors queued with durable_sync_fd first, then the files.
  */
 #include "daemon/durable.h"
 #include "common/fileio.h"
 #include "common/macro.h"
 
+#include <fcntl.h>
 #include <limits.h>
 #include <pthread.h>
 #include <stdint.h>
@@ -19,7 +21,8 @@
 
 typedef struct durable_item {
 	struct durable_item *next;
-	char *path;                    /* NULL: a barrier */
+	char *path;                    /* an atomic file write; NULL and fd < 0: a barrier */
+	int fd;                        /* an fdatasync of this descriptor (ours, closed after) */
 	void *data;
 	size_t len;
 	int mode;
@@ -70,8 +73,18 @@ static void list_splice(item_list_t *to, item_list_t *from)
 	list_init(from);
 }
 
+static durable_item_t *item_new(void)
+{
+	durable_item_t *it = calloc(1, sizeof *it);
+	if (it)
+		it->fd = -1;
+	return it;
+}
+
 static void item_free(durable_item_t *it)
 {
+	if (it->fd >= 0)
+		close(it->fd);
 	free(it->path);
 	free(it->data);
 	free(it);
@@ -100,6 +113,9 @@ static void write_batch(durable_t *w, durable_item_t *batch)
 				it->superseded_by = later;
 	}
 	unsigned long long files = 0, superseded = 0;
+	for (durable_item_t *it = batch; it; it = it->next)
+		if (it->fd >= 0 && fdatasync(it->fd) < 0)
+			it->result = negative_errno();
 	for (durable_item_t *it = batch; it; it = it->next) {
 		if (!it->path || it->superseded_by)
 			continue;
@@ -257,7 +273,7 @@ static int enqueue(durable_t *w, durable_item_t *it)
 int durable_write_file(durable_t *w, const char *path, const void *data, size_t len, int mode,
 		       durable_done_fn done, void *userdata)
 {
-	durable_item_t *it = calloc(1, sizeof *it);
+	durable_item_t *it = item_new();
 	if (!it)
 		return -ENOMEM;
 	it->path = strdup(path);
@@ -274,9 +290,24 @@ int durable_write_file(durable_t *w, const char *path, const void *data, size_t 
 	return enqueue(w, it);
 }
 
+int durable_sync_fd(durable_t *w, int fd, durable_done_fn done, void *userdata)
+{
+	durable_item_t *it = item_new();
+	int copy = fcntl(fd, F_DUPFD_CLOEXEC, 3);
+	if (!it || copy < 0) {
+		int r = it ? negative_errno() : -ENOMEM;
+		free(it);
+		return r;
+	}
+	it->fd = copy;
+	it->done = done;
+	it->userdata = userdata;
+	return enqueue(w, it);
+}
+
 int durable_barrier(durable_t *w, durable_done_fn done, void *userdata)
 {
-	durable_item_t *it = calloc(1, sizeof *it);
+	durable_item_t *it = item_new();
 	if (!it)
 		return -ENOMEM;
 	it->done = done;

@@ -38,6 +38,10 @@ void durable_free(durable_t *w);
  * `done` (may be NULL) runs on the loop once it is on disk or failed. */
 int durable_write_file(durable_t *w, const char *path, const void *data, size_t len, int mode,
 		       durable_done_fn done, void *userdata);
+/* Queues an fdatasync of (a duplicate of) `fd`, for a file the loop
+ * appends to itself — the journal of pits: the bytes are in the page cache
+ * at once, on disk once `done` runs. */
+int durable_sync_fd(durable_t *w, int fd, durable_done_fn done, void *userdata);
 /* `done` runs on the loop once every write queued before is on disk. */
 int durable_barrier(durable_t *w, durable_done_fn done, void *userdata);
 /* Whether writes are queued or being written. */
