@@ -96,7 +96,7 @@ static int get_axes_letters(const json_t *args, machine_request_t *m, char *err,
 		const char *at = strchr("xyzXYZ", *p);
 		if (!at) {
 			snprintf(err, errsz, "\"axes\" = \"%s\": '%c' is not an axis; allowed: any of x, y, z", axes, *p);
-			return -EINVAL;
+			return -ERANGE;
 		}
 		m->axes |= 1u << ((at - "xyzXYZ") % 3);
 	}
@@ -117,7 +117,7 @@ static int machine_args(const json_t *args, machine_request_t *m, char *err, siz
 	if (machine_action_from_name(action, &m->action) < 0) {
 		snprintf(err, errsz, "unknown machine action \"%.32s\"; allowed: unlock, home, jog, jog_stop, goto, zero, "
 			 "probe, spindle", action);
-		return -EINVAL;
+		return -ERANGE;
 	}
 	switch (m->action) {
 	case MACHINE_GOTO:
@@ -138,7 +138,7 @@ static int machine_args(const json_t *args, machine_request_t *m, char *err, siz
 				 "(relative) or a direction (continuous: the sign)");
 		if (r >= 0 && m->relative && m->continuous) {
 			snprintf(err, errsz, "a jog is relative or continuous, not both");
-			r = -EINVAL;
+			r = -ERANGE;
 		}
 		return r < 0 ? r : 0;
 	case MACHINE_ZERO:
@@ -154,8 +154,8 @@ static int machine_args(const json_t *args, machine_request_t *m, char *err, siz
 		r = check_members(args, spindle, err, errsz);
 		if (r >= 0)
 			r = proto_get_bool(args, "on", true, &m->spindle_on, err, errsz);
-		if (r >= 0 && m->spindle_on && proto_get_number(args, "rpm", true, 1, 1e6, &m->rpm, err, errsz) != 0)
-			r = -EINVAL;
+		if (r >= 0 && m->spindle_on)
+			r = proto_get_number(args, "rpm", true, 1, 1e6, &m->rpm, err, errsz);
 		return r < 0 ? r : 0;
 	default:
 		return check_members(args, plain, err, errsz);
@@ -168,7 +168,9 @@ static int cmd_machine(daemon_t *d, client_t *c, const proto_request_t *req, con
 	machine_request_t m = { 0 };
 	int r = machine_args(req->root, &m, err, errsz);
 	if (r < 0) {
-		*code = r == -EINVAL && strstr(err, "unknown member") ? PROTO_E_BAD_REQUEST : PROTO_E_INVALID;
+		/* The protocol's one typing rule: a missing member or a wrong JSON
+		 * type is bad_request, a right-typed value not allowed invalid_argument. */
+		*code = proto_error_code(r);
 		return r;
 	}
 	r = session_machine(d, &m, send_answer, c, req->id, err, errsz);

@@ -18,6 +18,15 @@
 #include <sys/stat.h>
 #include <sys/un.h>
 
+typedef size_t (*describe_path_fn)(const char *rest, const char *path, char *out, size_t outsz);
+
+/* A path of the daemon's as it reads inside a JSON string, and what a
+ * client reads instead. */
+typedef struct server_path {
+	char *text;
+	describe_path_fn describe;
+} server_path_t;
+
 struct server {
 	daemon_t *daemon;
 	int listen_fd;
@@ -28,7 +37,7 @@ struct server {
 	size_t n_clients;
 	unsigned next_serial;
 	log_ratelimit_t refusals;   /* client_log_refusal's */
-	char *spool_text;           /* the spool directory as it reads inside a JSON string */
+	server_path_t paths[2];     /* the spool and the config file, as no reply may name them */
 };
 
 /* Requests one client may have answered in one turn of the loop; the rest
@@ -130,7 +139,7 @@ static bool path_char(char ch)
  * server than it needs to. The planner child's messages name the image it
  * read ("…/spool/jobs/7/image"); any other spool path reads as the job's
  * file or directory, or "the spool". */
-static size_t describe_spool_path(const char *rest, char *out, size_t outsz)
+static size_t describe_spool_path(const char *rest, const char *path, char *out, size_t outsz)
 {
 	unsigned job;
 	int n = 0;
@@ -156,13 +165,22 @@ static size_t describe_spool_path(const char *rest, char *out, size_t outsz)
 	return len;
 }
 
-/* The line with every spool path replaced (stolen; a new line, or the
- * same one when it names none). */
-static char *without_spool_paths(const server_t *s, char *line)
+/* The config file by its name alone: a person on the daemon's machine
+ * knows where that is ("set [machine] driver in pitmill.conf"). */
+static size_t describe_config_path(const char *rest, const char *path, char *out, size_t outsz)
 {
-	if (!line || !s->spool_text || !strstr(line, s->spool_text))
+	const char *slash = strrchr(path, '/');
+	snprintf(out, outsz, "%s", slash ? slash + 1 : path);
+	return 0;
+}
+
+/* The line with every occurrence of one path replaced (stolen; a new line,
+ * or the same one when it names none; NULL when out of memory). */
+static char *without_path(const server_path_t *path, char *line)
+{
+	if (!line || !path->text || !strstr(line, path->text))
 		return line;
-	size_t plen = strlen(s->spool_text);
+	size_t plen = strlen(path->text);
 	_cleanup_free_ char *in = line;
 	char *out = NULL;
 	size_t out_len = 0;
@@ -170,7 +188,7 @@ static char *without_spool_paths(const server_t *s, char *line)
 	if (!f)
 		return NULL;
 	for (const char *p = in, *hit; *p; p = hit) {
-		hit = strstr(p, s->spool_text);
+		hit = strstr(p, path->text);
 		if (!hit) {
 			fputs(p, f);
 			break;
@@ -178,7 +196,7 @@ static char *without_spool_paths(const server_t *s, char *line)
 		fwrite(p, 1, (size_t)(hit - p), f);
 		char what[128];
 		hit += plen;
-		hit += describe_spool_path(hit, what, sizeof what);
+		hit += path->describe(hit, path->text, what, sizeof what);
 		fputs(what, f);
 	}
 	if (fclose(f) != 0) {
@@ -190,7 +208,8 @@ static char *without_spool_paths(const server_t *s, char *line)
 
 void client_send(client_t *c, char *line)
 {
-	line = without_spool_paths(c->server, line);
+	for (size_t i = 0; i < ARRAY_SIZE(c->server->paths); i++)
+		line = without_path(&c->server->paths[i], line);
 	if (c->dead) {
 		free(line);
 		return;
@@ -623,20 +642,26 @@ static int open_listener(server_t *s, daemon_t *d)
 	return 0;
 }
 
-/* The spool directory as jansson writes it inside a string, to find it in
- * encoded lines. */
-static void server_learn_spool(server_t *s)
+/* A path as jansson writes it inside a string, to find it in encoded lines. */
+static void learn_path(server_path_t *p, const char *path, describe_path_fn describe)
 {
-	free(s->spool_text);
-	s->spool_text = NULL;
-	json_t *str = json_string(s->daemon->cfg.spool_dir);
+	free(p->text);
+	p->text = NULL;
+	p->describe = describe;
+	json_t *str = path ? json_string(path) : NULL;
 	char *text = str ? json_dumps(str, JSON_ENCODE_ANY) : NULL;
 	json_decref(str);
 	if (text && strlen(text) > 2) {
 		text[strlen(text) - 1] = 0;
-		s->spool_text = strdup(text + 1);
+		p->text = strdup(text + 1);
 	}
 	free(text);
+}
+
+static void server_learn_paths(server_t *s)
+{
+	learn_path(&s->paths[0], s->daemon->cfg.spool_dir, describe_spool_path);
+	learn_path(&s->paths[1], s->daemon->config_path, describe_config_path);
 }
 
 int server_new(daemon_t *d, server_t **ret)
@@ -646,7 +671,7 @@ int server_new(daemon_t *d, server_t **ret)
 		return -ENOMEM;
 	s->daemon = d;
 	s->listen_fd = -1;
-	server_learn_spool(s);
+	server_learn_paths(s);
 	int r = open_listener(s, d);
 	if (r >= 0)
 		r = sd_event_add_io(d->event, &s->listen_source, s->listen_fd, EPOLLIN, on_listen, s);
@@ -677,13 +702,14 @@ void server_free(server_t *s)
 		close(s->listen_fd);
 	if (s->owns_path)
 		unlink(s->daemon->cfg.socket_path);
-	free(s->spool_text);
+	for (size_t i = 0; i < ARRAY_SIZE(s->paths); i++)
+		free(s->paths[i].text);
 	free(s);
 }
 
 void server_reconfigure(server_t *s)
 {
-	server_learn_spool(s);
+	server_learn_paths(s);
 	for (client_t *c = s->clients; c; c = c->next) {
 		c->in.max_line = s->daemon->cfg.max_line;
 		c->in.max_inline_line = MAX(s->daemon->cfg.max_line, s->daemon->cfg.max_inline_line);
