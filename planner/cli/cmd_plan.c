@@ -173,7 +173,7 @@ static const option_spec_t options[] = {
 	{ "--margin", NULL, "MM", opt_shared, false, NULL },
 	{ "--fit", NULL, "contain|cover|stretch", opt_shared, false, NULL },
 	{ "--method", NULL, "ccpd|paper|hex", opt_method, true, "placement (default ccpd)" },
-	{ "--lambda", NULL, "L", opt_lambda, false, "edge avoidance exp(-L E) (default 4)" },
+	{ "--lambda", NULL, "L", opt_lambda, false, "edge avoidance exp(-L E / mean E) (default 4)" },
 	{ "--iterations", NULL, "K", opt_shared, false, NULL },
 	{ "--seed", NULL, "S", opt_seed, false, "random seed (default 1)" },
 	{ "--tone", NULL, "linear|local", opt_shared, false, NULL },
@@ -418,6 +418,13 @@ static int run_plan(plan_cli_t *c, const image_source_t *src)
 			c->tty ? "\r\033[K" : "", c->output, plan.n_pits, plan.method, plan.lambda,
 			c->opt.depth == DEPTH_FIT ? "fit" : "cell-mean", json_number_value(json_object_get(m, "rmse_eye_0.5")),
 			(long long)json_integer_value(json_object_get(m, "clamped")));
+		const double used = json_number_value(json_object_get(m, "albedo_range_used"));
+		if (used < 0.5)
+			fprintf(stderr, "warning: %s uses %.0f %% of the %s albedo range (less than half): expect a flat, "
+				"low-contrast plate\n", c->image, 100 * used, plan.material);
+		if (c->opt.n_pits && plan.n_pits != c->opt.n_pits && c->opt.method == PLACE_HEX)
+			fprintf(stderr, "%s: %zu pits, not the %zu asked for: the hex grid lays whole rows\n", c->output,
+				plan.n_pits, c->opt.n_pits);
 		json_decref(m);
 	}
 	return EXIT_OK;
@@ -457,14 +464,16 @@ static void print_table(const compare_row_t *rows, size_t n, const planner_targe
 {
 	printf("%zu pits planned on %.4g x %.4g mm (pitch %.3f mm, albedo %.3f-%.3f)\n\n", t->n_nominal,
 	       t->x1 - t->x0, t->y1 - t->y0, t->pitch, t->albedo_lo, t->albedo_hi);
-	printf("%-6s %-9s %6s %8s %8s %8s %8s %8s %9s %7s %8s %7s\n", "method", "depth", "pits", "rmse", "eye0.5",
-	       "eye1", "ssim0.5", "ssim1", "cap.err", "deltaX", "E@pits", "clamped");
+	printf("%-6s %-9s %6s %8s %8s %8s %8s %8s %8s %8s %9s %7s %8s %7s %7s\n", "method", "depth", "pits", "rmse",
+	       "eye0.5", "interior", "border", "eye1", "ssim0.5", "ssim1", "cap.err", "deltaX", "E@pits", "pattern",
+	       "clamped");
 	for (size_t i = 0; i < n; i++) {
 		const metrics_t *m = &rows[i].m;
-		printf("%-6s %-9s %6zu %8.5f %8.5f %8.5f %8.4f %8.4f %9.2e %7.3f %8.5f %7zu\n",
+		printf("%-6s %-9s %6zu %8.5f %8.5f %8.5f %8.5f %8.5f %8.4f %8.4f %9.2e %7.3f %8.5f %7.1f %7zu\n",
 		       place_method_name(rows[i].method), rows[i].depth == DEPTH_FIT ? "fit" : "cell-mean", m->pits, m->rmse,
-		       m->rmse_eye_half, m->rmse_eye_one, m->ssim_eye_half, m->ssim_eye_one, m->capacity_error, m->delta_x,
-		       m->mean_error_at_pits, m->clamped);
+		       m->rmse_eye_half, m->rmse_eye_interior, m->rmse_eye_border, m->rmse_eye_one, m->ssim_eye_half,
+		       m->ssim_eye_one, m->capacity_error, m->delta_x, m->mean_error_at_pits, m->pattern_visibility,
+		       m->clamped);
 	}
 }
 
@@ -495,6 +504,7 @@ int cmd_compare(int argc, char **argv)
 	planner_progress_t progress = { on_progress, &c };
 	char err[1024] = "";
 	planner_target_t t;
+	c.opt.pattern_metrics = true;
 	if ((r = planner_prepare(&c.opt, &src, &progress, &t, err, sizeof err)) < 0) {
 		fprintf(stderr, "pitmill compare: %s\n", err[0] ? err : strerror(-r));
 		return EXIT_FAILED;
