@@ -24,6 +24,7 @@
 #include "planner/depth/simulate.h"
 #include "common/macro.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
 #include <string.h>
@@ -46,6 +47,12 @@ static void report(const planner_progress_t *p, const char *stage, unsigned step
 {
 	if (p && p->fn)
 		p->fn(p->ud, stage, step, total, cap);
+}
+
+/* A huge image decodes for a while: its rows are the load stage's steps. */
+static void report_load(void *userdata, uint64_t rows_done, uint64_t rows)
+{
+	report(userdata, "load", (unsigned)MIN(rows_done, (uint64_t)UINT_MAX), (unsigned)MIN(rows, (uint64_t)UINT_MAX), 0);
 }
 
 void planner_options_init(planner_options_t *o)
@@ -82,6 +89,34 @@ static int check_options(const planner_options_t *o, char *err, size_t errsz)
 	return 0;
 }
 
+static const char *plural(size_t n) { return n == 1 ? "" : "s"; }
+
+/* Why the pits asked for (by count or by pitch) do not fit, and what helps. */
+static int pits_do_not_fit(const planner_options_t *opt, const planner_target_t *t, size_t room, char *err,
+			   size_t errsz)
+{
+	const double w = t->x1 - t->x0, h = t->y1 - t->y0;
+	if (room == 0)
+		return fail(err, errsz, -ENOSPC, "a pit of %g mm is larger than the %g x %g mm the plate leaves inside its "
+			    "%g mm margin: use a smaller --diameter or --margin, or a larger --size", t->diameter, w, h,
+			    opt->margin);
+	char asked[160], remedy[96];
+	if (opt->n_pits > 0)
+		snprintf(asked, sizeof asked, "%zu pit%s do not fit", t->n_nominal, plural(t->n_nominal));
+	else if (opt->pitch > 0)
+		snprintf(asked, sizeof asked, "--pitch %g asks for %zu pit%s, which do not fit", opt->pitch, t->n_nominal,
+			 plural(t->n_nominal));
+	else
+		snprintf(asked, sizeof asked, "the default pitch of %g mm asks for %zu pit%s, which do not fit",
+			 1.25 * (t->diameter + opt->wall), t->n_nominal, plural(t->n_nominal));
+	if (opt->pitch > 0)
+		snprintf(remedy, sizeof remedy, "use a larger --pitch");
+	else
+		snprintf(remedy, sizeof remedy, "ask for --pits %zu or fewer", room);
+	return fail(err, errsz, -ENOSPC, "%s: at most %zu pit%s of %g mm with a %g mm wall fit in %g x %g mm; %s, or use "
+		    "a smaller --diameter or --wall", asked, room, plural(room), t->diameter, opt->wall, w, h, remedy);
+}
+
 int planner_prepare(const planner_options_t *opt, const image_source_t *src, const planner_progress_t *progress,
 		    planner_target_t *t, char *err, size_t errsz)
 {
@@ -105,9 +140,7 @@ int planner_prepare(const planner_options_t *opt, const image_source_t *src, con
 	const double r_pit = t->diameter / 2;
 	size_t room = place_hex_capacity(t->x0 + r_pit, t->y0 + r_pit, t->x1 - r_pit, t->y1 - r_pit, t->diameter + opt->wall);
 	if (t->n_nominal > room)
-		return fail(err, errsz, -ENOSPC, "%zu pits do not fit: at most %zu pits of %g mm with a %g mm wall fit in "
-			    "%g x %g mm; ask for fewer pits or a larger pitch", t->n_nominal, room, t->diameter, opt->wall,
-			    t->x1 - t->x0, t->y1 - t->y0);
+		return pits_do_not_fit(opt, t, room, err, errsz);
 	t->cell_area = area / (double)t->n_nominal;
 	t->pitch = sqrt(t->cell_area);
 	depth_albedo_range(&t->model, t->cell_area, &t->albedo_lo, &t->albedo_hi);
@@ -117,7 +150,8 @@ int planner_prepare(const planner_options_t *opt, const image_source_t *src, con
 
 	report(progress, "load", 0, 1, 0);
 	_cleanup_raster_ raster_t img = { 0 };
-	image_limits_t lim = { .max_pixels = opt->max_pixels, .max_out_pixels = WORKING_MAX_PIXELS };
+	image_limits_t lim = { .max_pixels = opt->max_pixels, .max_out_pixels = WORKING_MAX_PIXELS,
+			       .raise_hint = opt->max_pixels_hint, .progress = report_load, .progress_userdata = (void *)progress };
 	if ((r = image_load_luminance(src, &lim, &img, &t->image, err, errsz)) < 0)
 		return r;
 	report(progress, "tone", 0, 1, 0);

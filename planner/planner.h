@@ -46,6 +46,7 @@ typedef struct planner_options {
 	depth_method_t depth;      /* default fit */
 	double view_sigma;         /* the eye, in pitches; default 0.5 */
 	uint64_t max_pixels;       /* image cap (width x height x channels); 0: IMAGE_DEFAULT_MAX_PIXELS */
+	const char *max_pixels_hint; /* how the user raises it, for the refusal ("--max-pixels N"); NULL: none */
 	const char *preview_path;  /* PNG of the simulated plate, or NULL */
 	const char *pitmap_path;   /* PNG of the pits shaded by depth, or NULL */
 } planner_options_t;

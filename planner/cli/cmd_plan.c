@@ -48,6 +48,7 @@ typedef struct plan_cli {
 	int report_fd;          /* `job`: where progress and the error go, else -1 */
 	bool quiet;
 	bool tty;
+	unsigned load_tenths;   /* the tenths of a large image's rows reported decoded */
 } plan_cli_t;
 
 /* A refusal of the command line: the message, then -EINVAL. */
@@ -295,13 +296,25 @@ static void report_progress(const plan_cli_t *c, const char *stage, double withi
 
 static void on_progress(void *ud, const char *stage, unsigned step, unsigned total, double capacity_error)
 {
-	const plan_cli_t *c = ud;
+	plan_cli_t *c = ud;
 	if (c->report_fd >= 0) {
 		report_progress(c, stage, total ? (double)step / total : 0);
 		return;
 	}
 	if (c->quiet)
 		return;
+	if (!strcmp(stage, "load") && step > 0) {
+		/* a large image decodes band by band; one band needs no report */
+		if (step == total && c->tty)
+			fprintf(stderr, "\r\033[K");
+		else if (c->tty)
+			fprintf(stderr, "\r\033[Kload: row %u of %u", step, total);
+		else if (step < total && step * 10ull / total > c->load_tenths) {
+			c->load_tenths = (unsigned)(step * 10ull / total);
+			fprintf(stderr, "load: row %u of %u\n", step, total);
+		}
+		return;
+	}
 	if (!strcmp(stage, "place")) {
 		if (c->tty)
 			fprintf(stderr, "\r\033[Kplace: iteration %u/%u, capacity error %.3g", step, total, capacity_error);
@@ -328,7 +341,9 @@ static void image_source_for(const char *image, image_source_t *src)
 static void announce_fifo_wait(const plan_cli_t *c)
 {
 	struct stat st;
-	if (c->report_fd < 0 && strcmp(c->image, "-") && stat(c->image, &st) == 0 && S_ISFIFO(st.st_mode))
+	/* a process substitution, <(...), always has its writer */
+	if (c->report_fd < 0 && strcmp(c->image, "-") && strncmp(c->image, "/dev/fd/", 8) &&
+	    strncmp(c->image, "/proc/self/fd/", 14) && stat(c->image, &st) == 0 && S_ISFIFO(st.st_mode))
 		fprintf(stderr, "pitmill %s: %s is a FIFO: waiting for a program to write the image into it "
 			"(Ctrl-C to stop)\n", c->command, c->image);
 }
@@ -346,6 +361,8 @@ static int cli_setup(plan_cli_t *c, const char *command, int argc, char **argv, 
 {
 	*c = (plan_cli_t){ .command = command, .tty = isatty(STDERR_FILENO), .report_fd = -1 };
 	planner_options_init(&c->opt);
+	if (strcmp(command, "job"))
+		c->opt.max_pixels_hint = "--max-pixels N";
 	/* a plan is reproducible: the same image and options give the same plan,
 	 * so the search is bounded by kicks unless a time budget is asked for */
 	order_options_init(&c->order);
@@ -423,8 +440,8 @@ static int run_plan(plan_cli_t *c, const image_source_t *src)
 		return c->report_fd >= 0 ? plan_failed(c, "%s: cannot write", c->metrics_path) : EXIT_FAILED;
 	if (!c->quiet && c->report_fd < 0) {
 		json_t *m = json_loads(plan.metrics_json, 0, NULL);
-		fprintf(stderr, "%s%s: %zu pits (%s, lambda %g, %s depths), eye-filtered RMSE %.4f, %lld clamped\n",
-			c->tty ? "\r\033[K" : "", c->output, plan.n_pits, plan.method, plan.lambda,
+		fprintf(stderr, "%s%s: %zu pit%s (%s, lambda %g, %s depths), eye-filtered RMSE %.4f, %lld clamped\n",
+			c->tty ? "\r\033[K" : "", c->output, plan.n_pits, plan.n_pits == 1 ? "" : "s", plan.method, plan.lambda,
 			c->opt.depth == DEPTH_FIT ? "fit" : "cell-mean", json_number_value(json_object_get(m, "rmse_eye_0.5")),
 			(long long)json_integer_value(json_object_get(m, "clamped")));
 		json_decref(m);

@@ -395,7 +395,7 @@ static int estimate_compare(const plan_t *plan, const machine_t *m, const struct
 	char err[1024];
 	if (gcode_compare(plan, m, &p->gcode, &p->order, &c, err, sizeof err) < 0)
 		return failed(p->command, "%s", err);
-	printf("%zu pits on %s (times in s; ratio to paper-style)\n", plan->n_pits, m->name);
+	printf("%zu pit%s on %s (times in s; ratio to paper-style)\n", plan->n_pits, plan->n_pits == 1 ? "" : "s", m->name);
 	printf("%-12s %9s %10s %10s %10s %8s   %5s\n", "row", "total", "cutting", "retract", "travel", "dwell", "ratio");
 	print_estimate_row("naive", &c.naive, c.paper.total_s);
 	print_estimate_row("paper-style", &c.paper, c.paper.total_s);
@@ -517,7 +517,8 @@ int cmd_stl(int argc, char **argv)
 		return failed(p.command, "%s", err);
 	r = stl_write(&mesh, p.output);
 	if (r >= 0)
-		printf("%s: %zu triangles, %zu pits, plate %.1f x %.1f x %.1f mm\n", p.output, mesh.n_tri, mesh.n_holes,
+		printf("%s: %zu triangles, %zu pit%s, plate %.1f x %.1f x %.1f mm\n", p.output, mesh.n_tri, mesh.n_holes,
+		       mesh.n_holes == 1 ? "" : "s",
 		       plan.width, plan.height, thickness);
 	stl_mesh_free(&mesh);
 	if (r < 0)

@@ -5,7 +5,13 @@
  *
  * An image reaches the planner as a path (`pitmill plan`), an open file
  * descriptor or a buffer of bytes (the daemon passes both over its socket),
- * so every source is accepted and treated as hostile: the header is read
+ * so every source is accepted and treated as hostile. A path that is not a
+ * regular file (a FIFO, `<(cat img.png)`, /dev/zero) and a descriptor are
+ * streams: their first bytes must carry an image format's signature, and
+ * they are read into memory only up to a cap that the pixel limit sets
+ * (8 bytes a value, the widest sample any format stores, plus 1 MiB of
+ * headers), so /dev/zero is refused at its first bytes and an endless
+ * stream at the cap; a directory is named as one. The header is read
  * first and width x height x channels is checked against a cap before a
  * single pixel buffer is allocated (OpenImageIO's own limit does not guard
  * every format), decoding goes a band of scanlines at a time, and every
@@ -46,8 +52,12 @@ typedef struct image_source {
 
 typedef struct image_limits {
 	uint64_t max_pixels;        /* cap on width x height x channels; 0: IMAGE_DEFAULT_MAX_PIXELS */
-	uint64_t max_bytes;         /* cap on an fd's size; 0: IMAGE_DEFAULT_MAX_BYTES */
+	uint64_t max_bytes;         /* cap on a stream's size; 0: IMAGE_DEFAULT_MAX_BYTES */
 	uint64_t max_out_pixels;    /* reduce by an integer box factor to at most this many; 0: never */
+	const char *raise_hint;     /* how the caller's user raises max_pixels ("--max-pixels N"); NULL: none */
+	/* called after every band of rows decoded (a huge image takes a while); may be NULL */
+	void (*progress)(void *userdata, uint64_t rows_done, uint64_t rows);
+	void *progress_userdata;
 } image_limits_t;
 
 typedef struct image_info {

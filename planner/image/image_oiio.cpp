@@ -10,8 +10,10 @@
  *  - pixels are decoded a band of scanlines at a time into a buffer of at
  *    most ~4 MB, and reduced to one luminance float per (optionally box-
  *    reduced) pixel as they arrive, so memory is the output plus one band;
- *  - bytes from a descriptor are read into memory with a size cap and
- *    decoded through an IOMemReader, so the daemon never opens a path;
+ *  - bytes from a descriptor, or a path that is not a regular file, are a
+ *    stream: refused at once without an image signature, read into memory
+ *    with a size cap set by the pixel limit, and decoded through an
+ *    IOMemReader, so the daemon never opens a path and /dev/zero ends;
  *  - every OpenImageIO error string, and every C++ exception, is turned
  *    into a message and a negative errno at the extern "C" boundary.
  *
@@ -25,6 +27,10 @@
 extern "C" {
 #include "common/fileio.h"
 }
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <OpenImageIO/filesystem.h>
 #include <OpenImageIO/imageio.h>
@@ -106,22 +112,71 @@ const char *format_from_signature(const unsigned char *p, size_t n)
 	return nullptr;
 }
 
-/* A PNG is a signature and a chain of chunks ending in IEND. Walking the
- * chain (8 bytes per chunk, nothing decoded) finds a cut-off file before
- * libpng does: libpng reports truncation by longjmp through OpenImageIO's
- * reader, which leaks and leaves a half-read image behind. `read_at(off,
- * buf, n)` returns false past the end; `size` is the file's length. */
-template <typename ReadAt> bool png_chunks_complete(ReadAt read_at, uint64_t size)
+const char unknown_format[] = ": not an image in a format pitmill recognises (unknown signature; use PNG, JPEG, "
+			      "TIFF, OpenEXR, BMP, GIF, HDR, PNM/PFM, WebP, PSD, DPX, JPEG 2000 or FITS)";
+
+uint32_t be32(const unsigned char *p)
 {
+	return ((uint32_t)p[0] << 24) | ((uint32_t)p[1] << 16) | ((uint32_t)p[2] << 8) | p[3];
+}
+
+/* CRC-32 as PNG chunks carry it (ISO 3309, the polynomial reflected). */
+uint32_t crc32_update(uint32_t crc, const unsigned char *p, size_t n)
+{
+	static uint32_t table[256];
+	static std::once_flag once;
+	std::call_once(once, [] {
+		for (uint32_t i = 0; i < 256; i++) {
+			uint32_t c = i;
+			for (int k = 0; k < 8; k++)
+				c = c & 1 ? 0xedb88320u ^ (c >> 1) : c >> 1;
+			table[i] = c;
+		}
+	});
+	for (size_t i = 0; i < n; i++)
+		crc = table[(crc ^ p[i]) & 0xff] ^ (crc >> 8);
+	return crc;
+}
+
+/* A PNG is a signature and a chain of chunks ending in IEND, each with a
+ * CRC. Walking the chain finds a cut-off or damaged file before libpng
+ * does: libpng reports truncation by longjmp through OpenImageIO's reader,
+ * which leaks and leaves a half-read image behind, and prints a bad CRC
+ * raw onto stderr ("libpng error: IHDR: CRC error") before its caller can
+ * say anything. `read_at(off, buf, n)` returns false past the end; `size`
+ * is the file's length. Returns what is wrong, or "". */
+template <typename ReadAt> std::string png_chunk_problem(ReadAt read_at, uint64_t size)
+{
+	const std::string truncated = "truncated PNG (its chunks end before IEND)";
 	uint64_t off = 8;
-	unsigned char h[8];
+	unsigned char h[8], c[4];
+	std::vector<unsigned char> piece(1u << 16);
 	while (off + 12 <= size && read_at(off, h, 8)) {
-		uint64_t len = ((uint64_t)h[0] << 24) | ((uint64_t)h[1] << 16) | ((uint64_t)h[2] << 8) | h[3];
+		uint64_t len = be32(h);
+		if (off + 12 + len > size)
+			return truncated;
+		uint32_t crc = crc32_update(0xffffffffu, h + 4, 4);
+		for (uint64_t done = 0; done < len;) {
+			size_t k = (size_t)std::min<uint64_t>(piece.size(), len - done);
+			if (!read_at(off + 8 + done, piece.data(), k))
+				return truncated;
+			crc = crc32_update(crc, piece.data(), k);
+			done += k;
+		}
+		if (!read_at(off + 8 + len, c, 4))
+			return truncated;
+		if ((crc ^ 0xffffffffu) != be32(c)) {
+			std::string type;
+			for (int i = 4; i < 8; i++)
+				type += isalpha(h[i]) ? (char)h[i] : '?';
+			return "corrupt PNG: its " + type + " chunk at byte " + std::to_string(off) +
+			       " fails its CRC check (the file is damaged; copy it again from its source)";
+		}
 		if (!memcmp(h + 4, "IEND", 4))
-			return true;
+			return "";
 		off += 12 + len;
 	}
-	return false;
+	return truncated;
 }
 
 void check_png_structure(const std::string &name, const unsigned char *data, size_t size)
@@ -132,61 +187,130 @@ void check_png_structure(const std::string &name, const unsigned char *data, siz
 		memcpy(buf, data + off, n);
 		return true;
 	};
-	if (!png_chunks_complete(at, size))
-		fail(-EINVAL, name + ": truncated PNG (its chunks end before IEND)");
+	std::string problem = png_chunk_problem(at, size);
+	if (!problem.empty())
+		fail(-EINVAL, name + ": " + problem);
 }
 
-void check_png_file(const std::string &name, const char *path)
+void check_png_file(const std::string &name, const char *path, uint64_t size)
 {
 	std::unique_ptr<FILE, int (*)(FILE *)> f(fopen(path, "rbe"), fclose);
 	unsigned char sig[8];
 	if (!f || fread(sig, 1, 8, f.get()) != 8 || memcmp(sig, "\x89PNG\r\n\x1a\n", 8))
 		return; /* not a PNG: OpenImageIO decides */
-	uint64_t size = Filesystem::file_size(path);
 	auto at = [&](uint64_t off, unsigned char *buf, size_t n) {
 		return fseeko(f.get(), (off_t)off, SEEK_SET) == 0 && fread(buf, 1, n, f.get()) == n;
 	};
-	if (!png_chunks_complete(at, size))
-		fail(-EINVAL, name + ": truncated PNG (its chunks end before IEND)");
+	std::string problem = png_chunk_problem(at, size);
+	if (!problem.empty())
+		fail(-EINVAL, name + ": " + problem);
+}
+
+/* The pixel limit bounds a stream's bytes too: 8 a value (FITS doubles,
+ * the widest sample stored) and 1 MiB of headers and metadata. */
+uint64_t stream_cap(const image_limits_t *limits, uint64_t max_pixels)
+{
+	uint64_t cap = limits && limits->max_bytes ? limits->max_bytes : IMAGE_DEFAULT_MAX_BYTES;
+	uint64_t by_pixels = max_pixels > (UINT64_MAX >> 4) ? UINT64_MAX : 8 * max_pixels + (1u << 20);
+	return std::min(cap, by_pixels);
+}
+
+std::string raise_hint(const image_limits_t *limits)
+{
+	return limits && limits->raise_hint ? std::string(limits->raise_hint) + " raises it if the image is genuine"
+					    : std::string("raise the limit if the image is genuine");
+}
+
+uint64_t pixel_cap(const image_limits_t *limits)
+{
+	return limits && limits->max_pixels ? limits->max_pixels : IMAGE_DEFAULT_MAX_PIXELS;
 }
 
 enum class Encoding { srgb, linear, gamma };
 
 struct Decoder {
 	std::string name;
-	std::vector<unsigned char> bytes;       /* fd contents, when read into memory */
+	std::vector<unsigned char> bytes;       /* a stream's contents, read into memory */
 	std::unique_ptr<Filesystem::IOMemReader> proxy;
 	ImageInput::unique_ptr in;
+
+	/* A stream is not probed by every decoder in turn (which reads /dev/zero
+	 * for ever): its first bytes must be a known signature, and it is read
+	 * only up to the cap, refused the moment it passes it. */
+	void read_stream(int fd, const image_limits_t *limits)
+	{
+		unsigned char head[16];
+		size_t got = 0;
+		while (got < sizeof head) {
+			ssize_t k = read(fd, head + got, sizeof head - got);
+			if (k < 0 && errno == EINTR)
+				continue;
+			if (k < 0)
+				fail(-errno, name + ": cannot read: " + strerror(errno));
+			if (k == 0)
+				break;
+			got += (size_t)k;
+		}
+		if (got == 0)
+			fail(-EINVAL, name + ": empty (0 bytes): not an image");
+		if (!format_from_signature(head, got))
+			fail(-EINVAL, name + unknown_format);
+		const uint64_t cap = stream_cap(limits, pixel_cap(limits));
+		char *rest = nullptr;
+		size_t len = 0;
+		int r = got < sizeof head ? 0 : read_fd_full(fd, (size_t)(cap - got), &rest, &len);
+		if (r == -EFBIG)
+			fail(r, name + ": more than the " + std::to_string(cap) + "-byte limit for an image read from a "
+					      "stream (8 bytes for each of the " + std::to_string(pixel_cap(limits)) +
+					      " values the pixel limit allows; " + raise_hint(limits) + ")");
+		if (r < 0)
+			fail(r, name + ": cannot read: " + strerror(-r));
+		bytes.assign(head, head + got);
+		bytes.insert(bytes.end(), rest, rest + len);
+		free(rest);
+	}
+
+	void open_path(const char *path, const image_limits_t *limits, ImageSpec &config)
+	{
+		struct stat st;
+		if (stat(path, &st) < 0)
+			fail(-errno, name + (errno == ENOENT ? std::string(": no such file")
+							   : ": cannot read: " + std::string(strerror(errno))));
+		if (S_ISDIR(st.st_mode))
+			fail(-EISDIR, name + ": is a directory, not an image; name an image file");
+		if (!S_ISREG(st.st_mode)) {
+			std::unique_ptr<int, void (*)(int *)> fd(new int(::open(path, O_RDONLY | O_CLOEXEC)), [](int *p) {
+				if (*p >= 0)
+					close(*p);
+				delete p;
+			});
+			if (*fd < 0)
+				fail(-errno, name + ": cannot open: " + strerror(errno));
+			read_stream(*fd, limits);
+			return;
+		}
+		if (st.st_size == 0)
+			fail(-EINVAL, name + ": empty (0 bytes): not an image");
+		check_png_file(name, path, (uint64_t)st.st_size);
+		in = ImageInput::open(path, &config);
+		if (!in)
+			fail(-EINVAL, name + ": cannot read as an image: " + one_line(OIIO::geterror()));
+	}
 
 	void open(const image_source_t *src, const image_limits_t *limits)
 	{
 		ImageSpec config;
 		config.attribute("oiio:UnassociatedAlpha", 1);
-		if (src->path) {
-			check_png_file(name, src->path);
-			in = ImageInput::open(src->path, &config);
-			if (in)
-				return;
-			std::string why = one_line(OIIO::geterror());
-			if (!Filesystem::exists(src->path))
-				fail(-ENOENT, name + ": no such file");
-			if (Filesystem::file_size(src->path) == 0)
-				fail(-EINVAL, name + ": empty (0 bytes): not an image");
-			fail(-EINVAL, name + ": cannot read as an image: " + why);
-		}
 		const unsigned char *data = static_cast<const unsigned char *>(src->data);
 		size_t size = src->size;
-		if (src->fd >= 0) {
-			uint64_t cap = limits && limits->max_bytes ? limits->max_bytes : IMAGE_DEFAULT_MAX_BYTES;
-			char *buf = nullptr;
-			size_t len = 0;
-			int r = read_fd_full(src->fd, (size_t)cap, &buf, &len);
-			if (r == -EFBIG)
-				fail(r, name + ": larger than the " + std::to_string(cap) + "-byte limit for an image");
-			if (r < 0)
-				fail(r, name + ": cannot read: " + strerror(-r));
-			bytes.assign(buf, buf + len);
-			free(buf);
+		if (src->path) {
+			open_path(src->path, limits, config);
+			if (in)
+				return;
+		} else if (src->fd >= 0) {
+			read_stream(src->fd, limits);
+		}
+		if (src->path || src->fd >= 0) {
 			data = bytes.data();
 			size = bytes.size();
 		}
@@ -194,8 +318,7 @@ struct Decoder {
 			fail(-EINVAL, name + ": empty (0 bytes): not an image");
 		const char *ext = format_from_signature(data, size);
 		if (!ext)
-			fail(-EINVAL, name + ": not an image in a format pitmill recognises (unknown signature; "
-					     "use PNG, JPEG, TIFF, OpenEXR, BMP, GIF, HDR, PNM/PFM, WebP, PSD, DPX, JPEG 2000 or FITS)");
+			fail(-EINVAL, name + unknown_format);
 		if (!strcmp(ext, "png"))
 			check_png_structure(name, data, size);
 		proxy.reset(new Filesystem::IOMemReader(data, size));
@@ -246,15 +369,15 @@ void decode(const image_source_t *src, const image_limits_t *limits, raster_t *o
 	const ImageSpec &spec = d.in->spec();
 
 	/* The size check: before anything proportional to the image exists. */
-	uint64_t cap = limits && limits->max_pixels ? limits->max_pixels : IMAGE_DEFAULT_MAX_PIXELS;
+	uint64_t cap = pixel_cap(limits);
 	if (spec.width <= 0 || spec.height <= 0 || spec.nchannels <= 0 || spec.depth <= 0)
 		fail(-EINVAL, d.name + ": the header gives an empty or negative size (" + std::to_string(spec.width) +
 				      " x " + std::to_string(spec.height) + " x " + std::to_string(spec.nchannels) + ")");
 	uint64_t w = (uint64_t)spec.width, h = (uint64_t)spec.height, nch = (uint64_t)spec.nchannels;
 	if (w > cap || h > cap || nch > cap || w * h > cap / nch || (uint64_t)spec.depth > cap / (w * h * nch))
 		fail(-EFBIG, d.name + ": " + std::to_string(w) + " x " + std::to_string(h) + " pixels x " +
-				     std::to_string(nch) + " channels is more than the limit of " + std::to_string(cap) +
-				     " values (raise the pixel limit if the image is genuine)");
+				     std::to_string(nch) + (nch == 1 ? " channel" : " channels") + " is more than the limit of " + std::to_string(cap) +
+				     " values (" + raise_hint(limits) + ")");
 
 	float gamma = 0;
 	Encoding enc = encoding_of(spec, &gamma);
@@ -303,6 +426,8 @@ void decode(const image_source_t *src, const image_limits_t *limits, raster_t *o
 		if (!d.in->read_scanlines(0, 0, (int)y0, (int)y1, 0, 0, spec.nchannels, TypeFloat, buf.data()))
 			fail(-EINVAL, d.name + ": corrupt or truncated image data near row " + std::to_string(y0) + ": " +
 					      one_line(d.in->geterror()));
+		if (limits && limits->progress)
+			limits->progress(limits->progress_userdata, y1, h);
 		for (size_t y = y0; y < y1; y++) {
 			const float *row = &buf[(y - y0) * (size_t)(w * nch)];
 			for (size_t x = 0; x < w; x++) {
