@@ -35,8 +35,6 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#define PLAN_ORDER_KICKS 50000
-
 typedef struct plan_cli {
 	planner_options_t opt;
 	const char *command;   /* "plan" or "compare" */
@@ -160,10 +158,12 @@ static int opt_order(plan_cli_t *c, const char *opt, const char *v)
 
 static int opt_order_budget(plan_cli_t *c, const char *opt, const char *v)
 {
-	int r = cli_real(c->command, opt, v, 0.001, 86400, "a number of seconds", &c->order.budget_s);
-	if (r >= 0)
-		c->order.max_kicks = 0;
-	return r;
+	return cli_real(c->command, opt, v, 0.001, 86400, "a number of seconds", &c->order.budget_s);
+}
+
+static int opt_order_kicks(plan_cli_t *c, const char *opt, const char *v)
+{
+	return cli_count(c->command, opt, v, 0, 1000000000000ull, "a kick count", &c->order.max_kicks);
 }
 
 typedef struct option_spec {
@@ -197,7 +197,8 @@ static const option_spec_t options[] = {
 	{ "--metrics", NULL, "M.json", opt_metrics, false, "metrics as JSON" },
 	{ "--order", NULL, "none|serpentine|tsp", opt_order, true, "drilling order (default tsp)" },
 	{ "--machine", NULL, "NAME|FILE", opt_machine, true, "machine profile the order is timed on (default desktop-mill)" },
-	{ "--order-budget", NULL, "S", opt_order_budget, true, "seconds for the tsp search (default: 50000 kicks, reproducible)" },
+	{ "--order-kicks", NULL, "N", opt_order_kicks, true, "the tsp search's work (default 50000: the same order every run)" },
+	{ "--order-budget", NULL, "S", opt_order_budget, true, "cap the tsp search at S seconds (reported when it cuts)" },
 	{ "--quiet", "-q", NULL, opt_quiet, false, "no progress on stderr" },
 	{ "--report-fd", NULL, "FD", opt_report_fd, true, NULL }, /* `job` only: pitmilld's pipe */
 };
@@ -364,10 +365,8 @@ static int cli_setup(plan_cli_t *c, const char *command, int argc, char **argv, 
 	if (strcmp(command, "job"))
 		c->opt.max_pixels_hint = "--max-pixels N";
 	/* a plan is reproducible: the same image and options give the same plan,
-	 * so the search is bounded by kicks unless a time budget is asked for */
+	 * so the search is bounded by its kicks; a time budget is only a cap */
 	order_options_init(&c->order);
-	c->order.budget_s = 0;
-	c->order.max_kicks = PLAN_ORDER_KICKS;
 	int r = parse_args(c, argc, argv);
 	if (r != 0)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
@@ -432,6 +431,9 @@ static int run_plan(plan_cli_t *c, const image_source_t *src)
 	order_report_t rep;
 	if (order_plan(&plan, &c->order, &rep, err, sizeof err) < 0)
 		return plan_failed(c, "%s", err);
+	order_budget_note(&rep, &c->order, err, sizeof err);
+	if (err[0] && c->report_fd < 0)
+		fprintf(stderr, "%spitmill %s: %s\n", c->tty ? "\r\033[K" : "", c->command, err);
 	on_progress(c, "save", 0, 1, 0);
 	if ((r = plan_save(&plan, c->output)) < 0)
 		return plan_failed(c, "%s: cannot write: %s", c->output, strerror(-r));

@@ -309,10 +309,13 @@ int cmd_order(int argc, char **argv)
 		return EXIT_FAILED;
 	order_options_for_machine(&p.order, &m);
 	order_report_t rep;
-	char err[256];
+	char err[512];
 	if (order_plan(&plan, &p.order, &rep, err, sizeof err) < 0)
 		return failed(p.command, "%s", err);
 	print_order_report(stdout, &rep, p.order.method);
+	order_budget_note(&rep, &p.order, err, sizeof err);
+	if (err[0])
+		fprintf(stderr, "pitmill order: %s\n", err);
 	r = plan_save(&plan, p.output);
 	if (r < 0)
 		return failed(p.command, "cannot write %s: %s", p.output, strerror(-r));

@@ -76,7 +76,7 @@ const char *order_cost_to_string(order_cost_t c)
 
 void order_options_init(order_options_t *o)
 {
-	*o = (order_options_t){ .method = ORDER_TSP, .cost = ORDER_COST_TIME, .budget_s = 1.0, .seed = 1 };
+	*o = (order_options_t){ .method = ORDER_TSP, .cost = ORDER_COST_TIME, .max_kicks = ORDER_DEFAULT_KICKS, .seed = 1 };
 }
 
 void order_options_for_machine(order_options_t *o, const machine_t *m)
@@ -793,6 +793,7 @@ static int order_tsp(const double *xy_pits, size_t npits, const order_options_t 
 		t.stop_at = stop;
 		local_search(&t);
 		t.stop_at = 0; /* a kick's repair runs to its end: it is kept or undone whole */
+		rep->cut_by_budget = t.q_len > 0;
 
 		uint64_t rng = o->seed ? o->seed : 1, kicks = 0, kept = 0;
 		bool timed = stop > 0, limited = o->max_kicks > 0;
@@ -800,8 +801,10 @@ static int order_tsp(const double *xy_pits, size_t npits, const order_options_t 
 		while ((timed || limited) && npits >= 8 && t.r >= 0) {
 			if (limited && kicks >= o->max_kicks)
 				break;
-			if (timed && (kicks & 15) == 0 && now_s() >= stop)
+			if (timed && (kicks & 15) == 0 && now_s() >= stop) {
+				rep->cut_by_budget |= limited;
 				break;
+			}
 			kicks++;
 			t.n_log = 0;
 			double delta = kick(&t, &rng, (uint32_t)(next_random(&rng) % npits));
@@ -911,6 +914,22 @@ int order_points(const double *xy, size_t n, const order_options_t *o, size_t *p
 	if (rep)
 		*rep = report;
 	return 0;
+}
+
+void order_budget_note(const order_report_t *r, const order_options_t *o, char *buf, size_t sz)
+{
+	if (!r->cut_by_budget) {
+		snprintf(buf, sz, "%s", "");
+		return;
+	}
+	char done[96];
+	if (o->max_kicks)
+		snprintf(done, sizeof done, "after %llu of its %llu kicks", (unsigned long long)r->kicks,
+			 (unsigned long long)o->max_kicks);
+	else
+		snprintf(done, sizeof done, "before its local search ended");
+	snprintf(buf, sz, "the --order-budget of %g s stopped the tsp search %s: this order depends on the machine's "
+		 "speed; without --order-budget it is the same on every run", o->budget_s, done);
 }
 
 /* The plan's metrics get an "order" object with the report, next to the

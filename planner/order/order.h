@@ -6,9 +6,12 @@
  * of a job is travel. `tsp` builds a path along a Hilbert curve, improves it
  * with Lin–Kernighan steps (chains of up to four 2-opt moves) and Or-opt
  * moves over k-nearest-neighbour candidate lists with don't-look bits, then runs an iterated local search (local double-bridge
- * kicks, kept only when the path gets shorter) until the time budget or the
- * kick limit is spent. The budget bounds the whole ordering, construction
- * and report included, not just the search. The cost of a hop is its travel time on the machine
+ * kicks, kept only when the path gets shorter) for a number of kicks. The
+ * work, not the clock, ends the search by default, so the same plan and
+ * options give the same order on every machine. A time budget is a cap
+ * laid over that work: it bounds the whole ordering, construction and
+ * report included, and the report says when it cut the work short (the
+ * order then depends on the machine's speed). The cost of a hop is its travel time on the machine
  * (per-axis rate and acceleration: a 1.3 mm hop is acceleration-bound) or,
  * optionally, its length. `serpentine` is the paper's row-by-row order;
  * `none` keeps the order the pits came in.
@@ -25,6 +28,7 @@
 #include "planner/machine.h"
 #include "planner/plan.h"
 
+#include <stdbool.h>
 #include <stddef.h>
 #include <stdint.h>
 
@@ -41,12 +45,16 @@ typedef struct order_options {
 	order_cost_t cost;          /* time needs a machine; without one, distance */
 	const machine_t *machine;   /* NULL: distance cost */
 	double start[2];            /* where the path starts, plate mm */
-	double budget_s;            /* wall-clock limit of the whole of order_points() (0: none); see order.c */
-	uint64_t max_kicks;         /* 0: none (budget only); set for reproducible results */
+	double budget_s;            /* wall-clock cap on the whole of order_points() (0, the default: none) */
+	uint64_t max_kicks;         /* the search's work (default ORDER_DEFAULT_KICKS); 0: no kicks without a
+				     * budget, kicks until the budget with one */
 	uint64_t seed;
 	double row_pitch;           /* serpentine row height, mm; 0: from the plan's pit spacing */
 } order_options_t;
 
+#define ORDER_DEFAULT_KICKS 50000
+
+/* tsp, time cost, ORDER_DEFAULT_KICKS kicks, no time budget, seed 1: reproducible. */
 void order_options_init(order_options_t *o);
 /* Start where the machine starts, and time hops on it. */
 void order_options_for_machine(order_options_t *o, const machine_t *m);
@@ -59,6 +67,7 @@ typedef struct order_report {
 	double ratio;        /* length_mm / bound_mm */
 	uint64_t kicks, kicks_kept;
 	double seconds;      /* wall-clock time spent */
+	bool cut_by_budget;  /* the time budget ended the search before its local search or kicks were done */
 } order_report_t;
 
 /* Orders n points (xy[2i], xy[2i+1]): perm[k] is the k-th point to visit. */
@@ -66,6 +75,10 @@ int order_points(const double *xy, size_t n, const order_options_t *o, size_t *p
 /* Reorders the plan's pits in place, records the method in plan->order and
  * the report as "order" in plan->metrics_json. */
 int order_plan(plan_t *plan, const order_options_t *o, order_report_t *report, char *err, size_t errsz);
+
+/* When the time budget cut the search short, a sentence saying so and what
+ * gives a reproducible order; else "". */
+void order_budget_note(const order_report_t *r, const order_options_t *o, char *buf, size_t sz);
 
 /* Length of the path through perm (without a lead-in). */
 double order_path_length(const double *xy, const size_t *perm, size_t n);

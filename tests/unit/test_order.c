@@ -267,3 +267,48 @@ TEST(order_budget_bounds_construction_and_search_alike)
 		   finished.length_mm);
 	EXPECT_NEAR(cut.bound_mm, finished.bound_mm, 1e-9);
 }
+
+TEST(order_default_is_work_bound_and_reproducible)
+{
+	/* the defaults: a number of kicks, no clock, so two runs agree and the
+	 * report says nothing was cut */
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 40, 40, 7) == 0);
+	size_t n = plan.n_pits;
+	_cleanup_free_ double *xy = points_of(&plan);
+	_cleanup_free_ size_t *a = malloc(n * sizeof *a), *b = malloc(n * sizeof *b);
+	order_options_t o;
+	order_options_init(&o);
+	o.cost = ORDER_COST_DISTANCE;
+	EXPECT_NEAR(o.budget_s, 0, 0);
+	EXPECT_INT_EQ(o.max_kicks, ORDER_DEFAULT_KICKS);
+	order_report_t ra, rb;
+	ASSERT_OK(order_points(xy, n, &o, a, &ra));
+	ASSERT_OK(order_points(xy, n, &o, b, &rb));
+	EXPECT_INT_EQ(ra.kicks, ORDER_DEFAULT_KICKS);
+	EXPECT(!ra.cut_by_budget);
+	EXPECT(!memcmp(a, b, n * sizeof *a));
+}
+
+TEST(order_budget_cut_is_reported)
+{
+	_cleanup_plan_ plan_t plan;
+	ASSERT(synth_blue_noise(&plan, 60, 60, 4) == 0);
+	size_t n = plan.n_pits;
+	_cleanup_free_ double *xy = points_of(&plan);
+	_cleanup_free_ size_t *perm = malloc(n * sizeof *perm);
+	order_options_t o = counted(ORDER_TSP, 1000000);
+	o.budget_s = 1e-9;
+	order_report_t r;
+	ASSERT_OK(order_points(xy, n, &o, perm, &r));
+	EXPECT(r.cut_by_budget);
+	char note[256];
+	order_budget_note(&r, &o, note, sizeof note);
+	EXPECT_MSG(strstr(note, "stopped the tsp search after 0 of its 1000000 kicks"), "%s", note);
+	/* a budget with no kick count is the search's intended end, not a cut */
+	o.max_kicks = 0;
+	o.budget_s = 0.05;
+	ASSERT_OK(order_points(xy, n, &o, perm, &r));
+	order_budget_note(&r, &o, note, sizeof note);
+	EXPECT_MSG(!r.cut_by_budget || strstr(note, "before its local search ended"), "%s", note);
+}
