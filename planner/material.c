@@ -330,11 +330,11 @@ double material_depth_for(const material_t *m, double albedo, bool *clamped)
 	const double a_max = m->albedo[0], a_min = material_albedo_at(m, m->max_depth);
 	*clamped = false;
 	if (albedo >= a_max) {
-		*clamped = albedo > a_max + 1e-9;
+		*clamped = albedo > a_max + MATERIAL_ALBEDO_TOLERANCE;
 		return 0;
 	}
 	if (albedo <= a_min) {
-		*clamped = albedo < a_min - 1e-9;
+		*clamped = albedo < a_min - MATERIAL_ALBEDO_TOLERANCE;
 		/* the shallowest depth that reaches a_min (the curve may be flat before max_depth) */
 		albedo = a_min;
 	}

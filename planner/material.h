@@ -19,6 +19,11 @@
 
 #define MATERIAL_MAX_SAMPLES 64
 #define MATERIAL_MAX_SPRITES 16
+/* Albedos closer than this are the same to a material: its table gives them
+ * to 3-5 decimals (a measurement writes 5), and the image they come from is
+ * single-precision, so a wish within it of the table's end is at the end,
+ * not beyond it (a pure-black cell is not "clamped"). */
+#define MATERIAL_ALBEDO_TOLERANCE 1e-4
 
 /* The ranges the format allows. A plan's material block copies these
  * figures, so plan.c holds it to the same ranges. A spindle speed is 0

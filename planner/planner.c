@@ -254,7 +254,7 @@ static int fill_plan(const planner_options_t *opt, const planner_target_t *t, co
 		p->area = pl->area[i];
 		p->albedo = a;
 		p->depth = depth_for_albedo(&t->model, cell, a, &out_of_reach);
-		*clamped += fabs(a - albedo[i]) > 1e-9 || out_of_reach;
+		*clamped += fabs(a - albedo[i]) > MATERIAL_ALBEDO_TOLERANCE || out_of_reach;
 	}
 	return 0;
 }

@@ -248,3 +248,28 @@ TEST(preview_composites_the_materials_own_sprites)
 	EXPECT(simulate_preview(&plan, &m, 0.05, &img, err, sizeof err) < 0);
 	EXPECT(strstr(err, "missing.png"));
 }
+
+TEST(clamped_counts_only_wishes_beyond_reach)
+{
+	/* pure black and pure white halves on equal-area (ccpd) cells: every
+	 * wish is exactly at an end of the reachable range, which the
+	 * single-precision image puts a few 1e-9 off it; none is clamped */
+	static float v[64 * 48];
+	for (int j = 0; j < 48; j++)
+		for (int i = 0; i < 64; i++)
+			v[j * 64 + i] = i < 32 ? 0.0f : 1.0f;
+	char path[1100], err[1024] = "";
+	snprintf(path, sizeof path, "%s/halves.png", harness_tmpdir());
+	ASSERT_OK(image_write_png(path, v, 64, 48, 1, err, sizeof err));
+	planner_options_t o;
+	small_options(&o);
+	o.n_pits = 0;
+	o.tone = TONE_LINEAR;
+	o.depth = DEPTH_CELL_MEAN;
+	image_source_t src = { .path = path, .fd = -1 };
+	_cleanup_plan_ plan_t plan;
+	ASSERT_OK(planner_run(&o, &src, NULL, &plan, err, sizeof err));
+	const char *c = plan.metrics_json ? strstr(plan.metrics_json, "\"clamped\":") : NULL;
+	ASSERT(c);
+	EXPECT_MSG(atoi(c + strlen("\"clamped\":")) == 0, "%.40s of %zu pits", c, plan.n_pits);
+}
