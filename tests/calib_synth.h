@@ -8,6 +8,11 @@
  * falloff (cos^4 of the field angle), a dark table around the plate, a
  * reference patch beside it, noise in the encoded values and 8-bit sRGB
  * quantisation, written as a PNG that is decoded like any photo.
+ *
+ * The bad photos a measurement must refuse are the same camera with one
+ * thing wrong: the plate replaced by random noise or by large blotches
+ * (`scene`), a colour cast that clips one or two channels (`tint`), or a
+ * rectangle of dark cloth laid over part of the photo (`cover`).
  */
 #ifndef PITMILL_TESTS_CALIB_SYNTH_H
 #define PITMILL_TESTS_CALIB_SYNTH_H
@@ -62,6 +67,10 @@ typedef struct synth_camera {
 	double reference[4];     /* x, y, w, h pixels */
 	double reference_albedo;
 	uint64_t seed;
+	enum { SYNTH_PATTERN, SYNTH_NOISE, SYNTH_BLOBS } scene;  /* what lies on the plate */
+	double tint[3];          /* per-channel gain of an RGB photo; all 0: a grey photo */
+	double cover[4];         /* x, y, w, h pixels of a cloth over everything; w = 0: none */
+	double cover_albedo;
 } synth_camera_t;
 
 static inline void synth_camera_init(synth_camera_t *c)
@@ -78,6 +87,19 @@ static inline homography_t synth_camera_homography(const synth_camera_t *c)
 	homography_t H = { { s * cos(a), s * sin(a), c->offset[0], s * sin(a), -s * cos(a), c->offset[1],
 			     c->perspective, c->perspective / 2, 1 } };
 	return H;
+}
+
+#define SYNTH_BLOB_COUNT 40
+
+/* Large soft blotches over the plate: albedo 0.4 +- about 0.15. */
+static inline double synth_blobs_at(const double (*blob)[4], double x, double y)
+{
+	double a = 0.4;
+	for (int b = 0; b < SYNTH_BLOB_COUNT; b++) {
+		double dx = x - blob[b][0], dy = y - blob[b][1];
+		a += blob[b][3] * exp(-(dx * dx + dy * dy) / (2 * blob[b][2] * blob[b][2]));
+	}
+	return CLAMP(a, 0.05, 0.6);
 }
 
 static inline double synth_gaussian(uint64_t *s)
@@ -108,32 +130,50 @@ static inline int synth_photo(const calib_layout_t *l, double (*truth)(double), 
 		return r;
 	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
 		homography_apply(&H, l->fiducials[f].x, l->fiducials[f].y, &corners[f][0], &corners[f][1]);
-	_cleanup_free_ float *img = malloc(c->width * c->height * sizeof *img);
+	const bool rgb = c->tint[0] > 0 || c->tint[1] > 0 || c->tint[2] > 0;
+	const size_t channels = rgb ? 3 : 1;
+	_cleanup_free_ float *img = malloc(c->width * c->height * channels * sizeof *img);
 	if (!img)
 		return -ENOMEM;
 	uint64_t seed = c->seed;
+	double blob[SYNTH_BLOB_COUNT][4];
+	uint64_t blob_seed = c->seed ^ 0xb10b;
+	for (int b = 0; b < SYNTH_BLOB_COUNT; b++) {
+		double g[4] = { fabs(synth_gaussian(&blob_seed)), fabs(synth_gaussian(&blob_seed)), synth_gaussian(&blob_seed),
+				synth_gaussian(&blob_seed) };
+		blob[b][0] = fmod(g[0] * 37.1, l->width);
+		blob[b][1] = fmod(g[1] * 41.3, l->height);
+		blob[b][2] = 2 + 2 * fabs(g[2]);
+		blob[b][3] = 0.12 * g[3];
+	}
 	const double half_diag = hypot((double)c->width, (double)c->height) / 2;
 	for (size_t j = 0; j < c->height; j++)
 		for (size_t i = 0; i < c->width; i++) {
 			double sum = 0;
 			for (int q = 0; q < 9; q++) { /* 3 x 3 samples a pixel */
 				double u = (double)i + (q % 3 + 0.5) / 3, v = (double)j + (q / 3 + 0.5) / 3, x, y;
-				const double *R = c->reference;
-				if (u >= R[0] && u < R[0] + R[2] && v >= R[1] && v < R[1] + R[3])
+				const double *R = c->reference, *C = c->cover;
+				if (C[2] > 0 && u >= C[0] && u < C[0] + C[2] && v >= C[1] && v < C[1] + C[3])
+					sum += c->cover_albedo;
+				else if (u >= R[0] && u < R[0] + R[2] && v >= R[1] && v < R[1] + R[3])
 					sum += c->reference_albedo;
 				else if (homography_apply(&Hinv, u, v, &x, &y) == 0 && x >= 0 && y >= 0 && x <= l->width &&
 					 y <= l->height)
-					sum += raster_sample(&plate, x, y);
+					sum += c->scene == SYNTH_NOISE ? 0.1 + 0.5 * (synth_gaussian(&seed) * 0.25 + 0.5)
+					       : c->scene == SYNTH_BLOBS ? synth_blobs_at((const double(*)[4])blob, x, y)
+									 : raster_sample(&plate, x, y);
 				else
 					sum += 0.06; /* the table */
 			}
 			double r_field = hypot((double)i + 0.5 - c->width / 2.0, (double)j + 0.5 - c->height / 2.0) / half_diag;
 			double t = r_field * c->falloff, cos4 = 1 / ((1 + t * t) * (1 + t * t));
-			double linear = c->gain * cos4 * sum / 9;
-			double encoded = linear_to_srgb(CLAMP(linear, 0.0, 1.0)) + c->noise * synth_gaussian(&seed);
-			img[j * c->width + i] = (float)srgb_to_linear(CLAMP(encoded, 0.0, 1.0));
+			for (size_t k = 0; k < channels; k++) {
+				double linear = c->gain * (rgb ? c->tint[k] : 1) * cos4 * sum / 9;
+				double encoded = linear_to_srgb(CLAMP(linear, 0.0, 1.0)) + c->noise * synth_gaussian(&seed);
+				img[(j * c->width + i) * channels + k] = (float)srgb_to_linear(CLAMP(encoded, 0.0, 1.0));
+			}
 		}
-	return image_write_png(path, img, c->width, c->height, 1, err, sizeof err);
+	return image_write_png(path, img, c->width, c->height, channels, err, sizeof err);
 }
 
 #endif

@@ -440,7 +440,7 @@ int calib_write_sheet(const calib_layout_t *l, const char *path, char *err, size
 		canvas_disc(&c, SX(l->pits[i].x), SY(l->pits[i].y), l->diameter / 2 / pits.sx, grey);
 		canvas_disc(&c, SX(l->pits[i].x), SY(l->pits[i].y), l->diameter / 2 / pits.sx - 1.5, white);
 	}
-	char text[96];
+	char text[160];
 	for (size_t d = 0; d < l->n_depths; d++) {
 		const calib_pit_t *first = &l->pits[d * l->rows_per_depth * l->pits_per_row];
 		double mid_y = first->y + (double)(l->rows_per_depth - 1) * sqrt(3) / 4 * l->pitch;
@@ -449,7 +449,7 @@ int calib_write_sheet(const calib_layout_t *l, const char *path, char *err, size
 			    black, text);
 		canvas_line(&c, label_w - 6, SY(mid_y), SX(first->x) - l->pitch / pits.sx, SY(mid_y), 1, grey);
 	}
-	snprintf(text, sizeof text, "%s  d %.2f  p %.2f  %.0fx%.0f mm", l->material, l->diameter, l->pitch, l->width,
+	snprintf(text, sizeof text, "%s  d %.2f  p %.2f  %gx%g mm", l->material, l->diameter, l->pitch, l->width,
 		 l->height);
 	canvas_text(&c, 10, 10, SHEET_LABEL_SCALE, black, text);
 #undef SX

@@ -111,6 +111,8 @@ typedef struct calib_measure_options {
 	double reference[4];                  /* x, y, w, h of the reference patch, photo pixels */
 	double reference_albedo;              /* its known albedo, (0, 1] */
 	calib_vignette_t vignette;
+	const raster_t *clipped;              /* per photo pixel, the fraction clipped in any colour
+					       * channel (image_load_luminance_clipped); NULL: luminance only */
 } calib_measure_options_t;
 
 #define CALIB_SPRITE_PIXELS 32
@@ -137,10 +139,15 @@ static inline void calib_result_freep(calib_result_t *r) { calib_result_free(r);
 #define _cleanup_calib_result_ __attribute__((cleanup(calib_result_freep)))
 
 /* Measures `photo` (linear luminance, pixel units as image_load_luminance
- * returns it). Errors: -EINVAL (an option that cannot apply to this photo),
- * -ENOENT (fiducials not found), -EDOM (degenerate homography, pattern
- * outside the photo or not where the layout says), -ERANGE (reference
- * saturated or black); each with a message. */
+ * returns it). It accepts only a photo that proves the pattern, and refuses
+ * the rest with the first test failed (docs/calibration.md lists them):
+ * -EINVAL (an option that cannot apply to this photo: corners crossed, in
+ * the wrong order or not starting at the large fiducial), -ENOENT
+ * (fiducials not found), -EDOM (degenerate homography, the plate too few
+ * pixels a millimetre, pattern outside the photo or not where the layout
+ * says, pits no darker than their surround, no fall with depth), -ERANGE
+ * (bare surface or reference clipped in any channel, reference dark,
+ * uneven or darker than its albedo allows); each with a message. */
 int calib_measure(const calib_layout_t *l, const raster_t *photo, const calib_measure_options_t *o,
 		  calib_result_t *ret, char *err, size_t errsz);
 

@@ -48,6 +48,17 @@
 #define REFINE_MAX_RESIDUAL 0.10   /* pitches: the refined fit must place pits this well */
 #define VIGNETTE_MIN 0.2           /* a fitted falloff outside [MIN, MAX] is not a lens */
 #define VIGNETTE_MAX 2.0
+#define MIN_PX_PER_MM 5.0          /* docs/calibration.md asks for at least this on the plate */
+#define CENTROID_SAMPLES 48        /* a pit's centroid is sampled at most this finely a side */
+#define LARGE_FIDUCIAL_CONTRAST 0.1 /* the two-ring rosette's outer ring: this much darker than bare */
+#define PITS_SHOWING 0.75          /* of the landmark pits, at least this fraction must show */
+#define NOISE_SIGMAS 3.0           /* a pit shows when darker than its surround by this many sigma */
+#define REFERENCE_BLOCKS 3         /* the reference patch, cut into 3 x 3 blocks, must be uniform: */
+#define REFERENCE_UNEVEN 0.05      /* no block's mean this fraction away from the patch's */
+#define REFERENCE_DARKEST 0.05     /* a reference patch darker than this (linear) is not exposed */
+#define BARE_OVER_WHITE 1.02       /* a bare surface brighter than this: the reference reads too dark */
+#define FALL_SIGNIFICANCE 5.0      /* the fall with depth: this many standard errors at least */
+_Static_assert(REFERENCE_BLOCKS == 3, "the reference's blocks are named top-left .. bottom-right");
 
 typedef struct photo_view {
 	const raster_t *photo;
@@ -119,7 +130,9 @@ static bool pit_centroid(const photo_view_t *pv, double x, double y, double pitc
 			 double *cy)
 {
 	const double reach = 0.55 * pitch;
-	const int n = (int)ceil(reach / step);
+	/* however the corners fold the map, the search stays a bounded grid */
+	const int n = (int)ceil(reach / MAX(step, reach / CENTROID_SAMPLES));
+	step = reach / n;
 	double vmax = 0, vmin = INFINITY;
 	for (int b = -n; b <= n; b++)
 		for (int a = -n; a <= n; a++)
@@ -204,9 +217,127 @@ static int refine_homography(const calib_layout_t *l, photo_view_t *pv, double *
 	}
 	if (residual > REFINE_MAX_RESIDUAL * l->pitch)
 		return errmsg(err, errsz, -EDOM, "the pattern is not where the layout says: pits lie %.3f mm (RMS) from "
-			    "their places, more than %.3f mm; is this the layout of this plate, with the corners in order "
-			    "lower-left, lower-right, upper-right, upper-left?", residual, REFINE_MAX_RESIDUAL * l->pitch);
+			    "their places, more than %.3f mm; corners given by hand must each lie within a quarter pitch "
+			    "(%.2f mm) of their fiducial's centre pit (or try --corners auto), and the layout must be "
+			    "this plate's", residual, REFINE_MAX_RESIDUAL * l->pitch, l->pitch / 4);
 	*ret_residual = residual;
+	return 0;
+}
+
+/* Hand-given corners must go round a convex quadrilateral, the way the
+ * fiducials go round the plate: crossed ones fold the homography over on
+ * itself (a pixel then spans a micrometre of plate), reversed ones mirror
+ * it. Plate y is up and photo v down, so lower-left, lower-right,
+ * upper-right, upper-left turns clockwise in the photo. */
+static int check_corners(const double (*c)[2], char *err, size_t errsz)
+{
+	int clockwise = 0, counter = 0;
+	for (int k = 0; k < CALIB_FIDUCIALS; k++) {
+		const double *a = c[k], *b = c[(k + 1) % 4], *d = c[(k + 2) % 4];
+		double turn = (b[0] - a[0]) * (d[1] - b[1]) - (b[1] - a[1]) * (d[0] - b[0]);
+		clockwise += turn < 0;
+		counter += turn > 0;
+	}
+	if (clockwise == 4)
+		return 0;
+	if (counter == 4)
+		return errmsg(err, errsz, -EINVAL, "the corners go round the plate the wrong way (as in a mirror): give the "
+			    "fiducials in the order lower-left (the large one), lower-right, upper-right, upper-left");
+	return errmsg(err, errsz, -EINVAL, "the corners cross: (%.0f, %.0f), (%.0f, %.0f), (%.0f, %.0f), (%.0f, %.0f) do "
+		    "not go round a convex quadrilateral; give the fiducials in the order lower-left (the large one), "
+		    "lower-right, upper-right, upper-left", c[0][0], c[0][1], c[1][0], c[1][1], c[2][0], c[2][1], c[3][0],
+		    c[3][1]);
+}
+
+static int too_few_pixels(const calib_layout_t *l, const raster_t *photo, const char *how, double px_per_mm, char *err,
+			  size_t errsz)
+{
+	return errmsg(err, errsz, -EDOM, "the plate is %s %.2f pixels a millimetre in this %zu x %zu photo: far too "
+		    "small to see its %g mm pits (at least %g px/mm); photograph it from closer or at a higher "
+		    "resolution", how, px_per_mm, photo->width, photo->height, l->diameter, MIN_PX_PER_MM);
+}
+
+/* The large fiducial tells the photo's orientation: its outer ring, where
+ * the other three rosettes have bare surface, must be the darkest. */
+static double outer_ring_level(const calib_layout_t *l, const photo_view_t *pv, size_t f)
+{
+	double xy[19][2];
+	size_t n = calib_fiducial_pits(l, 0, xy);
+	double sum = 0;
+	for (size_t i = 7; i < n; i++)
+		sum += plate_raw(pv, l->fiducials[f].x + xy[i][0] - xy[0][0], l->fiducials[f].y + xy[i][1] - xy[0][1]);
+	return sum / (double)(n - 7);
+}
+
+static int check_large_fiducial(const calib_layout_t *l, const photo_view_t *pv, char *err, size_t errsz)
+{
+	static const char *const names[] = { "lower-left", "lower-right", "upper-right", "upper-left" };
+	double ring[CALIB_FIDUCIALS];
+	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
+		ring[f] = outer_ring_level(l, pv, f);
+	for (size_t f = 0; f < CALIB_FIDUCIALS; f++) {
+		double others = INFINITY;
+		for (size_t k = 0; k < CALIB_FIDUCIALS; k++)
+			if (k != f)
+				others = MIN(others, ring[k]);
+		if (!(ring[f] <= (1 - LARGE_FIDUCIAL_CONTRAST) * others))
+			continue;
+		if (f == 0)
+			return 0;
+		return errmsg(err, errsz, -EINVAL, "the large fiducial (two rings) is at the corner given %s, not the "
+			    "first: the corners must start at the plate's lower-left, the large fiducial, and go "
+			    "lower-right, upper-right, upper-left (is the photo rotated?)", names[f]);
+	}
+	return errmsg(err, errsz, -EDOM, "no large fiducial shows at any corner (its outer ring is no darker than bare "
+		    "surface): is this a photo of the drilled pattern, with the corners at the fiducials' centre pits?");
+}
+
+/* The photo's own noise: the spread of differences between neighbouring
+ * pixels of the reference patch (uniform, so only noise differs). */
+static double reference_noise(const calib_measure_options_t *o, const raster_t *p)
+{
+	const double *R = o->reference;
+	size_t x0 = (size_t)R[0], y0 = (size_t)R[1], x1 = MIN((size_t)(R[0] + R[2]), p->width);
+	size_t y1 = MIN((size_t)(R[1] + R[3]), p->height);
+	double ss = 0;
+	size_t n = 0;
+	for (size_t j = y0; j < y1; j++)
+		for (size_t i = x0; i + 1 < x1; i++) {
+			double d = raster_at(p, i + 1, j) - raster_at(p, i, j);
+			ss += d * d;
+			n++;
+		}
+	return n ? sqrt(ss / (double)n / 2) : 0;
+}
+
+/* The photo proves the pattern: most of the pits deep enough to show are
+ * darker at their centre than at the bare corners of their cell, by more
+ * than the photo's noise. Noise or blotches fit a homography as well as
+ * pits do; they do not make every pit darker than its surround. */
+static int check_pits_show(const calib_layout_t *l, const photo_view_t *pv, double noise, char *err, size_t errsz)
+{
+	_cleanup_free_ double(*xy)[2] = malloc((l->n_pits + 19 * CALIB_FIDUCIALS) * sizeof *xy);
+	if (!xy)
+		return -ENOMEM;
+	const size_t n = landmarks(l, xy);
+	const double inner = l->diameter / 4, corner = (l->diameter / 2 + l->pitch / sqrt(3)) / 2;
+	const double margin = NOISE_SIGMAS * noise * sqrt(2.0 / 7);
+	size_t showing = 0;
+	for (size_t i = 0; i < n; i++) {
+		double centre = plate_raw(pv, xy[i][0], xy[i][1]), around = 0;
+		for (int k = 0; k < 6; k++) {
+			double a = k * M_PI / 3, b = a + M_PI / 6;
+			centre += plate_raw(pv, xy[i][0] + inner * cos(a), xy[i][1] + inner * sin(a));
+			around += plate_raw(pv, xy[i][0] + corner * cos(b), xy[i][1] + corner * sin(b));
+		}
+		centre /= 7;
+		around /= 6;
+		showing += around - centre > MAX(margin, 0.02 * around);
+	}
+	if ((double)showing < PITS_SHOWING * (double)n)
+		return errmsg(err, errsz, -EDOM, "only %zu of the %zu deepest pits and fiducial pits show darker than the "
+			    "bare surface around them (by more than the photo's noise, %.4f): the photo does not show the "
+			    "drilled pattern where the corners put it", showing, n, noise);
 	return 0;
 }
 
@@ -314,26 +445,42 @@ static void add_falloff_sample(void *userdata, double u, double v)
 	}
 }
 
+/* A photo pixel is clipped if its luminance is white, or (the colour
+ * photo's record) any one of its channels sits at the top code: red and
+ * green clipped on a warm surface leave the luminance well below white
+ * and the albedo wrong. */
+static bool clipped_at(const raster_t *photo, const raster_t *clipped, double u, double v)
+{
+	if (photo_at(photo, u, v) >= SATURATED_LEVEL)
+		return true;
+	if (!clipped || !(u >= 0 && v >= 0))
+		return false;
+	size_t i = MIN((size_t)u, clipped->width - 1), j = MIN((size_t)v, clipped->height - 1);
+	return raster_at(clipped, i, j) > 0.5f;
+}
+
 struct clip_count {
-	const raster_t *photo;
-	size_t clipped;
+	const raster_t *photo, *clipped;
+	size_t n;
 };
 
 static void count_clipped(void *userdata, double u, double v)
 {
 	struct clip_count *c = userdata;
-	c->clipped += photo_at(c->photo, u, v) >= SATURATED_LEVEL;
+	c->n += clipped_at(c->photo, c->clipped, u, v);
 }
 
-/* The bare surface is the top of the albedo curve: clipped white there, the
+/* The bare surface is the top of the albedo curve: clipped there, the
  * curve would be flattened from its first sample on. */
-static int check_bare_surface_exposure(const calib_layout_t *l, const photo_view_t *pv, char *err, size_t errsz)
+static int check_bare_surface_exposure(const calib_layout_t *l, const photo_view_t *pv, const raster_t *clipped,
+				       char *err, size_t errsz)
 {
-	struct clip_count c = { .photo = pv->photo };
+	struct clip_count c = { .photo = pv->photo, .clipped = clipped };
 	size_t n = for_each_bare_point(l, pv, count_clipped, &c);
-	if (n > 0 && (double)c.clipped > SATURATED_FRACTION * (double)n)
-		return errmsg(err, errsz, -ERANGE, "the bare surface is saturated (%zu of %zu samples clipped white); "
-			    "expose less so the brightest thing in the photo stays below white", c.clipped, n);
+	if (n > 0 && (double)c.n > SATURATED_FRACTION * (double)n)
+		return errmsg(err, errsz, -ERANGE, "the bare surface is saturated (%zu of %zu samples clipped white in at "
+			    "least one colour channel); expose less so the brightest thing in the photo stays below white in "
+			    "every channel", c.n, n);
 	return 0;
 }
 
@@ -380,22 +527,37 @@ static int reference_level(const calib_measure_options_t *o, const photo_view_t 
 		return errmsg(err, errsz, -EINVAL, "--reference %g,%g,%g,%g is not inside the %zu x %zu photo", R[0], R[1], R[2],
 			    R[3], p->width, p->height);
 	size_t x0 = (size_t)R[0], y0 = (size_t)R[1], x1 = (size_t)(R[0] + R[2]), y1 = (size_t)(R[1] + R[3]);
-	double sum = 0;
-	size_t n = 0, saturated = 0;
+	double sum = 0, block[REFERENCE_BLOCKS][REFERENCE_BLOCKS] = { { 0 } };
+	size_t n = 0, saturated = 0, block_n[REFERENCE_BLOCKS][REFERENCE_BLOCKS] = { { 0 } };
 	for (size_t j = y0; j < y1; j++)
 		for (size_t i = x0; i < x1; i++) {
-			double v = raster_at(p, i, j);
-			saturated += v >= SATURATED_LEVEL;
-			sum += v / falloff(pv, i + 0.5, j + 0.5);
+			double v = raster_at(p, i, j), corrected = v / falloff(pv, i + 0.5, j + 0.5);
+			size_t bi = (i - x0) * REFERENCE_BLOCKS / (x1 - x0), bj = (j - y0) * REFERENCE_BLOCKS / (y1 - y0);
+			saturated += clipped_at(p, o->clipped, i + 0.5, j + 0.5);
+			sum += corrected;
+			block[bj][bi] += corrected;
+			block_n[bj][bi]++;
 			n++;
 		}
 	if ((double)saturated > SATURATED_FRACTION * (double)n)
-		return errmsg(err, errsz, -ERANGE, "the reference patch is saturated (%zu of %zu pixels clipped white); "
-			    "expose less so the brightest thing in the photo stays below white", saturated, n);
+		return errmsg(err, errsz, -ERANGE, "the reference patch is saturated (%zu of %zu pixels clipped white in at "
+			    "least one colour channel); expose less so the brightest thing in the photo stays below white in "
+			    "every channel", saturated, n);
 	*ret = sum / (double)n;
-	if (!(*ret > 0.01))
-		return errmsg(err, errsz, -ERANGE, "the reference patch is black (mean %.4f); is --reference where the "
-			    "reference is, and the photo exposed?", *ret);
+	if (!(*ret > REFERENCE_DARKEST))
+		return errmsg(err, errsz, -ERANGE, "the reference patch is dark (mean %.4f, below %.2f): is --reference "
+			    "wholly on the reference card, uncovered, and the photo exposed?", *ret, REFERENCE_DARKEST);
+	/* a box partly off the card (or partly covered) is a mixture, not the reference */
+	for (size_t bj = 0; bj < REFERENCE_BLOCKS; bj++)
+		for (size_t bi = 0; bi < REFERENCE_BLOCKS; bi++) {
+			double m = block_n[bj][bi] ? block[bj][bi] / (double)block_n[bj][bi] : *ret;
+			if (fabs(m - *ret) > REFERENCE_UNEVEN * *ret)
+				return errmsg(err, errsz, -ERANGE, "the reference patch is not uniform: its %s part reads %.0f%% "
+					    "%s than the whole; the --reference box must lie wholly on a uniform, uncovered "
+					    "reference", (const char *[]){ "top-left", "top", "top-right", "left", "middle",
+					    "right", "bottom-left", "bottom", "bottom-right" }[bj * REFERENCE_BLOCKS + bi],
+					    100 * fabs(m - *ret) / *ret, m < *ret ? "darker" : "brighter");
+		}
 	return 0;
 }
 
@@ -508,11 +670,17 @@ int calib_measure(const calib_layout_t *l, const raster_t *photo, const calib_me
 
 	double corners[CALIB_FIDUCIALS][2], plate[CALIB_FIDUCIALS][2];
 	int r;
+	/* even filling the whole photo, the plate must get its pixels */
+	const double best_ppm = (double)MAX(photo->width, photo->height) / MAX(l->width, l->height);
+	if (best_ppm < MIN_PX_PER_MM)
+		return too_few_pixels(l, photo, "at most", best_ppm, err, errsz);
 	if (o->auto_locate) {
 		if ((r = calib_locate_fiducials(l, photo, corners, err, errsz)) < 0)
 			return r;
 	} else
 		memcpy(corners, o->corners, sizeof corners);
+	if ((r = check_corners((const double(*)[2])corners, err, errsz)) < 0)
+		return r;
 	for (size_t f = 0; f < CALIB_FIDUCIALS; f++) {
 		plate[f][0] = l->fiducials[f].x;
 		plate[f][1] = l->fiducials[f].y;
@@ -520,10 +688,14 @@ int calib_measure(const calib_layout_t *l, const raster_t *photo, const calib_me
 	if (homography_fit((const double(*)[2])plate, (const double(*)[2])corners, CALIB_FIDUCIALS, &pv.H) < 0)
 		return errmsg(err, errsz, -EDOM, "the four corners give a degenerate homography (three of them in a line, "
 			    "or two the same)");
-	if ((r = check_inside(l, &pv, err, errsz)) < 0 || (r = refine_homography(l, &pv, &res.residual_mm, err, errsz)) < 0 ||
-	    (r = check_inside(l, &pv, err, errsz)) < 0)
+	const double ppm = pixels_per_mm(&pv, l->width / 2, l->height / 2);
+	if (ppm < MIN_PX_PER_MM)
+		return too_few_pixels(l, photo, "only", ppm, err, errsz);
+	if ((r = check_inside(l, &pv, err, errsz)) < 0 || (r = check_large_fiducial(l, &pv, err, errsz)) < 0 ||
+	    (r = refine_homography(l, &pv, &res.residual_mm, err, errsz)) < 0 || (r = check_inside(l, &pv, err, errsz)) < 0 ||
+	    (r = check_pits_show(l, &pv, reference_noise(o, photo), err, errsz)) < 0)
 		return r;
-	if ((r = check_bare_surface_exposure(l, &pv, err, errsz)) < 0)
+	if ((r = check_bare_surface_exposure(l, &pv, o->clipped, err, errsz)) < 0)
 		return r;
 	if (o->vignette == CALIB_VIGNETTE_RADIAL && (r = fit_vignette(l, &pv, err, errsz)) < 0)
 		return r;
@@ -555,6 +727,19 @@ int calib_measure(const calib_layout_t *l, const raster_t *photo, const calib_me
 		res.fit[d] = res.mean[d];
 	}
 	calib_pav_decreasing(res.fit, count, l->n_depths);
+	if (res.fit[0] > BARE_OVER_WHITE)
+		return errmsg(err, errsz, -ERANGE, "the bare surface measures albedo %.3f by the reference, brighter than "
+			    "white: the reference reads too dark for --reference-albedo %g (is the box wholly on the "
+			    "reference, uncovered, and is that its albedo?)", res.fit[0], o->reference_albedo);
+	/* noise fits a homography and PAV makes any means monotone: the fall
+	 * must stand far out of the cells' own spread */
+	const size_t last = l->n_depths - 1;
+	const double fall = res.mean[0] - res.fit[last];
+	const double se = sqrt(res.stddev[0] * res.stddev[0] / count[0] + res.stddev[last] * res.stddev[last] / count[last]);
+	if (!(fall > FALL_SIGNIFICANCE * se))
+		return errmsg(err, errsz, -EDOM, "the albedo falls by %.4f from depth 0 to %g mm, within the cells' own "
+			    "spread (standard error %.4f): the photo does not show the pattern's depths", fall,
+			    res.depth[last], se);
 	size_t usable = 0;
 	while (usable + 1 < l->n_depths && res.fit[usable] > res.fit[l->n_depths - 1])
 		usable++;

@@ -23,8 +23,6 @@
 #include <math.h>
 #include <string.h>
 
-#define ALBEDO_OVER_WHITE 1.02   /* a fit brighter than this means the reference albedo is wrong */
-
 /* The sprite file of sprite `k`: "DIR/STEM.sprite-K.png" for PATH = "DIR/STEM.material". */
 static void sprite_name(const char *path, size_t k, char *out, size_t outsz, const char **ret_base)
 {
@@ -45,9 +43,6 @@ static size_t sprite_depth_index(size_t k, size_t n, size_t usable)
 int calib_write_material(const calib_layout_t *l, const calib_result_t *r, const char *name, const char *path,
 			 material_t *written, char *err, size_t errsz)
 {
-	if (r->fit[0] > ALBEDO_OVER_WHITE)
-		return errmsg(err, errsz, -ERANGE, "the bare surface measures albedo %.3f, brighter than white: is "
-			    "--reference-albedo the reference's albedo?", r->fit[0]);
 	size_t usable = 0;
 	while (usable + 1 < r->n_depths && r->depth[usable] < r->usable_depth)
 		usable++;

@@ -352,11 +352,12 @@ static int calibrate_measure(int argc, char **argv)
 	name = name ? name : layout.material;
 	if (!valid_name(name))
 		return usage_error("the layout's material name '%s' cannot name a material; give --name", name);
-	_cleanup_raster_ raster_t photo = { 0 };
+	_cleanup_raster_ raster_t photo = { 0 }, clipped = { 0 };
 	image_info_t info;
 	image_source_t src = { .path = photo_path, .fd = -1 };
-	if (image_load_luminance(&src, &photo_limits, &photo, &info, err, sizeof err) < 0)
+	if (image_load_luminance_clipped(&src, &photo_limits, &photo, &clipped, &info, err, sizeof err) < 0)
 		return failed("%s", err);
+	o.clipped = &clipped;
 	/* a photo reduced while decoding: the pixel coordinates given shrink with it */
 	for (size_t f = 0; info.reduction > 1 && f < CALIB_FIDUCIALS; f++)
 		for (int k = 0; k < 2; k++)
@@ -367,9 +368,11 @@ static int calibrate_measure(int argc, char **argv)
 	int r = calib_measure(&layout, &photo, &o, &res, err, sizeof err);
 	if (r < 0)
 		return failed("%s: %s", photo_path, err);
+	/* every refusal is behind us; the plot goes first, so that a plot that
+	 * cannot be written leaves the material as it was */
 	material_t m;
-	if (calib_write_material(&layout, &res, name, output, &m, err, sizeof err) < 0 ||
-	    (plot && calib_write_plot(&res, plot, err, sizeof err) < 0))
+	if ((plot && calib_write_plot(&res, plot, err, sizeof err) < 0) ||
+	    calib_write_material(&layout, &res, name, output, &m, err, sizeof err) < 0)
 		return failed("%s", err);
 	printf("%s: %s photo (%zu x %zu, %s), pits placed within %.3f mm RMS; albedo %.3f (bare) to %.3f at %g mm, "
 	       "%zu samples, %zu sprites\n", output, info.format, photo.width, photo.height, info.encoding,

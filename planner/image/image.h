@@ -76,6 +76,14 @@ typedef struct image_info {
 int image_load_luminance(const image_source_t *src, const image_limits_t *limits, raster_t *out,
 			 image_info_t *info, char *err, size_t errsz);
 
+/* The same, and into `clipped` (if not NULL; the same size as `out`) the
+ * fraction of each output pixel's source pixels with any colour channel
+ * at its format's top code (255 of 8 bits, 65535 of 16): clipping that
+ * luminance hides when only one or two channels hit it. Float data are
+ * never clipped. */
+int image_load_luminance_clipped(const image_source_t *src, const image_limits_t *limits, raster_t *out,
+				 raster_t *clipped, image_info_t *info, char *err, size_t errsz);
+
 /* Writes `width` x `height` linear values in [0, 1] (`channels` = 1 grey or
  * 3 RGB, interleaved) as an 8-bit sRGB-encoded image, atomically. `format`
  * is "png" (previews), "jpg" or "bmp" (the tests make files to break with

@@ -361,7 +361,8 @@ unsigned reduction_for(uint64_t w, uint64_t h, uint64_t cap)
 	return k;
 }
 
-void decode(const image_source_t *src, const image_limits_t *limits, raster_t *out, image_info_t *info)
+void decode(const image_source_t *src, const image_limits_t *limits, raster_t *out, raster_t *clipped,
+	    image_info_t *info)
 {
 	Decoder d;
 	d.name = src->name ? src->name : src->path ? src->path : "image";
@@ -403,9 +404,11 @@ void decode(const image_source_t *src, const image_limits_t *limits, raster_t *o
 
 	const unsigned k = reduction_for(w, h, limits ? limits->max_out_pixels : 0);
 	const size_t ow = (size_t)((w + k - 1) / k), oh = (size_t)((h + k - 1) / k);
-	if (raster_alloc(out, ow, oh) < 0)
+	if (raster_alloc(out, ow, oh) < 0 || (clipped && raster_alloc(clipped, ow, oh) < 0))
 		throw std::bad_alloc();
-	std::vector<double> acc(ow, 0.0);
+	std::vector<double> acc(ow, 0.0), acc_clipped(ow, 0.0);
+	/* an integer format's top code reads as 1.0; half a code below is still it */
+	const float top_code = spec.format.is_floating_point() ? INFINITY : 1.0f - 0.5f / 255.0f;
 	/* NaN, infinite or negative values (float formats can hold them) are no
 	 * light the plate can show: refused, counted over the whole image, with
 	 * the first one's place, rather than quietly made black. */
@@ -446,6 +449,10 @@ void decode(const image_source_t *src, const image_limits_t *limits, raster_t *o
 				else
 					lum = linearise((float)(px[colour[0]] * unpremul));
 				acc[x / k] += a * lum + (1.0 - a);
+				bool at_top = false;
+				for (int c = 0; c < n_colour; c++)
+					at_top |= px[colour[c]] >= top_code;
+				acc_clipped[x / k] += at_top;
 			}
 			bool last_of_block = (y + 1) % k == 0 || y + 1 == h;
 			if (!last_of_block)
@@ -454,7 +461,9 @@ void decode(const image_source_t *src, const image_limits_t *limits, raster_t *o
 			for (size_t ox = 0; ox < ow; ox++) {
 				size_t cols = std::min<size_t>(k, (size_t)w - ox * k);
 				out->v[oy * ow + ox] = (float)(acc[ox] / (double)(cols * rows));
-				acc[ox] = 0;
+				if (clipped)
+					clipped->v[oy * ow + ox] = (float)(acc_clipped[ox] / (double)(cols * rows));
+				acc[ox] = acc_clipped[ox] = 0;
 			}
 		}
 	}
@@ -499,26 +508,40 @@ extern "C" double linear_to_srgb(double v)
 extern "C" int image_load_luminance(const image_source_t *src, const image_limits_t *limits, raster_t *out,
 				    image_info_t *info, char *err, size_t errsz)
 {
+	return image_load_luminance_clipped(src, limits, out, NULL, info, err, errsz);
+}
+
+extern "C" int image_load_luminance_clipped(const image_source_t *src, const image_limits_t *limits, raster_t *out,
+					    raster_t *clipped, image_info_t *info, char *err, size_t errsz)
+{
 	memset(out, 0, sizeof *out);
+	if (clipped)
+		memset(clipped, 0, sizeof *clipped);
+	/* on any failure neither raster is left allocated */
+	auto release = [&] {
+		raster_free(out);
+		if (clipped)
+			raster_free(clipped);
+	};
 	try {
 		configure_once();
-		decode(src, limits, out, info);
+		decode(src, limits, out, clipped, info);
 		return 0;
 	} catch (const Failure &f) {
 		put_err(err, errsz, f.message);
-		raster_free(out);
+		release();
 		return f.code;
 	} catch (const std::bad_alloc &) {
 		put_err(err, errsz, std::string(src->name ? src->name : "image") + ": out of memory while decoding");
-		raster_free(out);
+		release();
 		return -ENOMEM;
 	} catch (const std::exception &e) {
 		put_err(err, errsz, std::string(src->name ? src->name : "image") + ": decoder failed: " + e.what());
-		raster_free(out);
+		release();
 		return -EINVAL;
 	} catch (...) {
 		put_err(err, errsz, std::string(src->name ? src->name : "image") + ": decoder failed");
-		raster_free(out);
+		release();
 		return -EINVAL;
 	}
 }

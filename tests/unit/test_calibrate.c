@@ -7,6 +7,7 @@
  * must lie within 0.01 albedo RMS of the truth, and the material file it
  * writes must load and invert back to the depths.
  */
+#include "common/fileio.h"
 #include "common/macro.h"
 #include "planner/calibrate/calibrate.h"
 #include "planner/output/gcode.h"
@@ -343,11 +344,12 @@ TEST(measure_refuses_a_photo_of_another_layout)
 	int r = calib_measure(&other, &photo, &o, &res, err, sizeof err);
 	EXPECT_MSG(r == -EDOM, "r = %d: %s (residual %g)", r, err, res.residual_mm);
 	EXPECT_MSG(strstr(err, "layout") != NULL, "message: %s", err);
-	/* corners in the wrong order */
+	/* corners in the right cyclic order, but starting at the wrong fiducial */
 	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
 		memcpy(o.corners[f], corners[(f + 1) % CALIB_FIDUCIALS], sizeof o.corners[f]);
 	r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
-	EXPECT_MSG(r == -EDOM, "r = %d: %s", r, err);
+	EXPECT_MSG(r == -EINVAL && strstr(err, "large fiducial (two rings) is at the corner given upper-left"), "r = %d: %s",
+		   r, err);
 	/* three corners in a line */
 	memcpy(o.corners, corners, sizeof corners);
 	o.corners[1][0] = (o.corners[0][0] + o.corners[2][0]) / 2;
@@ -408,6 +410,147 @@ TEST(measure_refuses_a_saturated_bare_surface)
 	char err[512] = "";
 	int r = measure_with_camera(&cam, err, sizeof err);
 	EXPECT_MSG(r == -ERANGE && strstr(err, "bare surface is saturated"), "r = %d: %s", r, err);
+}
+
+/* ---------------------------------------------------------------- photos that prove nothing */
+
+/* `cam`'s photo of the small layout, decoded with its per-channel clipping
+ * like `calibrate measure` does, measured from the true corners (or the
+ * given ones, or auto); the result code, the message in err. */
+static int measure_bad_photo(const synth_camera_t *cam, const double (*given)[2], bool auto_locate, char *err,
+			     size_t errsz)
+{
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	double corners[CALIB_FIDUCIALS][2];
+	char path[512];
+	snprintf(path, sizeof path, "%s/bad.png", harness_tmpdir());
+	if (small_layout(&l, 2) < 0 || synth_photo(&l, synth_truth_smooth, cam, path, corners) < 0)
+		return snprintf(err, errsz, "cannot make the photo"), -1000;
+	_cleanup_raster_ raster_t photo = { 0 }, clipped = { 0 };
+	image_source_t src = { .path = path, .fd = -1 };
+	if (image_load_luminance_clipped(&src, NULL, &photo, &clipped, NULL, err, errsz) < 0)
+		return -1001;
+	calib_measure_options_t o;
+	options_from_camera(cam, &o);
+	o.clipped = &clipped;
+	o.auto_locate = auto_locate;
+	memcpy(o.corners, given ? given : (const double(*)[2])corners, sizeof o.corners);
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	return calib_measure(&l, &photo, &o, &res, err, errsz);
+}
+
+TEST(measure_refuses_noise_with_hand_corners)
+{
+	synth_camera_t cam;
+	synth_camera_init(&cam);
+	cam.scene = SYNTH_NOISE;
+	char err[512] = "";
+	int r = measure_bad_photo(&cam, NULL, false, err, sizeof err);
+	EXPECT_MSG(r == -EDOM && (strstr(err, "large fiducial") || strstr(err, "show darker")), "r = %d: %s", r, err);
+	cam.falloff = 0; /* and following the falloff message's advice changes nothing */
+	r = measure_bad_photo(&cam, NULL, false, err, sizeof err);
+	EXPECT_MSG(r == -EDOM, "vignette none: r = %d: %s", r, err);
+}
+
+TEST(measure_refuses_blotches)
+{
+	synth_camera_t cam;
+	synth_camera_init(&cam);
+	cam.scene = SYNTH_BLOBS;
+	char err[512] = "";
+	int r = measure_bad_photo(&cam, NULL, true, err, sizeof err);
+	EXPECT_MSG(r == -EDOM || r == -ENOENT || r == -EINVAL, "auto: r = %d: %s", r, err);
+	r = measure_bad_photo(&cam, NULL, false, err, sizeof err);
+	EXPECT_MSG(r == -EDOM, "hand corners: r = %d: %s", r, err);
+}
+
+TEST(measure_refuses_crossed_and_mirrored_corners)
+{
+	synth_camera_t cam;
+	synth_camera_init(&cam);
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	double c[CALIB_FIDUCIALS][2];
+	char path[512], err[512] = "";
+	snprintf(path, sizeof path, "%s/corners.png", harness_tmpdir());
+	ASSERT_OK(small_layout(&l, 2));
+	ASSERT_OK(synth_photo(&l, synth_truth_smooth, &cam, path, c));
+	/* lower-right and upper-right swapped: the edges cross */
+	double crossed[CALIB_FIDUCIALS][2] = { { c[0][0], c[0][1] }, { c[2][0], c[2][1] }, { c[1][0], c[1][1] },
+					       { c[3][0], c[3][1] } };
+	int r = measure_bad_photo(&cam, (const double(*)[2])crossed, false, err, sizeof err);
+	EXPECT_MSG(r == -EINVAL && strstr(err, "the corners cross"), "r = %d: %s", r, err);
+	/* round the other way */
+	double mirrored[CALIB_FIDUCIALS][2] = { { c[0][0], c[0][1] }, { c[3][0], c[3][1] }, { c[2][0], c[2][1] },
+						{ c[1][0], c[1][1] } };
+	r = measure_bad_photo(&cam, (const double(*)[2])mirrored, false, err, sizeof err);
+	EXPECT_MSG(r == -EINVAL && strstr(err, "the wrong way"), "r = %d: %s", r, err);
+	/* rotated 180 degrees: the right turn, the wrong start */
+	double rotated[CALIB_FIDUCIALS][2] = { { c[2][0], c[2][1] }, { c[3][0], c[3][1] }, { c[0][0], c[0][1] },
+					       { c[1][0], c[1][1] } };
+	r = measure_bad_photo(&cam, (const double(*)[2])rotated, false, err, sizeof err);
+	EXPECT_MSG(r == -EINVAL && strstr(err, "large fiducial (two rings) is at the corner given upper-right"), "r = %d: %s",
+		   r, err);
+}
+
+TEST(measure_refuses_clipping_in_one_channel)
+{
+	/* warm light: red and green clip on the bare wood, blue and the luminance do not */
+	synth_camera_t cam;
+	synth_camera_init(&cam);
+	cam.reference_albedo = 0.3;
+	cam.tint[0] = 2.4, cam.tint[1] = 2.1, cam.tint[2] = 0.5;
+	char err[512] = "";
+	int r = measure_bad_photo(&cam, NULL, false, err, sizeof err);
+	EXPECT_MSG(r == -ERANGE && strstr(err, "bare surface is saturated") && strstr(err, "colour channel"), "r = %d: %s",
+		   r, err);
+}
+
+TEST(measure_refuses_a_covered_or_dark_reference)
+{
+	synth_camera_t cam;
+	synth_camera_init(&cam);
+	char err[512] = "";
+	/* a third of the box under a dark cloth */
+	memcpy(cam.cover, (double[4]){ cam.reference[0], cam.reference[1], cam.reference[2] / 3, cam.reference[3] },
+	       sizeof cam.cover);
+	cam.cover_albedo = 0.035;
+	int r = measure_bad_photo(&cam, NULL, false, err, sizeof err);
+	EXPECT_MSG(r == -ERANGE && strstr(err, "reference patch is not uniform"), "partly: r = %d: %s", r, err);
+	/* all of it: the cloth is taken for the reference */
+	cam.cover[2] = cam.reference[2];
+	r = measure_bad_photo(&cam, NULL, false, err, sizeof err);
+	EXPECT_MSG(r == -ERANGE && strstr(err, "reference patch is dark"), "fully: r = %d: %s", r, err);
+	/* a grey card that reads darker than its stated albedo allows */
+	memset(cam.cover, 0, sizeof cam.cover);
+	cam.reference_albedo = 0.12;
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	double corners[CALIB_FIDUCIALS][2];
+	_cleanup_raster_ raster_t photo = { 0 };
+	ASSERT_OK(small_layout(&l, 2));
+	ASSERT_OK(photograph(&l, synth_truth_smooth, &cam, &photo, corners));
+	calib_measure_options_t o;
+	options_from_camera(&cam, &o);
+	o.reference_albedo = 0.8; /* claimed; the card is 0.12 */
+	memcpy(o.corners, corners, sizeof corners);
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	r = calib_measure(&l, &photo, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -ERANGE && strstr(err, "brighter than white") && strstr(err, "--reference-albedo 0.8"), "r = %d: %s",
+		   r, err);
+}
+
+TEST(measure_refuses_a_photo_far_too_small)
+{
+	_cleanup_calib_layout_ calib_layout_t l = { 0 };
+	ASSERT_OK(small_layout(&l, 2));
+	static float v[32 * 32];
+	for (size_t p = 0; p < ARRAY_SIZE(v); p++)
+		v[p] = 0.4f;
+	raster_t tiny = { 32, 32, v, 0, 32, 1, 1 };
+	calib_measure_options_t o = { .auto_locate = true, .reference = { 1, 1, 4, 4 }, .reference_albedo = 0.8 };
+	_cleanup_calib_result_ calib_result_t res = { 0 };
+	char err[512] = "";
+	int r = calib_measure(&l, &tiny, &o, &res, err, sizeof err);
+	EXPECT_MSG(r == -EDOM && strstr(err, "far too small") && strstr(err, "at least 5 px/mm"), "r = %d: %s", r, err);
 }
 
 /* ---------------------------------------------------------------- the command line and rs274 */
@@ -544,4 +687,39 @@ TEST(cli_pattern_then_measure)
 			     "--reference", reference, "--reference-albedo", "0.8", "-o", "y.material", NULL };
 	EXPECT_INT_EQ(run_in(dir, "bad.log", mismatch), 1);
 	EXPECT(file_contains(dir, "bad.log", "photo.png: "));
+
+	/* a refused photo leaves the material and its sprites as they were */
+	_cleanup_free_ char *before = NULL, *sprite_before = NULL, *after = NULL, *sprite_after = NULL;
+	size_t n_before = 0, n_sprite = 0, n_after = 0, n_sprite_after = 0;
+	char sprite[1024];
+	snprintf(path, sizeof path, "%s/oak.material", dir);
+	snprintf(sprite, sizeof sprite, "%s/oak.sprite-0.png", dir);
+	ASSERT_OK(read_file_full(path, 1 << 20, &before, &n_before));
+	ASSERT_OK(read_file_full(sprite, 1 << 20, &sprite_before, &n_sprite));
+	synth_camera_t noisy = cam;
+	noisy.scene = SYNTH_NOISE;
+	char noise_path[1100], hand[256];
+	snprintf(noise_path, sizeof noise_path, "%s/noise.png", dir);
+	ASSERT_OK(synth_photo(&l, synth_truth_smooth, &noisy, noise_path, corners));
+	snprintf(hand, sizeof hand, "%.1f,%.1f,%.1f,%.1f,%.1f,%.1f,%.1f,%.1f", corners[0][0], corners[0][1], corners[1][0],
+		 corners[1][1], corners[2][0], corners[2][1], corners[3][0], corners[3][1]);
+	char *noise[] = { pitmill, "calibrate", "measure", "noise.png", "--layout", "layout.json", "--corners", hand,
+			  "--reference", reference, "--reference-albedo", "0.8", "-o", "oak.material", "--plot", "fit.png",
+			  NULL };
+	EXPECT_INT_EQ(run_in(dir, "noise.log", noise), 1);
+	EXPECT(file_contains(dir, "noise.log", "pitmill calibrate: noise.png: "));
+	ASSERT_OK(read_file_full(path, 1 << 20, &after, &n_after));
+	ASSERT_OK(read_file_full(sprite, 1 << 20, &sprite_after, &n_sprite_after));
+	EXPECT(n_after == n_before && !memcmp(after, before, n_before));
+	EXPECT(n_sprite_after == n_sprite && !memcmp(sprite_after, sprite_before, n_sprite));
+
+	/* a plot that cannot be written: refused before anything is */
+	char *no_plot[] = { pitmill, "calibrate", "measure", "photo.png", "--layout", "layout.json", "--corners", "auto",
+			    "--reference", reference, "--reference-albedo", "0.8", "-o", "birch.material", "--plot",
+			    "/nonexistent/fit.png", NULL };
+	EXPECT_INT_EQ(run_in(dir, "noplot.log", no_plot), 1);
+	EXPECT(file_contains(dir, "noplot.log", "/nonexistent/fit.png: its folder /nonexistent does not exist"));
+	snprintf(path, sizeof path, "%s/birch.material", dir);
+	snprintf(sprite, sizeof sprite, "%s/birch.sprite-0.png", dir);
+	EXPECT(access(path, F_OK) != 0 && access(sprite, F_OK) != 0);
 }
