@@ -270,7 +270,8 @@ static int calibrate_pattern(int argc, char **argv)
 	if (calib_layout_save(&layout, layout_path, err, sizeof err) < 0 ||
 	    (sheet && calib_write_sheet(&layout, sheet, err, sizeof err) < 0))
 		return failed("%s", err);
-	printf("%s: %zu pits (%zu depths x %zu rows x %zu) and 4 fiducials on a %.1f x %.1f mm plate, %s dialect, "
+	fprintf(strcmp(output, "-") ? stdout : stderr,
+		"%s: %zu pits (%zu depths x %zu rows x %zu) and 4 fiducials on a %.1f x %.1f mm plate, %s dialect, "
 	       "estimated %.0f s on %s\n", output, layout.n_pits, layout.n_depths, layout.rows_per_depth,
 	       layout.pits_per_row, layout.width, layout.height, gcode_dialect_to_string(g.dialect),
 	       prog.estimate.total_s, m.name);

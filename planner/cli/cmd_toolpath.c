@@ -187,6 +187,12 @@ struct parsed {
 
 static void parsed_init(struct parsed *p, const char *command);
 
+/* Where a command's summary goes: stdout, unless the output itself does (-o -). */
+static FILE *summary_stream(const struct parsed *p)
+{
+	return p->output && !strcmp(p->output, "-") ? stderr : stdout;
+}
+
 /* What parse_args()'s non-zero result exits with: --help printed, a refused
  * command line, or an output that cannot be written. */
 static int parse_exit_status(int r)
@@ -312,7 +318,7 @@ int cmd_order(int argc, char **argv)
 	char err[512];
 	if (order_plan(&plan, &p.order, &rep, err, sizeof err) < 0)
 		return failed(p.command, "%s", err);
-	print_order_report(stdout, &rep, p.order.method);
+	print_order_report(summary_stream(&p), &rep, p.order.method);
 	order_budget_note(&rep, &p.order, err, sizeof err);
 	if (err[0])
 		fprintf(stderr, "pitmill order: %s\n", err);
@@ -361,7 +367,7 @@ int cmd_gcode(int argc, char **argv)
 	r = gcode_program_write(&prog_, p.output);
 	if (r < 0)
 		return failed(p.command, "cannot write %s: %s", p.output, strerror(-r));
-	printf("%s: %zu lines, %s dialect, estimated %.0f s on %s\n", p.output, prog_.n_lines,
+	fprintf(summary_stream(&p), "%s: %zu lines, %s dialect, estimated %.0f s on %s\n", p.output, prog_.n_lines,
 	       gcode_dialect_to_string(p.gcode.dialect), prog_.estimate.total_s, m.name);
 	return EXIT_OK;
 }
@@ -520,7 +526,8 @@ int cmd_stl(int argc, char **argv)
 		return failed(p.command, "%s", err);
 	r = stl_write(&mesh, p.output);
 	if (r >= 0)
-		printf("%s: %zu triangles, %zu pit%s, plate %.1f x %.1f x %.1f mm\n", p.output, mesh.n_tri, mesh.n_holes,
+		fprintf(summary_stream(&p), "%s: %zu triangles, %zu pit%s, plate %.1f x %.1f x %.1f mm\n", p.output,
+			mesh.n_tri, mesh.n_holes,
 		       mesh.n_holes == 1 ? "" : "s",
 		       plan.width, plan.height, thickness);
 	stl_mesh_free(&mesh);
