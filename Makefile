@@ -173,6 +173,8 @@ install-web: $(BUILD)/pitmill-web
 	install -d $(DESTDIR)$(PREFIX)/sbin $(DESTDIR)$(PREFIX)/share/pitmill/web
 	install -m 0755 $(BUILD)/pitmill-web $(DESTDIR)$(PREFIX)/sbin/
 	install -m 0644 web/static/* $(DESTDIR)$(PREFIX)/share/pitmill/web/
+	install -d $(DESTDIR)$(SYSCONFDIR)/pitmill
+	install -m 0644 etc/web.conf $(DESTDIR)$(SYSCONFDIR)/pitmill/web.conf.sample
 
 # ---------------------------------------------------------------- targets
 deps:

@@ -17,6 +17,7 @@
 #include "web/daemon_link.h"
 #include "common/fileio.h"
 #include "common/macro.h"
+#include "planner/output/gcode.h" /* GCODE_MIN_DEPTH: a header constant, nothing linked */
 #include "planner/plan_options.h"
 #include "protocol/base64.h"
 
@@ -173,7 +174,9 @@ static enum MHD_Result get_events(web_request_t *req)
 /* The job's plan as the plate canvas needs it: plate size, pit diameter and
  * [x, y, depth] of every pit in drilling order (a job's pits_done counts
  * pits from the start of that order), flat, in mm; and the albedo range
- * the pits span (the contrast the plan uses) and the deepest pit. */
+ * the pits span (the contrast the plan uses) and the deepest pit. Pits
+ * shallower than min_depth get no plunge in the program (they count in
+ * pits_done all the same): the canvas shows them as never cut. */
 static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
 {
 	char path[PATH_MAX];
@@ -212,11 +215,11 @@ static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
 	}
 	used += (size_t)snprintf(out + used, cap - used,
 				 "],\"width\":%.3f,\"height\":%.3f,\"diameter\":%.3f,\"albedo_min\":%.4f,\"albedo_max\":%.4f,"
-				 "\"depth_max\":%.4f}",
+				 "\"depth_max\":%.4f,\"min_depth\":%.4f}",
 				 json_number_value(json_object_get(plate, "width")),
 				 json_number_value(json_object_get(plate, "height")),
 				 json_number_value(json_object_get(json_object_get(plan, "pit"), "diameter")),
-				 n ? albedo_min : 0, n ? albedo_max : 0, depth_max);
+				 n ? albedo_min : 0, n ? albedo_max : 0, depth_max, GCODE_MIN_DEPTH);
 	json_decref(plan);
 	/* The parsed plan was large; give its memory back now, not at exit. */
 	malloc_trim(0);

@@ -23,13 +23,19 @@ export class Live {
     });
     // keyboard users reach the button too (Enter); space is the page-wide key below
     $('hold').addEventListener('keydown', (e) => e.key === 'Enter' && this.hold());
-    document.addEventListener('keydown', (e) => {
-      if (e.code !== 'Space' || e.repeat) return;
+    const spaceIsHold = (e) => {
       const t = e.target;
-      if (t instanceof HTMLInputElement || t instanceof HTMLTextAreaElement || t instanceof HTMLSelectElement) return;
+      return e.code === 'Space' &&
+        !(t instanceof HTMLInputElement || t instanceof HTMLTextAreaElement || t instanceof HTMLSelectElement);
+    };
+    document.addEventListener('keydown', (e) => {
+      if (!spaceIsHold(e)) return;
       e.preventDefault();
-      this.hold();
+      if (!e.repeat) this.hold();
     });
+    // A focused button (resume, after a click) would take the space's keyup
+    // as a press of its own: the space is the hold key and nothing else.
+    document.addEventListener('keyup', (e) => spaceIsHold(e) && e.preventDefault());
     $('resume').addEventListener('click', () => this.act('resume', this.jobId ? { job: this.jobId } : {}));
     $('cancel-live').addEventListener('click', () => {
       if (this.jobId && confirm(`Cancel job ${this.jobId}? The machine stops it safely.`))

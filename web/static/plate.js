@@ -6,12 +6,15 @@
 // only the pits drilled since the last one, on top of what is there, and a
 // 100,000-pit plate costs per frame only its new pits. The whole plate is
 // redrawn only for a new plan or a count that went down (a job restarted).
-// The tool is on a second canvas above, cleared and redrawn alone.
+// The tool is on a second canvas above, cleared and redrawn alone. A pit
+// shallower than the plan's min_depth gets no plunge: it is drawn faint and
+// never filled, so the filled pits are exactly the plunges the machine made.
 // Plan coordinates are millimetres with y up; the canvas's y runs down.
 
 const UNDRILLED = '#3a4150';
 const DRILLED = '#f2c14e';
 const PLATE = '#1d222b';
+const NOT_CUT = '#262b35';
 
 export class Plate {
   constructor(canvas, toolCanvas = null) {
@@ -79,6 +82,7 @@ export class Plate {
     c.fillStyle = PLATE;
     c.fillRect(this.ox, this.oy, p.width * this.scale, p.height * this.scale);
     this.pits(0, this.count, UNDRILLED);
+    this.pits(0, this.count, NOT_CUT, false);
     this.drawn = 0;
     if (this.wanted) {
       this.pits(0, this.wanted, DRILLED);
@@ -86,19 +90,22 @@ export class Plate {
     }
   }
 
-  // Pits [from, to) in one path and one fill: tiny ones as squares, which
-  // cost a fraction of an arc and look the same below two pixels.
-  pits(from, to, color) {
+  // Pits [from, to) that are cut (or, cut false, those that are not) in one
+  // path and one fill: tiny ones as squares, which cost a fraction of an arc
+  // and look the same below two pixels.
+  pits(from, to, color, cut = true) {
     const c = this.ctx, a = this.plan.pits, s = this.scale, r = this.radius, ox = this.ox;
-    const oy = this.oy + this.plan.height * s;
+    const oy = this.oy + this.plan.height * s, min = this.plan.min_depth ?? 0;
     c.fillStyle = color;
     if (r < 1.5) {
       const d = Math.max(1, 2 * r);
-      for (let i = from; i < to; i++) c.fillRect(ox + a[3 * i] * s - r, oy - a[3 * i + 1] * s - r, d, d);
+      for (let i = from; i < to; i++)
+        if ((a[3 * i + 2] >= min) === cut) c.fillRect(ox + a[3 * i] * s - r, oy - a[3 * i + 1] * s - r, d, d);
       return;
     }
     c.beginPath();
     for (let i = from; i < to; i++) {
+      if ((a[3 * i + 2] >= min) !== cut) continue;
       const x = ox + a[3 * i] * s, y = oy - a[3 * i + 1] * s;
       c.moveTo(x + r, y);
       c.arc(x, y, r, 0, 2 * Math.PI);

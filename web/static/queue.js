@@ -16,6 +16,8 @@ export class Queue {
     this.order = [];
     this.pending = false;
     this.thumbs = new Map(); // job id -> its preview link, made once: a preview never changes
+    this.rows = new Map();   // job id -> {state, tr, cells}
+    this.open = [];          // ids of unfinished jobs, queue order
   }
 
   thumb(j) {
@@ -67,31 +69,59 @@ export class Queue {
     }
   }
 
-  row(j, position) {
-    const p = j.progress || {};
-    const planning = 'fraction' in p;
-    const bar = planning
-      ? el('span', {}, `${p.stage} ${(100 * p.fraction).toFixed(0)} %`)
-      : el('span', {}, el('progress', { max: Math.max(1, j.pits_total), value: j.pits_done }), ` ${j.pits_done}/${j.pits_total}`);
-    const done = FINISHED.has(j.state);
-    const took = j.finished_usec ? duration((j.finished_usec - j.created_usec) / 1e6) : '–';
-    const eta = p.eta_seconds != null && !done ? duration(p.eta_seconds)
-      : j.state === 'planned' || j.state === 'awaiting_approval' ? `≈ ${duration(j.estimate_seconds)}` : '–';
-    const actions = el('span', { class: 'actions' });
-    if (!done) {
-      actions.append(
-        el('button', { title: 'earlier in the queue', onclick: () => this.act('move', { job: j.id, position: Math.max(1, position - 1) }) }, '↑'),
-        el('button', { title: 'later in the queue', onclick: () => this.act('move', { job: j.id, position: position + 1 }) }, '↓'));
-      if (j.state === 'awaiting_approval')
-        actions.append(el('button', { class: 'approve', onclick: () => this.act('approve', { job: j.id }) }, 'approve'));
-      actions.append(el('button', { class: 'danger cancel', onclick: () => confirm(`Cancel job ${j.id} (${j.name})?`) && this.act('cancel', { job: j.id }) }, 'cancel'));
+  // A job's row, made anew only when its state changes (its buttons do);
+  // progress, ETA and times change in place, so a button never vanishes
+  // under a pointer between press and release.
+  row(j) {
+    let r = this.rows.get(j.id);
+    if (!r || r.state !== j.state) {
+      const cells = Array.from({ length: 10 }, () => el('td'));
+      r = { state: j.state, tr: el('tr', { 'data-job': j.id, 'data-state': j.state }, ...cells), cells };
+      cells[0].textContent = String(j.id);
+      cells[1].textContent = j.name;
+      cells[2].append(el('span', { class: `state ${j.state}` }, j.state));
+      if (j.reason) cells[2].append(el('small', {}, ` ${j.reason}`));
+      const preview = this.thumb(j);
+      if (preview) cells[8].append(preview);
+      cells[9].append(this.actions(j));
+      this.rows.get(j.id)?.tr.replaceWith(r.tr);
+      this.rows.set(j.id, r);
     }
-    const preview = this.thumb(j);
-    return el('tr', { 'data-job': j.id, 'data-state': j.state },
-      el('td', {}, String(j.id)), el('td', {}, j.name),
-      el('td', {}, el('span', { class: `state ${j.state}` }, j.state), j.reason ? el('small', {}, ` ${j.reason}`) : null),
-      el('td', {}, bar), el('td', {}, eta), el('td', {}, clock(j.created_usec)), el('td', {}, clock(j.finished_usec)),
-      el('td', {}, took), el('td', {}, preview), el('td', {}, actions));
+    const p = j.progress || {};
+    const done = FINISHED.has(j.state);
+    const c = r.cells;
+    if ('fraction' in p) {
+      c[3].textContent = `${p.stage} ${(100 * p.fraction).toFixed(0)} %`;
+    } else {
+      let bar = c[3].querySelector('progress');
+      if (!bar) {
+        c[3].replaceChildren(bar = el('progress'), el('span'));
+      }
+      bar.max = Math.max(1, j.pits_total);
+      bar.value = j.pits_done;
+      c[3].lastChild.textContent = ` ${j.pits_done}/${j.pits_total}`;
+    }
+    c[4].textContent = p.eta_seconds != null && !done ? duration(p.eta_seconds)
+      : j.state === 'planned' || j.state === 'awaiting_approval' ? `≈ ${duration(j.estimate_seconds)}` : '–';
+    c[5].textContent = clock(j.created_usec);
+    c[6].textContent = clock(j.finished_usec);
+    c[7].textContent = j.finished_usec ? duration((j.finished_usec - j.created_usec) / 1e6) : '–';
+    return r.tr;
+  }
+
+  // Queue positions are looked up when a button is pressed: the order may
+  // have changed since the row was made.
+  actions(j) {
+    const box = el('span', { class: 'actions' });
+    if (FINISHED.has(j.state)) return box;
+    const position = () => this.open.indexOf(j.id) + 1;
+    box.append(
+      el('button', { title: 'earlier in the queue', onclick: () => this.act('move', { job: j.id, position: Math.max(1, position() - 1) }) }, '↑'),
+      el('button', { title: 'later in the queue', onclick: () => this.act('move', { job: j.id, position: position() + 1 }) }, '↓'));
+    if (j.state === 'awaiting_approval')
+      box.append(el('button', { class: 'approve', onclick: () => this.act('approve', { job: j.id }) }, 'approve'));
+    box.append(el('button', { class: 'danger cancel', onclick: () => confirm(`Cancel job ${j.id} (${j.name})?`) && this.act('cancel', { job: j.id }) }, 'cancel'));
+    return box;
   }
 
   render() {
@@ -99,6 +129,9 @@ export class Queue {
     const all = this.order.map((id) => this.jobs.get(id)).filter(Boolean);
     const open = all.filter((j) => !FINISHED.has(j.state));
     const history = all.filter((j) => FINISHED.has(j.state)).sort((a, b) => b.finished_usec - a.finished_usec);
-    $('jobs').replaceChildren(...open.map((j, i) => this.row(j, i + 1)), ...history.map((j) => this.row(j, 0)));
+    this.open = open.map((j) => j.id);
+    const trs = [...open, ...history].map((j) => this.row(j));
+    const body = $('jobs');
+    if (trs.length !== body.children.length || trs.some((tr, i) => body.children[i] !== tr)) body.replaceChildren(...trs);
   }
 }
