@@ -330,8 +330,9 @@ static enum MHD_Result post_submit(web_request_t *req)
 /* The protocol commands a page may send as POST /api/cmd/NAME with a JSON
  * object body of the command's arguments, and the web role each needs. */
 static const struct { const char *cmd; enum web_role role; } commands[] = {
-	{ "hold", ROLE_OPERATOR },   { "resume", ROLE_OPERATOR }, { "cancel", ROLE_OPERATOR },
-	{ "approve", ROLE_OPERATOR }, { "move", ROLE_OPERATOR },
+	{ "hold", ROLE_OPERATOR },    { "resume", ROLE_OPERATOR }, { "cancel", ROLE_OPERATOR },
+	{ "approve", ROLE_OPERATOR }, { "move", ROLE_OPERATOR },   { "machine", ROLE_OPERATOR },
+	{ "ready", ROLE_OPERATOR },
 };
 
 static enum MHD_Result post_command(web_request_t *req)

@@ -21,8 +21,14 @@ function notify(text, isError = false) {
   messageTimer = setTimeout(() => (m.hidden = true), isError ? 10000 : 4000);
 }
 
+let lastStatus = {};   // the daemon's status as last seen; machine events update its machine
 const live = new Live(notify);
-const machine = new Machine();
+const machine = new Machine(notify);
+machine.onMachine = (m) => {
+  lastStatus = { ...lastStatus, machine: m };
+  machine.show(lastStatus);
+  live.tool(m);
+};
 const queue = new Queue(notify);
 const submit = new Submit(notify);
 
@@ -40,6 +46,7 @@ async function refreshAll() {
 }
 
 function onStatus(status) {
+  lastStatus = status;
   machine.show(status);
   live.show(status.job ?? null);
   live.tool(status.machine);
@@ -68,6 +75,7 @@ function follow() {
       submit.onProgress(ev);
     },
     alarm: (ev) => machine.onAlarm(ev),
+    machine: (ev) => machine.onMachine(ev.machine),
     queue: () => api.jobs().then((j) => queue.set(j)),
     resync: () => refreshAll(),
   }, (up) => setLink(up));
