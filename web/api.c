@@ -7,11 +7,12 @@
  * repeats none of those checks; it checks only what is its own business —
  * who the web user is and what their role lets them ask (server.h).
  *
- * Two routes read a job's files: the pit positions for the plate canvas
+ * One route reads a job's file: the pit positions for the plate canvas
  * (plan.json, in the spool directory the daemon names in its `job` reply —
- * the protocol has no command that returns them, and the plan is large),
- * and nothing else. pitmill-web therefore runs on the daemon's machine with
- * read access to the spool (pitmill-web.service: the pitmill group).
+ * the protocol has no command that returns them, and the plan is large);
+ * the watcher reads the running job's journal (web/journal.h). pitmill-web
+ * therefore runs on the daemon's machine with read access to the spool
+ * (pitmill-web.service: the pitmill group).
  */
 #include "web/server.h"
 #include "web/daemon_link.h"

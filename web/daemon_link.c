@@ -77,9 +77,8 @@ int daemon_link_next(daemon_link_t *l, int timeout_ms, json_t **msg)
 		}
 		if (r == 1)
 			continue;
-		long long left = deadline - now_ms();
-		if (left <= 0)
-			return -ETIMEDOUT;
+		/* timeout 0 still reads what has arrived */
+		long long left = MAX(0, deadline - now_ms());
 		struct pollfd p = { .fd = l->fd, .events = POLLIN };
 		r = poll(&p, 1, (int)left);
 		if (r < 0 && errno == EINTR)

@@ -3,6 +3,7 @@
  */
 #include "web/watcher.h"
 #include "web/daemon_link.h"
+#include "web/journal.h"
 #include "common/log.h"
 #include "common/macro.h"
 
@@ -82,7 +83,40 @@ typedef struct watch_state {
 	watcher_t *w;
 	long long status_due;   /* when to ask for status next; 0 = not planned */
 	bool moving;
+	unsigned want_job;      /* the job on the machine, whose journal to follow (0: none) */
+	unsigned followed_job;  /* the one journal_follow was last asked for */
+	journal_follower_t journal;
 } watch_state_t;
+
+static bool on_machine(const char *state)
+{
+	return state && (!strcmp(state, "running") || !strcmp(state, "held") || !strcmp(state, "stopped"));
+}
+
+static void publish_pits(watch_state_t *st)
+{
+	json_t *data = json_pack("{s:I,s:I}", "job", (json_int_t)st->journal.job, "pits_done",
+				 (json_int_t)st->journal.pits_done);
+	publish(st->w, sse_text("pits", data));
+	json_decref(data);
+}
+
+/* A job object from a status or a job event: follow its journal while it
+ * is on the machine; once it leaves, read the journal's last lines. */
+static void note_job(watch_state_t *st, const json_t *job)
+{
+	json_int_t id = json_integer_value(json_object_get(job, "id"));
+	const char *state = json_string_value(json_object_get(job, "state"));
+	if (!id)
+		return;
+	if (on_machine(state)) {
+		st->want_job = (unsigned)id;
+	} else if ((unsigned)id == st->want_job) {
+		if (st->journal.job == st->want_job && journal_read(&st->journal) > 0)
+			publish_pits(st);
+		st->want_job = 0;
+	}
+}
 
 static void on_event(json_t *event, void *userdata)
 {
@@ -93,6 +127,8 @@ static void on_event(json_t *event, void *userdata)
 		if (!st->status_due || st->status_due > due)
 			st->status_due = due;
 	}
+	if (name && !strcmp(name, "job"))
+		note_job(st, json_object_get(event, "job"));
 	if (name) {
 		json_t *data = json_deep_copy(event);
 		json_object_del(data, "class");
@@ -117,18 +153,76 @@ static int ask_status(watch_state_t *st, daemon_link_t *l)
 	if (r < 0)
 		return r;
 	st->moving = machine_moving(reply);
+	json_t *job = json_object_get(reply, "job");
+	if (json_is_object(job))
+		note_job(st, job);
+	else
+		st->want_job = 0;
 	set_status(st->w, reply, true);
 	json_decref(reply);
 	st->status_due = st->moving ? now_ms() + STATUS_WHILE_MOVING_MS : 0;
 	return 0;
 }
 
-/* True when the stop pipe has a byte: pitmill-web is stopping. */
-static bool wait_readable(watcher_t *w, int fd, int timeout_ms)
+/* Waits up to timeout_ms for the stop pipe; true when pitmill-web is stopping. */
+static bool wait_for_stop(watcher_t *w, int timeout_ms)
 {
-	struct pollfd p[2] = { { .fd = w->wake_fd[0], .events = POLLIN }, { .fd = fd, .events = POLLIN } };
-	poll(p, fd >= 0 ? 2 : 1, timeout_ms);
-	return p[0].revents != 0;
+	struct pollfd p = { .fd = w->wake_fd[0], .events = POLLIN };
+	return poll(&p, 1, timeout_ms) > 0;
+}
+
+/* Follows the journal of the job now on the machine (its spool directory
+ * from a `job` request), or none. */
+static int retarget(watch_state_t *st, daemon_link_t *l)
+{
+	unsigned job = st->want_job;
+	st->followed_job = job;
+	journal_stop(&st->journal);
+	if (!job)
+		return 0;
+	json_t *reply;
+	int r = daemon_link_call(l, "job", json_pack("{s:I}", "job", (json_int_t)job), -1, on_event, st, &reply);
+	if (r < 0)
+		return r;
+	const char *spool = json_string_value(json_object_get(json_object_get(reply, "job"), "spool"));
+	int f = spool ? journal_follow(&st->journal, job, spool) : -ENOENT;
+	if (f < 0)
+		log_warning(f, "watcher: cannot follow job %u's journal in %s: %s; drilled pits show with the progress "
+			    "events only", job, spool ? spool : "(no spool in the job reply)", strerror(-f));
+	else if (st->journal.pits_done)
+		publish_pits(st);
+	json_decref(reply);
+	return 0;
+}
+
+/* Waits for the daemon, the journal or the status deadline, and handles
+ * what came. A negative errno when the connection is lost. */
+static int follow_once(watch_state_t *st, daemon_link_t *l)
+{
+	if (st->want_job != st->followed_job) {
+		int r = retarget(st, l);
+		if (r < 0)
+			return r;
+	}
+	int timeout = st->status_due ? (int)MAX(0, st->status_due - now_ms()) : 60000;
+	struct pollfd p[2] = { { .fd = l->fd, .events = POLLIN }, { .fd = st->journal.inotify_fd, .events = POLLIN } };
+	if (poll(p, st->journal.inotify_fd >= 0 ? 2 : 1, timeout) < 0 && errno != EINTR)
+		return negative_errno();
+	if (st->journal.inotify_fd >= 0 && p[1].revents && journal_read(&st->journal) > 0)
+		publish_pits(st);
+	/* every message that has arrived, including lines already buffered */
+	for (;;) {
+		json_t *msg;
+		int r = daemon_link_next(l, 0, &msg);
+		if (r == -ETIMEDOUT)
+			break;
+		if (r < 0)
+			return r;
+		on_event(msg, st);
+	}
+	if (st->status_due && now_ms() >= st->status_due)
+		return ask_status(st, l);
+	return 0;
 }
 
 /* One connection's life: watch, then events until it breaks. */
@@ -141,6 +235,7 @@ static void follow(watcher_t *w)
 		return;
 	}
 	watch_state_t st = { .w = w };
+	journal_init(&st.journal);
 	json_t *reply;
 	r = daemon_link_call(&l, "watch", NULL, -1, on_event, &st, &reply);
 	if (r == 0 && daemon_reply_error_code(reply)) {
@@ -160,19 +255,14 @@ static void follow(watcher_t *w)
 	/* watch answers {"status": {...as status answers...}} */
 	json_t *status = json_object_get(reply, "status");
 	st.moving = machine_moving(status);
+	if (json_is_object(json_object_get(status, "job")))
+		note_job(&st, json_object_get(status, "job"));
 	set_status(w, status, true);
 	json_decref(reply);
 	if (st.moving)
 		st.status_due = now_ms() + STATUS_WHILE_MOVING_MS;
 	while (r >= 0) {
-		json_t *msg;
-		int timeout = st.status_due ? (int)MAX(0, st.status_due - now_ms()) : 60000;
-		r = daemon_link_next(&l, timeout, &msg);
-		if (r == 0) {
-			on_event(msg, &st);
-		} else if (r == -ETIMEDOUT) {
-			r = st.status_due ? ask_status(&st, &l) : 0;
-		}
+		r = follow_once(&st, &l);
 		pthread_mutex_lock(&w->lock);
 		bool stopping = w->stopping;
 		pthread_mutex_unlock(&w->lock);
@@ -184,6 +274,7 @@ static void follow(watcher_t *w)
 	pthread_mutex_unlock(&w->lock);
 	if (r < 0 && !w->stopping)
 		log_warning(r, "watcher: lost pitmilld's event stream: %s; reconnecting", strerror(-r));
+	journal_stop(&st.journal);
 	daemon_link_close(&l);
 }
 
@@ -199,7 +290,7 @@ static void *watcher_main(void *userdata)
 			break;
 		if (was_connected || !have_snapshot)
 			set_status(w, NULL, false);
-		if (wait_readable(w, -1, RECONNECT_MS))
+		if (wait_for_stop(w, RECONNECT_MS))
 			break;
 	}
 	return NULL;

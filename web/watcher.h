@@ -15,6 +15,8 @@
  * event, so the page can show the tool moving. When the connection is lost
  * the watcher says so (`daemon` event, connected false) and reconnects
  * every second; the `watch` reply after a reconnect is again a `status`.
+ * While a job is on the machine the watcher also follows its pit journal
+ * (web/journal.h) and publishes each growth as a `pits` event.
  */
 #ifndef PITMILL_WEB_WATCHER_H
 #define PITMILL_WEB_WATCHER_H

@@ -76,7 +76,7 @@ export function submit(file, params) {
 // reconnects by itself; every (re)connection starts with a `status`.
 export function events(handlers, onLink) {
   const source = new EventSource('/api/events');
-  for (const name of ['status', 'job', 'progress', 'machine', 'alarm', 'queue', 'resync'])
+  for (const name of ['status', 'job', 'progress', 'pits', 'machine', 'alarm', 'queue', 'resync'])
     source.addEventListener(name, (e) => handlers[name]?.(JSON.parse(e.data)));
   source.onopen = () => onLink(true);
   source.onerror = () => onLink(false);

@@ -74,6 +74,7 @@ function follow() {
       live.onProgress(ev);
       submit.onProgress(ev);
     },
+    pits: (ev) => live.onPits(ev),
     alarm: (ev) => machine.onAlarm(ev),
     machine: (ev) => machine.onMachine(ev.machine),
     queue: () => api.jobs().then((j) => queue.set(j)),

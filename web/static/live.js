@@ -71,6 +71,7 @@ export class Live {
     $('live').dataset.state = job.state;
     if (job.id !== this.jobId) {
       this.jobId = job.id;
+      this.pitsDone = 0;
       this.plate.clear();
       const id = job.id;
       this.loading = api.pits(id).then((plan) => {
@@ -83,16 +84,32 @@ export class Live {
 
   // {pits_done, pits_total, pits_per_second?, eta_seconds?}
   progress(p) {
-    this.plate.setDone(p.pits_done);
-    $('live-progress').max = Math.max(1, p.pits_total);
-    $('live-progress').value = p.pits_done;
-    $('live-pits').textContent = `${p.pits_done} / ${p.pits_total}`;
-    $('live-rate').textContent = p.pits_per_second ? `${p.pits_per_second.toFixed(1)} pits/s` : '–';
-    $('live-eta').textContent = p.eta_seconds != null ? duration(p.eta_seconds) : '–';
+    this.total = p.pits_total;
+    if (p.pits_per_second !== undefined)
+      $('live-rate').textContent = p.pits_per_second ? `${p.pits_per_second.toFixed(1)} pits/s` : '–';
+    if (p.eta_seconds !== undefined || p.pits_per_second !== undefined)
+      $('live-eta').textContent = p.eta_seconds != null ? duration(p.eta_seconds) : '–';
+    this.done(p.pits_done);
+  }
+
+  // The drilled count only grows while a job is on the machine; the
+  // journal's `pits` events and the `progress` events both carry it, and
+  // either may be the newer, so the larger wins.
+  done(n) {
+    this.pitsDone = Math.max(this.pitsDone ?? 0, n);
+    const total = this.total ?? 0;
+    this.plate.setDone(this.pitsDone);
+    $('live-progress').max = Math.max(1, total);
+    $('live-progress').value = this.pitsDone;
+    $('live-pits').textContent = `${this.pitsDone} / ${total}`;
   }
 
   onProgress(ev) {
     if (ev.job === this.jobId && ev.progress && 'pits_done' in ev.progress) this.progress(ev.progress);
+  }
+
+  onPits(ev) {
+    if (ev.job === this.jobId) this.done(ev.pits_done);
   }
 
   tool(machine) {
