@@ -13,8 +13,8 @@
 
 const UNDRILLED = '#3a4150';
 const DRILLED = '#f2c14e';
-const PLATE = '#1d222b';
-const NOT_CUT = '#262b35';
+const PLATE = '#262c38';
+const NOT_CUT = '#2c3340';
 
 export class Plate {
   constructor(canvas, toolCanvas = null) {
