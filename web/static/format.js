@@ -28,3 +28,17 @@ export function el(tag, props = {}, ...children) {
 }
 
 export const FINISHED = new Set(['completed', 'failed', 'cancelled']);
+
+// fn, called at the next animation frame however often this is asked for
+// before it: many events, one redraw.
+export function onceAFrame(fn) {
+  let pending = false;
+  return () => {
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(() => {
+      pending = false;
+      fn();
+    });
+  };
+}

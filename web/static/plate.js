@@ -11,6 +11,8 @@
 // never filled, so the filled pits are exactly the plunges the machine made.
 // Plan coordinates are millimetres with y up; the canvas's y runs down.
 
+import { onceAFrame } from './format.js';
+
 const UNDRILLED = '#3a4150';
 const DRILLED = '#f2c14e';
 const PLATE = '#262c38';
@@ -24,7 +26,7 @@ export class Plate {
     this.plan = null;
     this.drawn = 0;      // pits drawn as drilled
     this.wanted = 0;     // pits the daemon says are drilled
-    this.pending = false;
+    this.schedule = onceAFrame(() => this.frame());
   }
 
   // plan: {width, height, diameter, pits: [x, y, depth, ...]} (mm)
@@ -55,15 +57,6 @@ export class Plate {
   setTool(x, y) {
     this.toolAt = x == null ? null : [x, y];
     this.schedule();
-  }
-
-  schedule() {
-    if (this.pending) return;
-    this.pending = true;
-    requestAnimationFrame(() => {
-      this.pending = false;
-      this.frame();
-    });
   }
 
   frame() {

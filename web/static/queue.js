@@ -4,7 +4,7 @@
 // a frame.
 
 import * as api from './api.js';
-import { clock, duration, el, FINISHED } from './format.js';
+import { clock, duration, el, FINISHED, onceAFrame } from './format.js';
 
 const $ = (id) => document.getElementById(id);
 const HAS_PREVIEW = new Set(['planned', 'awaiting_approval', 'running', 'held', 'stopped', 'completed']);
@@ -14,7 +14,7 @@ export class Queue {
     this.notify = notify;
     this.jobs = new Map();
     this.order = [];
-    this.pending = false;
+    this.schedule = onceAFrame(() => this.render());
     this.thumbs = new Map(); // job id -> its preview link, made once: a preview never changes
     this.rows = new Map();   // job id -> {state, tr, cells}
     this.open = [];          // ids of unfinished jobs, queue order
@@ -49,15 +49,6 @@ export class Queue {
     j.progress = ev.progress;
     if ('pits_done' in ev.progress) j.pits_done = ev.progress.pits_done;
     this.schedule();
-  }
-
-  schedule() {
-    if (this.pending) return;
-    this.pending = true;
-    requestAnimationFrame(() => {
-      this.pending = false;
-      this.render();
-    });
   }
 
   async act(cmd, args) {
