@@ -336,6 +336,42 @@ static const struct { const char *cmd; enum web_role role; } commands[] = {
 	{ "ready", ROLE_OPERATOR },
 };
 
+/* A continuous jog keeps its connection (web/jog.h); its jog_stop goes on
+ * that connection. Returns true when it handled the request. */
+static bool jog_command(web_request_t *req, json_t *args, const char *what, enum MHD_Result *res)
+{
+	const char *action = json_string_value(json_object_get(args, "action"));
+	json_t *reply = NULL;
+	int r;
+	if (action && !strcmp(action, "jog") && json_is_true(json_object_get(args, "continuous"))) {
+		char busy[64];
+		r = jog_begin(&req->srv->jog, req->session.user, json_incref(args), &reply, busy, sizeof busy);
+		if (r == -EBUSY) {
+			log_action(req, what, "refused: another continuous jog runs");
+			*res = reply_error(req, 409, "bad_state", "%s is jogging the machine; wait until they let go", busy);
+			return true;
+		}
+	} else if (action && !strcmp(action, "jog_stop")) {
+		r = jog_end(&req->srv->jog, &reply);
+		if (r == -ENOENT)
+			return false; /* no jog of ours: the daemon stops whichever runs */
+	} else {
+		return false;
+	}
+	const char *code = r < 0 ? "daemon unreachable" : daemon_reply_error_code(reply);
+	log_action(req, what, code ? code : "ok");
+	*res = reply_daemon(req, r, reply);
+	return true;
+}
+
+static enum MHD_Result post_jog_alive(web_request_t *req)
+{
+	if (jog_keep(&req->srv->jog) < 0)
+		return reply_error(req, 409, "bad_state", "no continuous jog runs (it ended: released, stopped by the "
+				   "machine, or its keep-alive came too late)");
+	return reply_json(req, 200, json_pack("{s:b}", "ok", 1));
+}
+
 static enum MHD_Result post_command(web_request_t *req)
 {
 	const char *cmd = req->tail;
@@ -354,6 +390,11 @@ static enum MHD_Result post_command(web_request_t *req)
 	_cleanup_free_ char *args_text = json_dumps(args, JSON_COMPACT);
 	char what[256];
 	snprintf(what, sizeof what, "%s %.200s", cmd, args_text ? args_text : "");
+	enum MHD_Result res;
+	if (!strcmp(cmd, "machine") && jog_command(req, args, what, &res)) {
+		json_decref(args);
+		return res;
+	}
 	json_t *reply;
 	int r = daemon_link_once(req->srv->cfg->socket_path, cmd, args, -1, &reply);
 	const char *code = r < 0 ? "daemon unreachable" : daemon_reply_error_code(reply);
@@ -372,5 +413,6 @@ const web_route_t api_routes[] = {
 	{ "GET", "/api/events", ROLE_VIEWER, false, get_events },
 	{ "POST", "/api/submit", ROLE_SUBMIT, true, post_submit },
 	{ "POST", "/api/cmd/", ROLE_VIEWER, false, post_command },
+	{ "POST", "/api/jog/alive", ROLE_OPERATOR, false, post_jog_alive },
 	{ NULL, NULL, ROLE_NONE, false, NULL },
 };

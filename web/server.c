@@ -449,6 +449,8 @@ int web_server_start(web_server_t *srv, const web_config_t *cfg)
 		srv->tls = true;
 	}
 	r = watcher_start(&srv->watcher, cfg->socket_path);
+	if (r == 0)
+		r = jog_holder_start(&srv->jog, cfg->socket_path);
 	if (r < 0)
 		return r;
 	unsigned flags = MHD_USE_THREAD_PER_CONNECTION | MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_ERROR_LOG |
@@ -464,6 +466,7 @@ int web_server_start(web_server_t *srv, const web_config_t *cfg)
 	if (!srv->mhd) {
 		fprintf(stderr, "pitmill-web: cannot listen on %s (in use, or not an address of this machine?)\n",
 			cfg->listen);
+		jog_holder_stop(&srv->jog);
 		watcher_stop(&srv->watcher);
 		watcher_free(&srv->watcher);
 		return -EADDRINUSE;
@@ -478,6 +481,7 @@ void web_server_stop(web_server_t *srv)
 {
 	watcher_stop(&srv->watcher);   /* streams end: their threads can be joined */
 	MHD_stop_daemon(srv->mhd);
+	jog_holder_stop(&srv->jog);    /* a jog still running ends with its connection */
 	watcher_free(&srv->watcher);
 	accounts_free(&srv->accounts);
 	free(srv->tls_cert_pem);

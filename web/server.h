@@ -22,6 +22,7 @@
 #define PITMILL_WEB_SERVER_H
 
 #include "web/accounts.h"
+#include "web/jog.h"
 #include "web/watcher.h"
 
 #include <jansson.h>
@@ -43,6 +44,7 @@ typedef struct web_server {
 	const web_config_t *cfg;
 	accounts_t accounts;
 	watcher_t watcher;
+	jog_holder_t jog;
 	struct MHD_Daemon *mhd;
 	bool tls;
 	char *tls_cert_pem, *tls_key_pem; /* kept while the listener runs */

@@ -7,10 +7,15 @@
 //
 // The jog pad moves by the chosen step from the work position last
 // reported, with `goto` on that one axis: the daemon lifts to the safe
-// height before any XY move from below it, so a jog never drags the tool
-// across the plate. The protocol has no continuous jog or probing touch-off
-// yet; Z touch-off here is the manual one (jog down onto the surface, then
-// zero Z).
+// height before any XY move from below it, so a step never drags the tool
+// across the plate. "hold" mode jogs continuously while the button is
+// held: the start (`jog`, continuous) goes out on pointer-down, a keep-alive
+// every 100 ms while held, and `jog_stop` on release, on leaving the
+// button, or when the page loses focus; pitmill-web ends a jog whose
+// keep-alive stops coming (web/jog.h), so a vanished page cannot leave the
+// machine moving. The stop is sent only once the start has been answered,
+// so it can never overtake it. Z touch-off probes down onto the touch
+// plate (`probe`); "Z = 0 here" is the manual one.
 
 import * as api from './api.js';
 import { el, mm } from './format.js';
@@ -36,7 +41,8 @@ export function alarmAdvice(code, text) {
   return a ? { what: a[0], todo: a[1] } : { what: text || `alarm ${code}`, todo: 'see the controller manual, then unlock ($X)' };
 }
 
-const STEPS = [0.01, 0.1, 1, 10];
+const STEPS = [0.01, 0.1, 1, 10, 'hold'];
+const KEEPALIVE_MS = 100;
 
 export class Machine {
   constructor(notify) {
@@ -74,15 +80,54 @@ export class Machine {
     this.act(what, 'machine', () => ({ action: 'goto', [axis]: Math.round((this.wpos[i] + sign * step) * 1000) / 1000 }));
   }
 
+  // Hold mode: runs while the button is held.
+  startJog(axis, sign) {
+    if (this.jogging) return;
+    const what = `jog ${axis.toUpperCase()}${sign > 0 ? '+' : '-'}`;
+    const feed = Number(document.getElementById('jog-feed').value);
+    const args = { action: 'jog', continuous: true, [axis]: sign };
+    if (feed > 0) args.feed = feed;
+    const started = api.command('machine', args).then(() => {
+      this.keepalive = setInterval(() => api.call('POST', '/api/jog/alive', {}).catch(() => this.stopJog()), KEEPALIVE_MS);
+      return true;
+    }, (e) => {
+      this.notify(`${what}: ${e.message}`, true);
+      return false;
+    });
+    this.jogging = started;
+  }
+
+  stopJog() {
+    const started = this.jogging;
+    if (!started) return;
+    this.jogging = null;
+    clearInterval(this.keepalive);
+    started.then((ran) => ran && api.command('machine', { action: 'jog_stop' })
+      .then((r) => r.machine && this.onMachine?.(r.machine))
+      .catch((e) => this.notify(`jog stop: ${e.message}`, true)));
+  }
+
   buildControls() {
     const b = (label, title, fn, cls) => el('button', { title, class: cls, onclick: fn }, label);
-    const jogButton = (axis, sign) =>
-      b(`${axis.toUpperCase()}${sign > 0 ? '+' : '−'}`, `jog ${axis.toUpperCase()} by the step`, () => this.jog(axis, sign), `jog jog-${axis}${sign > 0 ? 'p' : 'm'}`);
+    const jogButton = (axis, sign) => {
+      const button = b(`${axis.toUpperCase()}${sign > 0 ? '+' : '−'}`, `jog ${axis.toUpperCase()} by the step, or while held`,
+        () => this.step !== 'hold' && this.jog(axis, sign), `jog jog-${axis}${sign > 0 ? 'p' : 'm'}`);
+      button.addEventListener('pointerdown', (e) => {
+        if (this.step !== 'hold') return;
+        button.setPointerCapture?.(e.pointerId);
+        this.startJog(axis, sign);
+      });
+      for (const ev of ['pointerup', 'pointercancel', 'lostpointercapture', 'pointerleave']) button.addEventListener(ev, () => this.stopJog());
+      return button;
+    };
+    window.addEventListener('blur', () => this.stopJog());
+    document.addEventListener('visibilitychange', () => document.hidden && this.stopJog());
     const steps = el('div', { class: 'steps', role: 'radiogroup', 'aria-label': 'jog step' },
       ...STEPS.map((s) => el('label', {}, el('input', {
         type: 'radio', name: 'jog-step', value: s, checked: s === this.step,
         onchange: () => (this.step = s),
-      }), ` ${s} mm`)));
+      }), s === 'hold' ? ' hold to move' : ` ${s} mm`)),
+      el('label', {}, 'at ', el('input', { id: 'jog-feed', type: 'number', min: 1, max: 50000, step: 'any', placeholder: 'default', class: 'feed' }), ' mm/min'));
     const pad = el('div', { class: 'jog-pad' },
       el('span'), jogButton('y', 1), el('span'), jogButton('z', 1),
       jogButton('x', -1), el('span', { class: 'jog-center' }, 'XY'), jogButton('x', 1), el('span'),
@@ -95,7 +140,8 @@ export class Machine {
       el('h3', {}, 'Work zero'),
       el('div', { class: 'row' },
         b('X Y = 0 here', 'set the work zero of X and Y to the tool\'s position', () => this.act('zero X Y', 'machine', { action: 'zero', axes: 'xy' }), 'zero-xy'),
-        b('Z touch-off: Z = 0 here', 'with the tool just touching the plate\'s surface (jog down onto it), make that Z 0', () => this.act('Z touch-off', 'machine', { action: 'zero', axes: 'z' }), 'zero-z')),
+        b('Z touch-off (probe)', 'probe down onto the touch plate; Z 0 becomes the surface it lies on', () => this.act('Z touch-off', 'machine', { action: 'probe' }), 'probe'),
+        b('Z = 0 here', 'with the tool just touching the plate\'s surface (jog down onto it), make that Z 0', () => this.act('zero Z', 'machine', { action: 'zero', axes: 'z' }), 'zero-z')),
       el('h3', {}, 'Plate'),
       el('div', { class: 'row' },
         b('fresh plate loaded', 'a new plate is on the machine: the next job may start', () => this.act('fresh plate', 'ready', {}), 'ready')));
