@@ -17,6 +17,7 @@ export class Queue {
     this.schedule = onceAFrame(() => this.render());
     this.thumbs = new Map(); // job id -> its preview link, made once: a preview never changes
     this.rows = new Map();   // job id -> {state, tr, cells}
+    this.details = new Map(); // job id -> its open details row
     this.open = [];          // ids of unfinished jobs, queue order
   }
 
@@ -69,7 +70,7 @@ export class Queue {
       const cells = Array.from({ length: 10 }, () => el('td'));
       r = { state: j.state, tr: el('tr', { 'data-job': j.id, 'data-state': j.state }, ...cells), cells };
       cells[0].textContent = String(j.id);
-      cells[1].textContent = j.name;
+      cells[1].append(el('button', { class: 'link', title: 'details and metrics', onclick: () => this.toggle(j.id) }, j.name));
       cells[2].append(el('span', { class: `state ${j.state}` }, j.state));
       if (j.reason) cells[2].append(el('small', {}, ` ${j.reason}`));
       const preview = this.thumb(j);
@@ -100,6 +101,35 @@ export class Queue {
     return r.tr;
   }
 
+  // A job's figures: what the planner measured, the estimate and the time it took.
+  async toggle(id) {
+    if (this.details.has(id)) {
+      this.details.delete(id);
+      this.schedule();
+      return;
+    }
+    const tr = el('tr', { class: 'details', 'data-details': id }, el('td', { colspan: 10 }, 'loading…'));
+    this.details.set(id, tr);
+    this.schedule();
+    try {
+      const j = await api.job(id);
+      const m = j.metrics || {}, pl = m.planner || {}, est = m.estimate || {}, ord = m.order || {};
+      const took = j.finished_usec ? (j.finished_usec - j.created_usec) / 1e6 : null;
+      const facts = [
+        ['pits', `${j.pits_done} of ${j.pits_total} drilled`],
+        ['plate', `${j.params.size} mm, ${j.params.material}, ${j.params.method}`],
+        ['options', Object.entries(j.params.options || {}).map(([k, v]) => `${k} ${v}`).join(', ') || 'defaults'],
+        ['estimate', est.total_s != null ? `${duration(est.total_s)} (cutting ${duration(est.cutting_s)}, travel ${duration(est.travel_s)})` : '–'],
+        ['took', took != null ? `${duration(took)} from submit to ${j.state}` : '–'],
+        ['drilling path', ord.length_mm != null ? `${ord.length_mm.toFixed(0)} mm (${ord.ratio.toFixed(3)} × the bound)` : '–'],
+        ['image error', pl.rmse != null ? `rmse ${pl.rmse.toFixed(4)}, as seen ${pl['rmse_eye_0.5']?.toExponential(2) ?? '–'}, SSIM ${pl['ssim_eye_0.5']?.toFixed(4) ?? '–'}` : '–'],
+      ];
+      tr.firstChild.replaceChildren(el('dl', { class: 'facts' }, ...facts.flatMap(([k, v]) => [el('dt', {}, k), el('dd', {}, v)])));
+    } catch (e) {
+      tr.firstChild.textContent = `job ${id}: ${e.message}`;
+    }
+  }
+
   // Queue positions are looked up when a button is pressed: the order may
   // have changed since the row was made.
   actions(j) {
@@ -121,7 +151,7 @@ export class Queue {
     const open = all.filter((j) => !FINISHED.has(j.state));
     const history = all.filter((j) => FINISHED.has(j.state)).sort((a, b) => b.finished_usec - a.finished_usec);
     this.open = open.map((j) => j.id);
-    const trs = [...open, ...history].map((j) => this.row(j));
+    const trs = [...open, ...history].flatMap((j) => [this.row(j), this.details.get(j.id)].filter(Boolean));
     const body = $('jobs');
     if (trs.length !== body.children.length || trs.some((tr, i) => body.children[i] !== tr)) body.replaceChildren(...trs);
   }
