@@ -414,6 +414,15 @@ static void mhd_log(void *cls, const char *fmt, va_list ap)
 	log_warning(0, "http: %s", msg);
 }
 
+/* What web_server_start made before it failed. */
+static int start_failed(web_server_t *srv, int r)
+{
+	accounts_free(&srv->accounts);
+	free(srv->tls_cert_pem);
+	free(srv->tls_key_pem);
+	return r;
+}
+
 int web_server_start(web_server_t *srv, const web_config_t *cfg)
 {
 	*srv = (web_server_t){ .cfg = cfg };
@@ -431,7 +440,7 @@ int web_server_start(web_server_t *srv, const web_config_t *cfg)
 	}
 	int r = accounts_load(&srv->accounts, cfg->users_file, cfg->anonymous_role);
 	if (r < 0)
-		return r;
+		return start_failed(srv, r);
 	if (cfg->tls_cert) {
 		size_t len;
 		r = read_file_full(cfg->tls_cert, 1 << 20, &srv->tls_cert_pem, &len);
@@ -440,19 +449,23 @@ int web_server_start(web_server_t *srv, const web_config_t *cfg)
 		if (r < 0) {
 			fprintf(stderr, "pitmill-web: cannot read the TLS certificate %s or key %s: %s\n", cfg->tls_cert,
 				cfg->tls_key, strerror(-r));
-			return r;
+			return start_failed(srv, r);
 		}
 		if (MHD_is_feature_supported(MHD_FEATURE_TLS) != MHD_YES) {
 			fprintf(stderr, "pitmill-web: this libmicrohttpd was built without TLS; drop --tls-cert\n");
-			return -EOPNOTSUPP;
+			return start_failed(srv, -EOPNOTSUPP);
 		}
 		srv->tls = true;
 	}
 	r = watcher_start(&srv->watcher, cfg->socket_path);
-	if (r == 0)
-		r = jog_holder_start(&srv->jog, cfg->socket_path);
 	if (r < 0)
-		return r;
+		return start_failed(srv, r);
+	r = jog_holder_start(&srv->jog, cfg->socket_path);
+	if (r < 0) {
+		watcher_stop(&srv->watcher);
+		watcher_free(&srv->watcher);
+		return start_failed(srv, r);
+	}
 	unsigned flags = MHD_USE_THREAD_PER_CONNECTION | MHD_USE_INTERNAL_POLLING_THREAD | MHD_USE_ERROR_LOG |
 			 (ss.ss_family == AF_INET6 ? MHD_USE_IPv6 : 0) | (srv->tls ? MHD_USE_TLS : 0);
 	struct MHD_OptionItem tls_options[] = {
@@ -469,7 +482,7 @@ int web_server_start(web_server_t *srv, const web_config_t *cfg)
 		jog_holder_stop(&srv->jog);
 		watcher_stop(&srv->watcher);
 		watcher_free(&srv->watcher);
-		return -EADDRINUSE;
+		return start_failed(srv, -EADDRINUSE);
 	}
 	log_info("listening on %s://%s (%s; daemon socket %s; page from %s)", srv->tls ? "https" : "http", cfg->listen,
 		 srv->accounts.required ? "accounts required" : "no accounts: anonymous", cfg->socket_path,

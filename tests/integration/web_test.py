@@ -18,7 +18,8 @@ import urllib.request
 
 from pitmilld_test import BUILD, SIM
 
-WEB = os.path.join(BUILD, "pitmill-web")
+# PITMILL_WEB_PROGRAM: another build of it (an ASan one, say) against this build's daemon
+WEB = os.environ.get("PITMILL_WEB_PROGRAM") or os.path.join(BUILD, "pitmill-web")
 
 
 def free_port():
