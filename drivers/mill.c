@@ -22,7 +22,7 @@
 #include <string.h>
 #include <time.h>
 
-static const struct mill_ops *const drivers[] = { &mill_grbl_ops, &mill_file_ops };
+static const struct mill_ops *const drivers[] = { &mill_grbl_ops, &mill_file_ops, &mill_linuxcnc_ops };
 
 const char *mill_state_name(mill_state_t s)
 {
@@ -102,7 +102,7 @@ int mill_config_set(mill_config_t *cfg, const char *key, const char *value, char
 				cfg->driver = drivers[i]->name;
 				return 0;
 			}
-		return config_error(err, errsz, "driver = '%s': unknown mill driver (allowed: grbl, file)", value);
+		return config_error(err, errsz, "driver = '%s': unknown mill driver (allowed: grbl, file, linuxcnc)", value);
 	}
 	if (!strcmp(key, "device")) {
 		size_t n = strlen(value);

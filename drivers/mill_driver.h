@@ -43,6 +43,7 @@ struct mill {
 
 extern const struct mill_ops mill_grbl_ops;
 extern const struct mill_ops mill_file_ops;
+extern const struct mill_ops mill_linuxcnc_ops;
 
 /* Reports one event with the current status and progress. */
 void mill_emit(mill_t *m, mill_event_kind_t kind, size_t line, int code, const char *text);
