@@ -59,6 +59,7 @@
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
+#include <strings.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -75,7 +76,7 @@ enum {
 
 /* What a reply we wait for is, and what to do with it. */
 typedef enum expect {
-	EX_HELLO, EX_ECHO, EX_ENABLE, EX_DRAIN_ERROR,
+	EX_HELLO, EX_VERBOSE, EX_ENABLE, EX_DRAIN_ERROR,
 	EX_ESTOP, EX_MACHINE, EX_MODE, EX_STATUS, EX_LINE, EX_HOMED, EX_ABS, EX_REL, EX_LIMIT, EX_FAULT, EX_ERROR,
 	EX_SET,          /* a set in no sequence: only a NAK matters (logged) */
 	EX_START_SET,    /* a set of the start sequence */
@@ -91,6 +92,8 @@ typedef struct pending {
 	uint64_t sent;
 	char cmd[48];       /* the request, for messages */
 } pending_t;
+
+#define ECHO_OFF "set echo off"
 
 typedef enum command_kind { CMD_NONE, CMD_UNLOCK, CMD_HOME, CMD_MDI } command_kind_t;
 
@@ -156,6 +159,20 @@ static void set_text(char *dst, size_t dstsz, const char *src)
 
 /* ---------------------------------------------------------------- the wire */
 
+static int append_write(lcnc_t *l, const char *line, size_t n)
+{
+	if (l->wlen + n > l->wcap) {
+		size_t cap = MAX(l->wcap * 2, l->wlen + n + 1024);
+		char *w = realloc(l->wbuf, cap);
+		if (!w)
+			return -ENOMEM;
+		l->wbuf = w, l->wcap = cap;
+	}
+	memcpy(l->wbuf + l->wlen, line, n);
+	l->wlen += n;
+	return 0;
+}
+
 static int queue_request(lcnc_t *l, expect_t what, const char *fmt, ...) _printf_(3, 4);
 static int queue_request(lcnc_t *l, expect_t what, const char *fmt, ...)
 {
@@ -166,15 +183,6 @@ static int queue_request(lcnc_t *l, expect_t what, const char *fmt, ...)
 	va_end(ap);
 	if (n < 0 || (size_t)n >= sizeof line - 2)
 		return -ENAMETOOLONG;
-	memcpy(line + n, "\r\n", 2);
-	n += 2;
-	if (l->wlen + (size_t)n > l->wcap) {
-		size_t cap = MAX(l->wcap * 2, l->wlen + (size_t)n + 1024);
-		char *w = realloc(l->wbuf, cap);
-		if (!w)
-			return -ENOMEM;
-		l->wbuf = w, l->wcap = cap;
-	}
 	if (l->pend_n == l->pend_cap) {
 		size_t cap = MAX(l->pend_cap * 2, (size_t)32);
 		pending_t *p = malloc(cap * sizeof *p);
@@ -185,11 +193,14 @@ static int queue_request(lcnc_t *l, expect_t what, const char *fmt, ...)
 		free(l->pend);
 		l->pend = p, l->pend_cap = cap, l->pend_head = 0;
 	}
-	memcpy(l->wbuf + l->wlen, line, (size_t)n);
-	l->wlen += (size_t)n;
-	pending_t *p = &l->pend[(l->pend_head + l->pend_n++) % l->pend_cap];
+	pending_t *p = &l->pend[(l->pend_head + l->pend_n) % l->pend_cap];
 	*p = (pending_t){ .what = what, .sent = mill_now_usec() };
-	snprintf(p->cmd, sizeof p->cmd, "%.*s", n - 2, line);
+	set_text(p->cmd, sizeof p->cmd, line);
+	memcpy(line + n, "\r\n", 2);
+	int r = append_write(l, line, (size_t)n + 2);
+	if (r < 0)
+		return r;
+	l->pend_n++;
 	return 0;
 }
 
@@ -327,10 +338,13 @@ static int send_hello(mill_t *m)
 {
 	lcnc_t *l = L(m);
 	int r = queue_request(l, EX_HELLO, "hello %s pitmill 1.0", l->addr.connect_pw);
+	/* Whether linuxcncrsh echoes this very line depends on how it was read
+	 * (it does for a line alone, not for one in a batch): it gets no
+	 * place in the reply FIFO, and the reader drops the echo if it comes. */
 	if (r >= 0)
-		r = queue_request(l, EX_ECHO, "set echo off");
+		r = append_write(l, ECHO_OFF "\r\n", strlen(ECHO_OFF) + 2);
 	if (r >= 0)
-		r = queue_request(l, EX_ECHO, "set verbose on");
+		r = queue_request(l, EX_VERBOSE, "set verbose on");
 	if (r >= 0)
 		r = queue_request(l, EX_ENABLE, "set enable %s", l->addr.enable_pw);
 	if (r >= 0)
@@ -470,7 +484,9 @@ static void advance_program(mill_t *m, const report_t *rp, int alarm)
 		mill_set_executed(m, MIN(rp->line - 1, l->n_lines));
 	if (l->cancelling && !active) {
 		l->running = l->cancelling = false;
-		mill_emit(m, MILL_EVENT_CANCELLED, 0, 0, "aborted, spindle off, position kept");
+		mill_emit(m, MILL_EVENT_CANCELLED, 0, 0, alarm && alarm != LINUXCNC_ALARM_NOT_HOMED
+			  ? "the program was already stopped by LinuxCNC's alarm; position kept (LinuxCNC keeps its homes)"
+			  : "aborted, spindle off, position kept");
 		return;
 	}
 	if (alarm && alarm != LINUXCNC_ALARM_NOT_HOMED) {
@@ -575,7 +591,7 @@ static void handle_reply(mill_t *m, const pending_t *p, const char *line)
 		}
 		snprintf(m->info.firmware, sizeof m->info.firmware, "LinuxCNC (linuxcncrsh %.40s)", rp.rest + 4);
 		break;
-	case EX_ECHO:
+	case EX_VERBOSE:
 		break;
 	case EX_ENABLE:
 		if (rp.nak) {
@@ -672,7 +688,11 @@ static void handle_reply(mill_t *m, const pending_t *p, const char *line)
 		}
 		break;
 	case EX_COMMAND_ERROR:
-		snprintf(text, sizeof text, "LinuxCNC refused '%s': %s", l->refused, rp.rest);
+		if (strcmp(rp.rest, "OK"))
+			snprintf(text, sizeof text, "LinuxCNC refused '%s': %s", l->refused, rp.rest);
+		else
+			snprintf(text, sizeof text, "LinuxCNC refused '%s'%s%s", l->refused, m->status.alarm ? ": " : "",
+				 alarm_text(m->status.alarm));
 		l->refused[0] = 0;
 		finish_command(m, -EIO, text);
 		break;
@@ -714,7 +734,7 @@ static int read_replies(mill_t *m)
 		start[len] = 0;
 		char *line = start;
 		start += len + 1;
-		if (!*line)
+		if (!*line || !strcasecmp(line, ECHO_OFF))
 			continue;
 		if (!l->pend_n) {
 			log_debug("linuxcnc: unasked-for line: %s", line);
@@ -938,9 +958,9 @@ static int lcnc_command(mill_t *m, const char *line)
 			r = queue_request(l, EX_COMMAND_SET, "set estop off");
 		if (r >= 0 && alarm && alarm != LINUXCNC_ALARM_NOT_HOMED)
 			r = queue_request(l, EX_COMMAND_SET, "set machine on");
-		/* Manual mode either way: homing needs it, and with nothing else
-		 * to do the reports after its answer say the machine is ready. */
-		if (r >= 0)
+		/* Homing needs manual mode; and with nothing else to do, the
+		 * reports after its answer say whether the machine is ready. */
+		if (r >= 0 && (home || !alarm))
 			r = queue_request(l, EX_COMMAND_SET, "set mode manual");
 		if (r >= 0 && home && l->prev.homed < l->joints)
 			r = queue_request(l, EX_COMMAND_SET, "set home -1");

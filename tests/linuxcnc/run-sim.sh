@@ -19,7 +19,7 @@ here=$(cd "$(dirname "$0")" && pwd)
 user=pitmill-lcnc
 
 mkdir -p "$dir"
-cp "$here/sim.ini" "$here/sim.hal" "$here/sim.tbl" "$dir/"
+cp "$here/sim.ini" "$here/sim.hal" "$here/sim.tbl" "$here/sample-pits.sh" "$dir/"
 sed -i "s/^DISPLAY = linuxcncrsh\$/DISPLAY = linuxcncrsh --port $port/" "$dir/sim.ini"
 : >"$dir/sim.var"
 

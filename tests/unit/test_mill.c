@@ -772,7 +772,7 @@ TEST(file_driver_writes_the_program)
 TEST(config_set_names_key_value_and_what_is_allowed)
 {
 	static const struct { const char *key, *value, *allowed; } bad[] = {
-		{ "driver", "linuxcnc", "grbl, file" }, { "baud", "12345", "115200" }, { "baud", "fast", "115200" },
+		{ "driver", "mach3", "grbl, file, linuxcnc" }, { "baud", "12345", "115200" }, { "baud", "fast", "115200" },
 		{ "dtr", "maybe", "keep" }, { "protocol", "xon", "counting" }, { "check", "perhaps", "yes or no" },
 		{ "status_hz", "10", "1 to 5" }, { "status_hz", "0", "1 to 5" }, { "stall_timeout", "-1", "duration" },
 		{ "stall_timeout", "2 minutes", "duration" }, { "device", "", "path" },
