@@ -94,6 +94,7 @@ typedef struct pending {
 } pending_t;
 
 #define ECHO_OFF "set echo off"
+#define PROGRAM_PREFIX "pitmill-linuxcnc-"
 
 typedef enum command_kind { CMD_NONE, CMD_UNLOCK, CMD_HOME, CMD_MDI } command_kind_t;
 
@@ -136,6 +137,7 @@ typedef struct lcnc {
 	bool starting, running, seen_running, cancelling, hold_requested;
 	unsigned idle_polls_after_run;
 	char refused[96];
+	char found_program[PATH_MAX]; /* the file LinuxCNC had open as we connected */
 
 	/* a home, unlock or MDI command in progress */
 	command_kind_t command;
@@ -349,10 +351,20 @@ static int send_hello(mill_t *m)
 		r = queue_request(l, EX_ENABLE, "set enable %s", l->addr.enable_pw);
 	if (r >= 0)
 		r = queue_request(l, EX_SET, "get inifile");
+	if (r >= 0)
+		r = queue_request(l, EX_SET, "get program");
 	/* Errors LinuxCNC logged before we came are not ours: read them away. */
 	if (r >= 0)
 		r = queue_request(l, EX_DRAIN_ERROR, "get error");
 	return r;
+}
+
+/* linuxcncrsh lets one session at a time command LinuxCNC: the last to
+ * `set enable`. An operator's client may have taken it since, so every
+ * sequence of sets takes it back first. */
+static int take_control(lcnc_t *l)
+{
+	return queue_request(l, EX_SET, "set enable %s", l->addr.enable_pw);
 }
 
 /* ---------------------------------------------------------------- status */
@@ -524,6 +536,35 @@ static mill_state_t report_state(const report_t *rp, int alarm)
 	return MILL_IDLE;
 }
 
+/* Is `path` a program file this driver writes (of any pitmilld)? */
+static bool ours(const char *path)
+{
+	const char *base = strrchr(path, '/');
+	return !strncmp(base ? base + 1 : path, PROGRAM_PREFIX, strlen(PROGRAM_PREFIX));
+}
+
+/* At connect, LinuxCNC still runs (or holds) a program a pitmilld that
+ * died left it: like the GRBL driver's hold and reset of a board that
+ * kept moving, it is aborted with the position kept, so the job resumes
+ * from its journal with a program of its remainder, and nothing it
+ * drilled meanwhile is lost (at worst drilled again). A program someone
+ * else runs is left alone: the machine is busy until it ends. */
+static void abandoned_program(mill_t *m, const report_t *rp)
+{
+	lcnc_t *l = L(m);
+	bool active = !strcmp(rp->program_status, "RUNNING") || !strcmp(rp->program_status, "PAUSED");
+	if (!active || !ours(l->found_program))
+		return;
+	char text[PATH_MAX + 128];
+	snprintf(text, sizeof text, "aborting %.*s, left running at line %zu by an earlier pitmilld", PATH_MAX,
+		 l->found_program, rp->line);
+	log_notice("linuxcnc: %s", text);
+	if (queue_request(l, EX_SET, "set abort") >= 0)
+		queue_request(l, EX_SET, "set spindle off");  /* the hello's `set enable` gave us control */
+	unlink(l->found_program);
+	mill_emit(m, MILL_EVENT_MESSAGE, 0, 0, text);
+}
+
 static void evaluate(mill_t *m)
 {
 	lcnc_t *l = L(m);
@@ -543,6 +584,7 @@ static void evaluate(mill_t *m)
 	bool first = !l->connected;
 	if (first) {
 		l->connected = true;
+		abandoned_program(m, rp);
 		mill_emit(m, MILL_EVENT_CONNECTED, 0, 0, m->info.firmware);
 		if (alarm)
 			mill_emit(m, MILL_EVENT_MESSAGE, 0, alarm, alarm_text(alarm));
@@ -653,6 +695,8 @@ static void handle_reply(mill_t *m, const pending_t *p, const char *line)
 	case EX_SET:
 		if (!strcmp(rp.key, "INIFILE"))
 			learn_joints(l, rp.rest);
+		else if (!strcmp(rp.key, "PROGRAM"))
+			set_text(l->found_program, sizeof l->found_program, rp.rest);
 		else if (rp.nak)
 			log_warning(0, "linuxcnc: '%s' refused", p->cmd);
 		break;
@@ -855,7 +899,7 @@ static int write_program(mill_t *m, const char *const *lines, size_t n_lines)
 	char dir[PATH_MAX - 64];
 	program_dir(dir, sizeof dir);
 	/* A new name every time: LinuxCNC must never run an older file left open. */
-	snprintf(l->path, sizeof l->path, "%s/pitmill-linuxcnc-%d-%u.ngc", dir, (int)getpid(), ++l->path_serial);
+	snprintf(l->path, sizeof l->path, "%s/" PROGRAM_PREFIX "%d-%u.ngc", dir, (int)getpid(), ++l->path_serial);
 	int r = write_file_atomic(l->path, text, at, 0644);
 	if (r >= 0 && chmod(l->path, 0644) < 0)
 		r = negative_errno();
@@ -885,7 +929,9 @@ static int lcnc_start(mill_t *m, const char *const *lines, size_t n_lines)
 		return r;
 	l->refused[0] = 0;
 	l->cancelling = l->hold_requested = false;
-	r = queue_request(l, EX_START_SET, "set mode auto");
+	r = take_control(l);
+	if (r >= 0)
+		r = queue_request(l, EX_START_SET, "set mode auto");
 	if (r >= 0)
 		r = queue_request(l, EX_START_SET, "set abort");
 	if (r >= 0)
@@ -906,7 +952,8 @@ static int lcnc_hold(mill_t *m)
 	if (!l->connected)
 		return -ENOTCONN;
 	l->hold_requested = true;
-	return queue_request(l, EX_SET, "set pause");
+	int r = take_control(l);
+	return r < 0 ? r : queue_request(l, EX_SET, "set pause");
 }
 
 static int lcnc_resume(mill_t *m)
@@ -917,7 +964,8 @@ static int lcnc_resume(mill_t *m)
 	if (m->status.state != MILL_HOLD || !m->status.hold_complete)
 		return -EAGAIN;
 	l->hold_requested = false;
-	return queue_request(l, EX_SET, "set resume");
+	int r = take_control(l);
+	return r < 0 ? r : queue_request(l, EX_SET, "set resume");
 }
 
 static int lcnc_cancel(mill_t *m)
@@ -925,7 +973,9 @@ static int lcnc_cancel(mill_t *m)
 	lcnc_t *l = L(m);
 	if (!l->connected)
 		return -ENOTCONN;
-	int r = queue_request(l, EX_SET, "set abort");
+	int r = take_control(l);
+	if (r >= 0)
+		r = queue_request(l, EX_SET, "set abort");
 	if (r >= 0)
 		r = queue_request(l, EX_SET, "set spindle off");
 	if (r < 0)
@@ -951,10 +1001,10 @@ static int lcnc_command(mill_t *m, const char *line)
 	bool home = !strcmp(line, "$H"), unlock = !strcmp(line, "$X");
 	if (!home && !unlock && strpbrk(line, "\r\n"))
 		return -EINVAL;
-	int r = 0;
+	int r = take_control(l);
 	if (home || unlock) {
 		int alarm = m->status.alarm;
-		if (alarm == LINUXCNC_ALARM_ESTOP || alarm == LINUXCNC_ALARM_LIMIT || alarm == LINUXCNC_ALARM_FAULT)
+		if (r >= 0 && (alarm == LINUXCNC_ALARM_ESTOP || alarm == LINUXCNC_ALARM_LIMIT || alarm == LINUXCNC_ALARM_FAULT))
 			r = queue_request(l, EX_COMMAND_SET, "set estop off");
 		if (r >= 0 && alarm && alarm != LINUXCNC_ALARM_NOT_HOMED)
 			r = queue_request(l, EX_COMMAND_SET, "set machine on");
@@ -964,7 +1014,7 @@ static int lcnc_command(mill_t *m, const char *line)
 			r = queue_request(l, EX_COMMAND_SET, "set mode manual");
 		if (r >= 0 && home && l->prev.homed < l->joints)
 			r = queue_request(l, EX_COMMAND_SET, "set home -1");
-	} else {
+	} else if (r >= 0) {
 		r = queue_request(l, EX_COMMAND_SET, "set mode mdi");
 		if (r >= 0)
 			r = queue_request(l, EX_COMMAND_SET, "set mdi %s", line);

@@ -388,6 +388,29 @@ static bool linuxcnc_up(void)
 	return false;
 }
 
+/* Another linuxcncrsh client (an operator's screen) takes control: the
+ * last session to `set enable` is the only one LinuxCNC obeys. */
+static void steal_control(void)
+{
+	int fd = tcp_connect(lc.port);
+	if (fd < 0)
+		return;
+	static const char take[] = "hello EMC operator 1.0\r\nset verbose on\r\nset enable EMCTOO\r\n";
+	if (write(fd, take, sizeof take - 1) < 0)
+		perror("steal_control");
+	char buf[512] = "";
+	size_t len = 0;
+	struct pollfd p = { .fd = fd, .events = POLLIN };
+	while (!strstr(buf, "SET ENABLE ACK") && len < sizeof buf - 1 && poll(&p, 1, 5000) > 0) {
+		ssize_t n = read(fd, buf + len, sizeof buf - 1 - len);
+		if (n <= 0)
+			break;
+		len += (size_t)n;
+		buf[len] = 0;
+	}
+	close(fd);
+}
+
 static int halcmd(const char *a, const char *b, const char *c, char *out, size_t outsz)
 {
 	int p[2];
@@ -621,6 +644,7 @@ TEST(linuxcnc_hold_then_resume)
 	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
 	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
 	EXPECT_INT_EQ(mill_resume(m), -EAGAIN);  /* nothing is held */
+	steal_control();  /* the hold must take it back */
 	ASSERT_OK(mill_hold(m));
 	ASSERT(run_until_state(m, MILL_HOLD, true, 20));
 	size_t held_at = r.executed;
