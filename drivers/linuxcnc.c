@@ -41,6 +41,11 @@
  * e-stop, and re-homing a machine without home switches would move its
  * zero. Any other mill_command line is MDI. A job does not start unless
  * every joint is homed (-EPERM, with the reason in the log).
+ *
+ * linuxcncrsh obeys one session at a time, the last to `set enable`: an
+ * operator's client may take it, so every sequence of sets takes it back
+ * first. A program a pitmilld that died left running (one of our files)
+ * is aborted at connect, so the job resumes from its journal.
  */
 #include "drivers/linuxcnc.h"
 #include "drivers/mill_driver.h"
@@ -559,8 +564,8 @@ static void abandoned_program(mill_t *m, const report_t *rp)
 	snprintf(text, sizeof text, "aborting %.*s, left running at line %zu by an earlier pitmilld", PATH_MAX,
 		 l->found_program, rp->line);
 	log_notice("linuxcnc: %s", text);
-	if (queue_request(l, EX_SET, "set abort") >= 0)
-		queue_request(l, EX_SET, "set spindle off");  /* the hello's `set enable` gave us control */
+	if (take_control(l) >= 0 && queue_request(l, EX_SET, "set abort") >= 0)
+		queue_request(l, EX_SET, "set spindle off");
 	unlink(l->found_program);
 	mill_emit(m, MILL_EVENT_MESSAGE, 0, 0, text);
 }
@@ -584,8 +589,8 @@ static void evaluate(mill_t *m)
 	bool first = !l->connected;
 	if (first) {
 		l->connected = true;
-		abandoned_program(m, rp);
 		mill_emit(m, MILL_EVENT_CONNECTED, 0, 0, m->info.firmware);
+		abandoned_program(m, rp);
 		if (alarm)
 			mill_emit(m, MILL_EVENT_MESSAGE, 0, alarm, alarm_text(alarm));
 	} else if (alarm && alarm != LINUXCNC_ALARM_NOT_HOMED && alarm != l->last_alarm) {

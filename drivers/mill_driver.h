@@ -6,8 +6,8 @@
  * cfg->driver in its table of `struct mill_ops`, allocates a mill_t, and
  * forwards every call through the ops. A driver keeps its own state behind
  * `priv` and reports through mill_emit(), which fills in the status and
- * progress every event carries. A LinuxCNC driver would be one more ops
- * table and one more line in drivers/mill.c.
+ * progress every event carries. A driver is one ops table and one line in
+ * drivers/mill.c (grbl.c, file.c, linuxcnc.c).
  */
 #ifndef PITMILL_DRIVERS_MILL_DRIVER_H
 #define PITMILL_DRIVERS_MILL_DRIVER_H
