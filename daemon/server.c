@@ -8,6 +8,7 @@
 #include "common/macro.h"
 
 #include <acl/libacl.h>
+#include <ctype.h>
 #include <fcntl.h>
 #include <grp.h>
 #include <stdarg.h>
@@ -16,6 +17,15 @@
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/un.h>
+
+typedef size_t (*describe_path_fn)(const char *rest, const char *path, char *out, size_t outsz);
+
+/* A path of the daemon's as it reads inside a JSON string, and what a
+ * client reads instead. */
+typedef struct server_path {
+	char *text;
+	describe_path_fn describe;
+} server_path_t;
 
 struct server {
 	daemon_t *daemon;
@@ -27,6 +37,7 @@ struct server {
 	size_t n_clients;
 	unsigned next_serial;
 	log_ratelimit_t refusals;   /* client_log_refusal's */
+	server_path_t paths[2];     /* the spool and the config file, as no reply may name them */
 };
 
 /* Requests one client may have answered in one turn of the loop; the rest
@@ -63,9 +74,16 @@ static bool client_output_full(const client_t *c)
 	return c->out.len >= MIN(c->out.max_buffer / 2, (size_t)CLIENT_OUTPUT_HIGH_WATER);
 }
 
+/* Its next request waits: its output is full, or a reply still waits for
+ * the disk (replies go in request order). */
+static bool client_must_wait(const client_t *c)
+{
+	return client_output_full(c) || c->replies_awaiting_disk > 0;
+}
+
 static void client_update_events(client_t *c)
 {
-	bool take_input = !c->closing && !c->dead && !client_output_full(c);
+	bool take_input = !c->closing && !c->dead && !client_must_wait(c);
 	uint32_t ev = take_input ? EPOLLIN : 0;
 	if (frame_pending(&c->out))
 		ev |= EPOLLOUT;
@@ -111,8 +129,87 @@ static int on_reap(sd_event_source *s, void *userdata)
 	return 0;
 }
 
+static bool path_char(char ch)
+{
+	return isalnum((unsigned char)ch) || strchr("._-/", ch);
+}
+
+/* What a client reads instead of a path under the spool: a path names the
+ * daemon's machine, not anything a client can use, and says more about the
+ * server than it needs to. The planner child's messages name the image it
+ * read ("…/spool/jobs/7/image"); any other spool path reads as the job's
+ * file or directory, or "the spool". */
+static size_t describe_spool_path(const char *rest, const char *path, char *out, size_t outsz)
+{
+	unsigned job;
+	int n = 0;
+	if (sscanf(rest, "/jobs/%u%n", &job, &n) == 1 && n > 6) {
+		const char *name = rest + n;
+		size_t name_len = 0;
+		if (*name == '/')
+			while (path_char(name[1 + name_len]) && name[1 + name_len] != '/')
+				name_len++;
+		size_t used = name_len ? 1 + name_len : 0;
+		if (name_len == strlen("image") && !strncmp(name + 1, "image", name_len))
+			snprintf(out, outsz, "the submitted image");
+		else if (name_len)
+			snprintf(out, outsz, "%.*s of job %u", (int)name_len, name + 1, job);
+		else
+			snprintf(out, outsz, "job %u's directory", job);
+		return (size_t)n + used;
+	}
+	size_t len = 0;
+	while (path_char(rest[len]))
+		len++;
+	snprintf(out, outsz, "the spool");
+	return len;
+}
+
+/* The config file by its name alone: a person on the daemon's machine
+ * knows where that is ("set [machine] driver in pitmill.conf"). */
+static size_t describe_config_path(const char *rest, const char *path, char *out, size_t outsz)
+{
+	const char *slash = strrchr(path, '/');
+	snprintf(out, outsz, "%s", slash ? slash + 1 : path);
+	return 0;
+}
+
+/* The line with every occurrence of one path replaced (stolen; a new line,
+ * or the same one when it names none; NULL when out of memory). */
+static char *without_path(const server_path_t *path, char *line)
+{
+	if (!line || !path->text || !strstr(line, path->text))
+		return line;
+	size_t plen = strlen(path->text);
+	_cleanup_free_ char *in = line;
+	char *out = NULL;
+	size_t out_len = 0;
+	FILE *f = open_memstream(&out, &out_len);
+	if (!f)
+		return NULL;
+	for (const char *p = in, *hit; *p; p = hit) {
+		hit = strstr(p, path->text);
+		if (!hit) {
+			fputs(p, f);
+			break;
+		}
+		fwrite(p, 1, (size_t)(hit - p), f);
+		char what[128];
+		hit += plen;
+		hit += path->describe(hit, path->text, what, sizeof what);
+		fputs(what, f);
+	}
+	if (fclose(f) != 0) {
+		free(out);
+		return NULL;
+	}
+	return out;
+}
+
 void client_send(client_t *c, char *line)
 {
+	for (size_t i = 0; i < ARRAY_SIZE(c->server->paths); i++)
+		line = without_path(&c->server->paths[i], line);
 	if (c->dead) {
 		free(line);
 		return;
@@ -140,6 +237,53 @@ void client_send(client_t *c, char *line)
 void client_reply(client_t *c, const json_t *id, json_t *fields)
 {
 	client_send(c, proto_encode_reply(id, fields));
+}
+
+typedef struct reply_awaiting_disk {
+	server_t *server;
+	unsigned serial;  /* the client, if it is still there when the disk is done */
+	char *line;
+} reply_awaiting_disk_t;
+
+static client_t *server_find_client(server_t *s, unsigned serial)
+{
+	for (client_t *c = s->clients; c; c = c->next)
+		if (c->serial == serial && !c->dead)
+			return c;
+	return NULL;
+}
+
+static void on_reply_durable(void *userdata, int result)
+{
+	reply_awaiting_disk_t *p = userdata;
+	client_t *c = server_find_client(p->server, p->serial);
+	/* A failed write was logged as it failed; the change holds in memory
+	 * and the client is told it happened, as it did. */
+	if (c) {
+		c->replies_awaiting_disk--;
+		client_send(c, TAKE_PTR(p->line));
+	}
+	free(p->line);
+	free(p);
+}
+
+void client_reply_durable(client_t *c, const json_t *id, json_t *fields)
+{
+	durable_t *w = c->server->daemon->durable;
+	if (!w || !durable_pending(w)) {
+		client_reply(c, id, fields);
+		return;
+	}
+	reply_awaiting_disk_t *p = calloc(1, sizeof *p);
+	char *line = proto_encode_reply(id, fields);
+	if (!p || !line || durable_barrier(w, on_reply_durable, p) < 0) {
+		free(p);
+		client_send(c, line); /* out of memory: better told now than never */
+		return;
+	}
+	*p = (reply_awaiting_disk_t){ .server = c->server, .serial = c->serial, .line = line };
+	c->replies_awaiting_disk++;
+	client_update_events(c);
 }
 
 void client_error(client_t *c, const json_t *id, const char *code, const char *fmt, ...)
@@ -174,6 +318,11 @@ void server_broadcast(server_t *s, const char *line)
 int client_take_fd(client_t *c)
 {
 	return frame_take_fd(&c->in);
+}
+
+size_t client_line_fds(const client_t *c)
+{
+	return frame_line_fds(&c->in);
 }
 
 static bool in_group(const client_t *c, gid_t gid)
@@ -242,7 +391,7 @@ static void client_serve(client_t *c)
 		char *line;
 		size_t len;
 		int r = 0;
-		while (!(c->backlog = budget == 0 || client_output_full(c)) &&
+		while (!(c->backlog = budget == 0 || client_must_wait(c)) &&
 		       (r = frame_next_line(&c->in, &line, &len)) == 1) {
 			budget--;
 			if (len > 0)
@@ -274,7 +423,7 @@ static int on_client(sd_event_source *s, int fd, uint32_t revents, void *userdat
 	client_t *c = userdata;
 	if (c->dead)
 		return 0;
-	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing && !client_output_full(c))
+	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing && !client_must_wait(c))
 		client_serve(c);
 	client_flush(c);
 	return 0;
@@ -312,7 +461,7 @@ static void read_credentials(client_t *c)
 	}
 }
 
-static void send_hello(client_t *c)
+json_t *client_hello_fields(client_t *c)
 {
 	const daemon_config_t *cfg = &c->server->daemon->cfg;
 	json_t *roles = json_array();
@@ -320,10 +469,14 @@ static void send_hello(client_t *c)
 		json_array_append_new(roles, json_string("submit"));
 	if (client_may_operate(c, cfg))
 		json_array_append_new(roles, json_string("operate"));
-	client_send(c, proto_encode_hello("pitmilld", json_pack("{s:I,s:I,s:I,s:o}", "max_line",
-								 (json_int_t)cfg->max_line, "max_inline_line",
-								 (json_int_t)cfg->max_inline_line, "uid",
-								 (json_int_t)c->uid, "roles", roles)));
+	return json_pack("{s:[i,i],s:s,s:I,s:I,s:I,s:o}", "version", PROTOCOL_VERSION_MAJOR, PROTOCOL_VERSION_MINOR,
+			 "server", "pitmilld", "max_line", (json_int_t)cfg->max_line, "max_inline_line",
+			 (json_int_t)cfg->max_inline_line, "uid", (json_int_t)c->uid, "roles", roles);
+}
+
+static void send_hello(client_t *c)
+{
+	client_send(c, proto_encode_hello(client_hello_fields(c)));
 }
 
 static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userdata)
@@ -489,6 +642,28 @@ static int open_listener(server_t *s, daemon_t *d)
 	return 0;
 }
 
+/* A path as jansson writes it inside a string, to find it in encoded lines. */
+static void learn_path(server_path_t *p, const char *path, describe_path_fn describe)
+{
+	free(p->text);
+	p->text = NULL;
+	p->describe = describe;
+	json_t *str = path ? json_string(path) : NULL;
+	char *text = str ? json_dumps(str, JSON_ENCODE_ANY) : NULL;
+	json_decref(str);
+	if (text && strlen(text) > 2) {
+		text[strlen(text) - 1] = 0;
+		p->text = strdup(text + 1);
+	}
+	free(text);
+}
+
+static void server_learn_paths(server_t *s)
+{
+	learn_path(&s->paths[0], s->daemon->cfg.spool_dir, describe_spool_path);
+	learn_path(&s->paths[1], s->daemon->config_path, describe_config_path);
+}
+
 int server_new(daemon_t *d, server_t **ret)
 {
 	server_t *s = calloc(1, sizeof *s);
@@ -496,6 +671,7 @@ int server_new(daemon_t *d, server_t **ret)
 		return -ENOMEM;
 	s->daemon = d;
 	s->listen_fd = -1;
+	server_learn_paths(s);
 	int r = open_listener(s, d);
 	if (r >= 0)
 		r = sd_event_add_io(d->event, &s->listen_source, s->listen_fd, EPOLLIN, on_listen, s);
@@ -526,11 +702,14 @@ void server_free(server_t *s)
 		close(s->listen_fd);
 	if (s->owns_path)
 		unlink(s->daemon->cfg.socket_path);
+	for (size_t i = 0; i < ARRAY_SIZE(s->paths); i++)
+		free(s->paths[i].text);
 	free(s);
 }
 
 void server_reconfigure(server_t *s)
 {
+	server_learn_paths(s);
 	for (client_t *c = s->clients; c; c = c->next) {
 		c->in.max_line = s->daemon->cfg.max_line;
 		c->in.max_inline_line = MAX(s->daemon->cfg.max_line, s->daemon->cfg.max_inline_line);
