@@ -320,7 +320,7 @@ int plan_to_json(const plan_t *plan, char **ret_text)
 		if (m)
 			json_object_set_new(root, "metrics", m);
 	}
-	*ret_text = json_dumps(root, JSON_INDENT(1) | JSON_REAL_PRECISION(10));
+	*ret_text = json_dumps(root, JSON_INDENT(1) | JSON_REAL_PRECISION(17));
 	r = *ret_text ? 0 : -ENOMEM;
 out:
 	json_decref(table);
