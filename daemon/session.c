@@ -192,6 +192,14 @@ void session_schedule_reconnect(session_t *s)
 	sd_event_source_set_enabled(s->reconnect, SD_EVENT_ONESHOT);
 }
 
+/* GRBL's words for an alarm without the "ALARM:N: " the driver puts first:
+ * the job's reason says "alarm N: ..." once. */
+static const char *alarm_words(const char *text)
+{
+	const char *colon = !strncmp(text, "ALARM:", 6) ? strstr(text + 6, ": ") : NULL;
+	return colon ? colon + 2 : text;
+}
+
 static void emit_machine(session_t *s)
 {
 	daemon_emit(s->d, "machine", json_pack("{s:o}", "machine", session_status_json(s->d)));
@@ -279,12 +287,12 @@ static void on_mill_event(void *userdata, const mill_event_t *ev)
 		}
 		break;
 	case MILL_EVENT_ALARM:
-		log_warning(0, "machine: ALARM:%d %s", ev->code, text);
+		log_warning(0, "machine: ALARM:%d: %s", ev->code, alarm_words(text));
 		daemon_emit(d, "alarm", json_pack("{s:o,s:i,s:s}", "job", s->job ? json_integer(s->job->id) : json_null(),
-						  "code", ev->code, "text", text));
+						  "code", ev->code, "text", alarm_words(text)));
 		hooks_run(d->event, &d->cfg.hooks, HOOK_ALARM, s->job ? s->job->id : 0,
 			  s->job ? "stopped" : "alarm", text);
-		run_stop(s, END_STOPPED_FAULT, "alarm %d: %s", ev->code, text);
+		run_stop(s, END_STOPPED_FAULT, "alarm %d: %s", ev->code, alarm_words(text));
 		machine_control_abort(s, text);
 		/* GRBL takes nothing after a limit alarm until a soft reset; the
 		 * reset moves nothing, and leaves the machine locked for `resume`. */
