@@ -332,7 +332,6 @@ int cmd_job(int argc, char **argv)
 			format_duration(est, t, sizeof t);
 			printf("  estimate  %s\n", t);
 		}
-		printf("  spool     %s\n", str(j, "spool"));
 		print_metrics(json_object_get(j, "metrics"));
 	}
 	json_decref(reply);
@@ -819,7 +818,7 @@ int cmd_submit(int argc, char **argv)
 				json_decref(args);
 				return EXIT_USAGE;
 			}
-			json_object_set_new(args, options[idx].name, json_string(optarg));
+			json_object_set_new(args, options[idx].name, params_member_json(&p, options[idx].name));
 			break;
 		}
 		case 'h':

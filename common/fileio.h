@@ -28,6 +28,10 @@ int read_fd_full(int fd, size_t max, char **ret, size_t *ret_len);
 /* Writes `len` bytes to `path` atomically with the given mode. The daemon's
  * own state files: whatever is at `path`, a symlink included, is replaced. */
 int write_file_atomic(const char *path, const void *data, size_t len, int mode);
+/* The first half of write_file_atomic: the data in a synced temporary file
+ * beside `path` (its name into tmp), for a caller that renames it and
+ * syncs the directory itself — once for many files. */
+int write_file_temp(const char *path, const void *data, size_t len, int mode, char *tmp, size_t tmpsz);
 /* An output a person named: "-" writes to standard output; a symlink is
  * followed and its target replaced atomically in the target's folder;
  * -EISDIR for a directory, -EPERM for another non-regular file (device,

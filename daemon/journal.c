@@ -1,9 +1,13 @@
 /*
  * journal.c — pits.log, the record of the pits the machine has executed.
  *
- * One line per pit, its index, written and fdatasync'd as soon as the
- * driver reports that the pit's completing line has *executed* (never
- * merely accepted). A resume starts at the journal's line count, so the
+ * One line per pit, its index, written as soon as the driver reports that
+ * the pit's completing line has *executed* (never merely accepted), and
+ * fdatasync'd by the daemon's writer thread (durable.h), so a feed hold
+ * arriving meanwhile never waits behind the disk. A sync that fails is
+ * told by the next journal_progress, which holds the job like a write
+ * that fails; a power cut before the sync loses only lines of pits that
+ * will be drilled again (repeated, never skipped). A resume starts at the journal's line count, so the
  * file is kept to whole lines: a write that fails part way (a full disk
  * takes what fits) is cut back to the last whole line, and a torn last line
  * left by a crash is cut when the journal is opened again to append — a
@@ -64,6 +68,8 @@ int journal_open(journal_t *j, const char *spool, unsigned job_id, size_t first_
 		return r;
 	}
 	j->next_pit = first_pit;
+	j->generation++;
+	j->sync_error = 0;
 	return 0;
 }
 
@@ -73,6 +79,33 @@ void journal_close(journal_t *j)
 		close(j->fd);
 	j->fd = -1;
 	j->len = 0;
+	j->generation++;
+}
+
+typedef struct journal_sync {
+	journal_t *journal;
+	unsigned generation;
+} journal_sync_t;
+
+static void on_synced(void *userdata, int result)
+{
+	journal_sync_t *js = userdata;
+	if (result < 0 && js->journal->generation == js->generation && !js->journal->sync_error)
+		js->journal->sync_error = result;
+	free(js);
+}
+
+/* The lines written so far on disk, by the writer thread. */
+static int journal_sync(journal_t *j)
+{
+	journal_sync_t *js = malloc(sizeof *js);
+	if (!js)
+		return -ENOMEM;
+	*js = (journal_sync_t){ .journal = j, .generation = j->generation };
+	int r = spool_sync_fd(j->fd, on_synced, js);
+	if (r < 0)
+		free(js);
+	return r;
 }
 
 /* Whole lines or nothing (see the top of the file). */
@@ -87,8 +120,8 @@ static int journal_append(journal_t *j, const char *buf, size_t len)
 		else if (n > 0)
 			done += (size_t)n;
 	}
-	if (r == 0 && fdatasync(j->fd) < 0)
-		r = negative_errno();
+	if (r == 0)
+		r = journal_sync(j);
 	if (r < 0) {
 		(void)!ftruncate(j->fd, j->len);
 		return r;
@@ -99,6 +132,12 @@ static int journal_append(journal_t *j, const char *buf, size_t len)
 
 int journal_progress(journal_t *j, const gcode_program_t *prog, size_t lines_executed)
 {
+	/* Told once: the job is held, and a resume once the spool is fixed
+	 * goes on (a line whose sync failed at worst repeats its pit). */
+	int failed = j->sync_error;
+	j->sync_error = 0;
+	if (failed < 0)
+		return failed;
 	char buf[4096];
 	size_t len = 0, unwritten = j->next_pit;
 	int r = 0;
