@@ -468,6 +468,31 @@ static int cmd_preview(command_ctx_t *ctx)
 	return 0;
 }
 
+/* The job's plan (plan.json), for a client that draws the plate: the
+ * daemon reads its own spool, a client never does. */
+static int cmd_plan(command_ctx_t *ctx)
+{
+	static const char *const known[] = { "job", NULL };
+	job_t *job;
+	int r = job_args(ctx, known, true, &job);
+	if (r < 0)
+		return r;
+	_cleanup_free_ char *text = NULL;
+	size_t len;
+	r = spool_read(ctx->d->cfg.spool_dir, job->id, SPOOL_PLAN, ctx->d->cfg.max_output / 2, &text, &len);
+	if (r == -ENOENT)
+		return fail(ctx, PROTO_E_BAD_STATE, "job %u has no plan yet (it is %s)", job->id, job_state_name(job->state));
+	if (r == -EFBIG)
+		return fail(ctx, PROTO_E_INTERNAL, "job %u's plan is larger than half of max_output (%" PRIu64 " bytes)",
+			    job->id, ctx->d->cfg.max_output);
+	json_t *plan = r < 0 ? NULL : json_loadb(text, len, 0, NULL);
+	if (!plan)
+		return fail(ctx, PROTO_E_INTERNAL, "cannot read job %u's plan: %s", job->id, r < 0 ? strerror(-r) : "not JSON");
+	json_object_set_new(ctx->reply, "job", json_integer(job->id));
+	json_object_set_new(ctx->reply, "plan", plan);
+	return 0;
+}
+
 static const struct command {
 	const char *name;
 	enum role role;
@@ -478,6 +503,7 @@ static const struct command {
 	{ "submit", ROLE_SUBMIT, true, cmd_submit },   { "jobs", ROLE_SUBMIT, false, cmd_jobs },
 	{ "job", ROLE_SUBMIT, false, cmd_job },        { "status", ROLE_SUBMIT, false, cmd_status },
 	{ "watch", ROLE_SUBMIT, false, cmd_watch },    { "preview", ROLE_SUBMIT, false, cmd_preview },
+	{ "plan", ROLE_SUBMIT, false, cmd_plan },
 	{ "hold", ROLE_OPERATE, true, cmd_hold },      { "resume", ROLE_OPERATE, true, cmd_resume },
 	{ "cancel", ROLE_OPERATE, true, cmd_cancel },  { "approve", ROLE_OPERATE, true, cmd_approve },
 	{ "move", ROLE_OPERATE, true, cmd_move },
@@ -495,7 +521,7 @@ void commands_dispatch(daemon_t *d, client_t *c, const proto_request_t *req)
 		client_log_refusal(c, LOG_LEVEL_INFO, "unknown command \"%.64s\"", req->cmd);
 		client_error(c, req->id, PROTO_E_UNKNOWN_CMD,
 			     "unknown command \"%.64s\"; known: hello, submit, jobs, job, status, watch, hold, resume, "
-			     "cancel, approve, move, preview, ready, machine",
+			     "cancel, approve, move, preview, plan, ready, machine",
 			     req->cmd);
 		return;
 	}

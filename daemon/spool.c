@@ -26,7 +26,7 @@ static void on_state_written(void *userdata, int result)
 {
 	char *path = userdata;
 	if (result < 0)
-		log_error(result, "spool: cannot write %s: %s; the daemon goes on, but a restart would find this "
+		log_error(result, "%s: cannot save its state: %s; pitmilld goes on, but a restart would find this "
 			  "change lost", path, strerror(-result));
 	free(path);
 }

@@ -24,7 +24,6 @@
 #include <malloc.h>
 #include <string.h>
 
-#define PLAN_MAX_BYTES (1u << 30)
 
 /* A job id from the URL ("/api/jobs/7..."): the number, or 0. */
 static json_int_t job_id_of(const char *tail, const char **rest)
@@ -174,31 +173,17 @@ static enum MHD_Result get_events(web_request_t *req)
  * [x, y, depth] of every pit in drilling order (a job's pits_done counts
  * pits from the start of that order), flat, in mm; and the albedo range
  * the pits span (the contrast the plan uses) and the deepest pit. */
-static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
+static int pits_json(json_t *plan, char **ret, size_t *ret_len)
 {
-	char path[PATH_MAX];
-	if ((size_t)snprintf(path, sizeof path, "%s/plan.json", spool_dir) >= sizeof path)
-		return -ENAMETOOLONG;
-	_cleanup_free_ char *text = NULL;
-	size_t len;
-	int r = read_file_full(path, PLAN_MAX_BYTES, &text, &len);
-	if (r < 0)
-		return r;
-	json_t *plan = json_loadb(text, len, 0, NULL);
-	free(TAKE_PTR(text));
 	json_t *pits = json_object_get(plan, "pits"), *plate = json_object_get(plan, "plate");
-	if (!json_is_array(pits) || !json_is_object(plate)) {
-		json_decref(plan);
+	if (!json_is_array(pits) || !json_is_object(plate))
 		return -EBADMSG;
-	}
 	/* Each number is printed with %.3f of a value the plan checked to lie
 	 * on the plate (and so below 1e6 mm): at most 11 characters and a comma. */
 	size_t n = json_array_size(pits), cap = 512 + n * 3 * 13, used = 0;
 	char *out = malloc(cap);
-	if (!out) {
-		json_decref(plan);
+	if (!out)
 		return -ENOMEM;
-	}
 	used += (size_t)snprintf(out, cap, "{\"ok\":true,\"pits\":[");
 	double albedo_min = 1, albedo_max = 0, depth_max = 0;
 	for (size_t i = 0; i < n && cap - used > 64; i++) {
@@ -217,9 +202,6 @@ static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
 				 json_number_value(json_object_get(plate, "height")),
 				 json_number_value(json_object_get(json_object_get(plan, "pit"), "diameter")),
 				 n ? albedo_min : 0, n ? albedo_max : 0, depth_max);
-	json_decref(plan);
-	/* The parsed plan was large; give its memory back now, not at exit. */
-	malloc_trim(0);
 	*ret = out;
 	*ret_len = MIN(used, cap - 1);
 	return 0;
@@ -228,23 +210,18 @@ static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
 static enum MHD_Result get_job_pits(web_request_t *req, json_int_t id)
 {
 	json_t *reply;
-	int r = daemon_link_once(req->srv->cfg->socket_path, "job", json_pack("{s:I}", "job", id), -1, &reply);
+	/* The plan comes over the socket: the daemon names no path of its spool. */
+	int r = daemon_link_once(req->srv->cfg->socket_path, "plan", json_pack("{s:I}", "job", id), -1, &reply);
 	if (r < 0 || daemon_reply_error_code(reply))
 		return reply_daemon(req, r, reply);
-	json_t *job = json_object_get(reply, "job");
-	const char *spool = json_string_value(json_object_get(job, "spool"));
-	const char *state = json_string_value(json_object_get(job, "state"));
 	char *text = NULL;
 	size_t len = 0;
-	r = spool ? pits_json(spool, &text, &len) : -ENOENT;
-	if (r < 0) {
-		enum MHD_Result res = reply_error(req, r == -ENOENT ? 409 : 500, r == -ENOENT ? "bad_state" : "internal",
-						  "job %lld has no plan to show%s%s (%s)", (long long)id, state ? ": it is " : "",
-						  state ? state : "", r == -ENOENT ? "no plan.json in its spool yet" : strerror(-r));
-		json_decref(reply);
-		return res;
-	}
+	r = pits_json(json_object_get(reply, "plan"), &text, &len);
 	json_decref(reply);
+	/* The parsed plan was large; give its memory back now, not at exit. */
+	malloc_trim(0);
+	if (r < 0)
+		return reply_error(req, 500, "internal", "job %lld's plan cannot be shown: %s", (long long)id, strerror(-r));
 	return reply_bytes(req, 200, "application/json", text, len);
 }
 
