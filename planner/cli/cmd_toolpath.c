@@ -194,6 +194,12 @@ struct parsed {
 
 static void parsed_init(struct parsed *p, const char *command);
 
+/* Where a command's summary goes: stdout, unless the output itself does (-o -). */
+static FILE *summary_stream(const struct parsed *p)
+{
+	return p->output && !strcmp(p->output, "-") ? stderr : stdout;
+}
+
 /* What parse_args()'s non-zero result exits with: --help printed, a refused
  * command line, or an output that cannot be written. */
 static int parse_exit_status(int r)
@@ -325,10 +331,13 @@ int cmd_order(int argc, char **argv)
 		return EXIT_FAILED;
 	order_options_for_machine(&p.order, &m);
 	order_report_t rep;
-	char err[256];
+	char err[512];
 	if (order_plan(&plan, &p.order, &rep, err, sizeof err) < 0)
 		return failed(p.command, "%s", err);
-	print_order_report(stdout, &rep, p.order.method);
+	print_order_report(summary_stream(&p), &rep, p.order.method);
+	order_budget_note(&rep, &p.order, err, sizeof err);
+	if (err[0])
+		fprintf(stderr, "pitmill order: %s\n", err);
 	r = plan_save(&plan, p.output);
 	if (r < 0)
 		return failed(p.command, "cannot write %s: %s", p.output, strerror(-r));
@@ -374,7 +383,7 @@ int cmd_gcode(int argc, char **argv)
 	r = gcode_program_write(&prog_, p.output);
 	if (r < 0)
 		return failed(p.command, "cannot write %s: %s", p.output, strerror(-r));
-	printf("%s: %zu lines, %s dialect, estimated %.0f s on %s\n", p.output, prog_.n_lines,
+	fprintf(summary_stream(&p), "%s: %zu lines, %s dialect, estimated %.0f s on %s\n", p.output, prog_.n_lines,
 	       gcode_dialect_to_string(p.gcode.dialect), prog_.estimate.total_s, m.name);
 	return EXIT_OK;
 }
@@ -445,7 +454,7 @@ static int estimate_compare(const plan_t *plan, const machine_t *m, const struct
 	flat.surface = NULL;
 	if (gcode_compare(plan, m, &flat, &p->order, &c, err, sizeof err) < 0)
 		return failed(p->command, "%s", err);
-	printf("%zu pits on %s (times in s; ratio to paper-style)\n", plan->n_pits, m->name);
+	printf("%zu pit%s on %s (times in s; ratio to paper-style)\n", plan->n_pits, plan->n_pits == 1 ? "" : "s", m->name);
 	printf("%-12s %9s %10s %10s %10s %8s   %5s\n", "row", "total", "cutting", "retract", "travel", "dwell", "ratio");
 	print_estimate_row("naive", &c.naive, c.paper.total_s);
 	print_estimate_row("paper-style", &c.paper, c.paper.total_s);
@@ -569,7 +578,9 @@ int cmd_stl(int argc, char **argv)
 		return failed(p.command, "%s", err);
 	r = stl_write(&mesh, p.output);
 	if (r >= 0)
-		printf("%s: %zu triangles, %zu pits, plate %.1f x %.1f x %.1f mm\n", p.output, mesh.n_tri, mesh.n_holes,
+		fprintf(summary_stream(&p), "%s: %zu triangles, %zu pit%s, plate %.1f x %.1f x %.1f mm\n", p.output,
+			mesh.n_tri, mesh.n_holes,
+		       mesh.n_holes == 1 ? "" : "s",
 		       plan.width, plan.height, thickness);
 	stl_mesh_free(&mesh);
 	if (r < 0)
