@@ -320,7 +320,11 @@ int plan_to_json(const plan_t *plan, char **ret_text)
 		if (m)
 			json_object_set_new(root, "metrics", m);
 	}
-	*ret_text = json_dumps(root, JSON_INDENT(1) | JSON_REAL_PRECISION(10));
+	/* 15 significant digits: a position read back is within 1e-12 mm of the
+	 * one written, so two pits placed exactly diameter + wall apart are
+	 * still that far apart in the file (10 digits rounded them up to 1e-8
+	 * mm closer, and the plan was refused as unmanufacturable). */
+	*ret_text = json_dumps(root, JSON_INDENT(1) | JSON_REAL_PRECISION(15));
 	r = *ret_text ? 0 : -ENOMEM;
 out:
 	json_decref(table);
