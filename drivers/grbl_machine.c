@@ -523,12 +523,12 @@ void grbl_machine_alarm(mill_t *m, int code, const char *text)
 	char why[320];
 	g->jog_end_valid = false;
 	if (g->zero_active) {
-		snprintf(why, sizeof why, "work zero: %s", text);
+		snprintf(why, sizeof why, "work zero: ALARM:%d: %s", code, text);
 		finish_request(m, MILL_REQUEST_WORK_ZERO, -ECANCELED, why);
 	}
 	if (!g->probe_active)
 		return;
-	snprintf(why, sizeof why, "probe: %s", text);
+	snprintf(why, sizeof why, "probe: ALARM:%d: %s", code, text);
 	finish_request(m, MILL_REQUEST_PROBE, code == GRBL_ALARM_PROBE_FAIL_CONTACT ? -ENOENT
 					      : code == GRBL_ALARM_PROBE_FAIL_INITIAL ? -EIO : -ECANCELED, why);
 }

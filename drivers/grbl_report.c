@@ -152,10 +152,9 @@ static void status_received(mill_t *m, char *body)
 
 static void alarm_received(mill_t *m, int code)
 {
-	/* "ALARM:N: GRBL's words", once: callers print the text as it is (a
-	 * caller that puts its own "ALARM:N" first doubles it) */
-	char text[256];
-	snprintf(text, sizeof text, "ALARM:%d: %s", code, grbl_alarm_text(code));
+	/* GRBL's words alone: code carries the number, and callers print both
+	 * (with "ALARM:N" in the text too, it was named twice) */
+	const char *text = grbl_alarm_text(code);
 	m->status.alarm = code;
 	grbl_stop_job(m);
 	grbl_drop_commands(G(m));

@@ -90,7 +90,7 @@ typedef struct mill_event {
 	size_t line;              /* LINE_ERROR: the 0-based program line */
 	int code;                 /* error or alarm code, error count for CHECK_DONE */
 	const char *text;         /* human-readable explanation (valid during the callback); for
-				   * ALARM "ALARM:N: " and GRBL's words, complete as it is */
+				   * ALARM GRBL's text alone, without "ALARM:N" (code has it) */
 	mill_request_t request;   /* COMMAND_DONE, PROBE: which request this answers */
 	double probe[3];          /* PROBE with code 0: the contact point, machine coordinates, mm */
 } mill_event_t;

@@ -1285,9 +1285,8 @@ TEST(a_probe_that_misses_raises_alarm_5_and_unlock_clears_it)
 		EXPECT(strstr(r.text[MILL_EVENT_PROBE], "ALARM:5") != NULL);
 		EXPECT(run_until(&r, MILL_EVENT_ALARM, 1, 5));
 		EXPECT_INT_EQ(r.last[MILL_EVENT_ALARM].code, 5);
-		EXPECT_MSG(!strncmp(r.text[MILL_EVENT_ALARM], "ALARM:5: Probe fail", 19) &&
-			   !strstr(r.text[MILL_EVENT_ALARM] + 5, "ALARM"), "the alarm's text names it once: %s",
-			   r.text[MILL_EVENT_ALARM]);
+		EXPECT_MSG(!strncmp(r.text[MILL_EVENT_ALARM], "Probe fail", 10) && !strstr(r.text[MILL_EVENT_ALARM], "ALARM"),
+			   "the alarm's text is GRBL's words, the number is its code: %s", r.text[MILL_EVENT_ALARM]);
 		run_until(&r, -1, 0, 0.5);  /* a report after the alarm */
 		EXPECT_NEAR(mill_status(r.m)->mpos[2], -10, 1e-3);  /* it went the whole travel */
 		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_ALARM);
