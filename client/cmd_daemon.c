@@ -229,6 +229,27 @@ static void progress_text(const json_t *progress, char *buf, size_t bufsz)
 			 (long long)json_integer_value(json_object_get(progress, "pits_total")));
 }
 
+/* "ETA 6:25" for a running job; "12-20 02:14, 1:02:03" (start, time on
+ * the machine) for one that ran; "-" otherwise. */
+static void time_text(const json_t *j, char *buf, size_t bufsz)
+{
+	json_t *eta = json_object_get(json_object_get(j, "progress"), "eta_seconds");
+	json_int_t started = json_integer_value(json_object_get(j, "started_usec"));
+	char t[24];
+	if (eta && !strcmp(str(j, "state"), "running")) {
+		format_duration(json_number_value(eta), t, sizeof t);
+		snprintf(buf, bufsz, "ETA %s", t);
+	} else if (started > 0) {
+		time_t when = (time_t)(started / 1000000);
+		struct tm tm;
+		char day[16];
+		strftime(day, sizeof day, "%m-%d %H:%M", localtime_r(&when, &tm));
+		format_duration(json_number_value(json_object_get(j, "run_seconds")), t, sizeof t);
+		snprintf(buf, bufsz, "%s, %s", day, t);
+	} else
+		snprintf(buf, bufsz, "-");
+}
+
 int cmd_jobs(int argc, char **argv)
 {
 	common_opts_t o;
@@ -241,19 +262,41 @@ int cmd_jobs(int argc, char **argv)
 	} else {
 		json_t *jobs = json_object_get(reply, "jobs"), *j;
 		size_t i;
-		printf("%-6s %-18s %-4s %-14s %s\n", "ID", "STATE", "POS", "PITS", "NAME");
+		printf("%-6s %-18s %-4s %-14s %-20s %s\n", "ID", "STATE", "POS", "PITS", "TIME", "NAME");
 		json_array_foreach(jobs, i, j) {
-			char pits[64], pos[24] = "-";
+			char pits[64], pos[24] = "-", when[48];
+			time_text(j, when, sizeof when);
 			progress_text(json_object_get(j, "progress"), pits, sizeof pits);
 			json_int_t p = json_integer_value(json_object_get(j, "position"));
 			if (p > 0)
 				snprintf(pos, sizeof pos, "%lld", (long long)p);
-			printf("%-6lld %-18s %-4s %-14s %s\n", (long long)json_integer_value(json_object_get(j, "id")),
-			       str(j, "state"), pos, pits, str(j, "name"));
+			printf("%-6lld %-18s %-4s %-14s %-20s %s\n", (long long)json_integer_value(json_object_get(j, "id")),
+			       str(j, "state"), pos, pits, when, str(j, "name"));
 		}
 	}
 	json_decref(reply);
 	return EXIT_OK;
+}
+
+/* The plan's numbers a person reads (--json has them all): the program's
+ * estimate and how close the plate comes to the image. */
+static void print_metrics(const json_t *metrics)
+{
+	json_t *est = json_object_get(metrics, "estimate"), *planner = json_object_get(metrics, "planner");
+	if (json_is_object(est)) {
+		char total[32];
+		format_duration(json_number_value(json_object_get(est, "total_s")), total, sizeof total);
+		printf("  program   %lld lines, %s: cutting %.0f s, travel %.0f s over %.0f mm\n",
+		       (long long)json_integer_value(json_object_get(est, "program_lines")), total,
+		       json_number_value(json_object_get(est, "cutting_s")), json_number_value(json_object_get(est, "travel_s")),
+		       json_number_value(json_object_get(est, "travel_mm")));
+	}
+	if (json_is_object(planner))
+		printf("  fit       rmse %.4f, ssim %.3f (seen from 1 m), pitch %.2f mm, %lld pits clamped\n",
+		       json_number_value(json_object_get(planner, "rmse")),
+		       json_number_value(json_object_get(planner, "ssim_eye_1")),
+		       json_number_value(json_object_get(planner, "pitch")),
+		       (long long)json_integer_value(json_object_get(planner, "clamped")));
 }
 
 int cmd_job(int argc, char **argv)
@@ -289,13 +332,7 @@ int cmd_job(int argc, char **argv)
 			format_duration(est, t, sizeof t);
 			printf("  estimate  %s\n", t);
 		}
-		printf("  spool     %s\n", str(j, "spool"));
-		json_t *metrics = json_object_get(j, "metrics");
-		if (metrics) {
-			char *m = json_dumps(metrics, JSON_COMPACT);
-			printf("  metrics   %s\n", m ? m : "");
-			free(m);
-		}
+		print_metrics(json_object_get(j, "metrics"));
 	}
 	json_decref(reply);
 	return EXIT_OK;
@@ -781,7 +818,7 @@ int cmd_submit(int argc, char **argv)
 				json_decref(args);
 				return EXIT_USAGE;
 			}
-			json_object_set_new(args, options[idx].name, json_string(optarg));
+			json_object_set_new(args, options[idx].name, params_member_json(&p, options[idx].name));
 			break;
 		}
 		case 'h':

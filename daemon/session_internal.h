@@ -40,6 +40,8 @@ typedef struct journal {
 	int fd;
 	off_t len;                  /* bytes of whole lines in it */
 	size_t next_pit;            /* the first pit not journaled yet */
+	unsigned generation;        /* one per open: a sync that reports after a close is ignored */
+	int sync_error;             /* an fdatasync on the writer thread failed (journal_progress tells) */
 } journal_t;
 
 /* Z touch-off onto a touch plate (machine_control.c): [machine] probe_*. */

@@ -45,7 +45,9 @@ typedef struct planner_options {
 	tone_operator_t tone;      /* default local */
 	depth_method_t depth;      /* default fit */
 	double view_sigma;         /* the eye, in pitches; default 0.5 */
+	bool pattern_metrics;      /* also measure pattern_visibility (metrics.h; `compare` does) */
 	uint64_t max_pixels;       /* image cap (width x height x channels); 0: IMAGE_DEFAULT_MAX_PIXELS */
+	const char *max_pixels_hint; /* how the user raises it, for the refusal ("--max-pixels N"); NULL: none */
 	const char *preview_path;  /* PNG of the simulated plate, or NULL */
 	const char *pitmap_path;   /* PNG of the pits shaded by depth, or NULL */
 } planner_options_t;
@@ -73,6 +75,7 @@ typedef struct planner_target {
 	raster_t target;            /* tone-mapped, over the working rectangle */
 	raster_t errmap;            /* E over the same raster */
 	double error_scale;         /* errmap_scale(): λ's unit of E; 0 for a flat image */
+	double range_used;          /* tone_range_used() of the tone-mapped image, before the plate fit pads it */
 } planner_target_t;
 
 void planner_target_free(planner_target_t *t);

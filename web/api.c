@@ -7,16 +7,18 @@
  * repeats none of those checks; it checks only what is its own business —
  * who the web user is and what their role lets them ask (server.h).
  *
- * Two routes read a job's files: the pit positions for the plate canvas
+ * One route reads a job's file: the pit positions for the plate canvas
  * (plan.json, in the spool directory the daemon names in its `job` reply —
- * the protocol has no command that returns them, and the plan is large),
- * and nothing else. pitmill-web therefore runs on the daemon's machine with
- * read access to the spool (pitmill-web.service: the pitmill group).
+ * the protocol has no command that returns them, and the plan is large);
+ * the watcher reads the running job's journal (web/journal.h). pitmill-web
+ * therefore runs on the daemon's machine with read access to the spool
+ * (pitmill-web.service: the pitmill group).
  */
 #include "web/server.h"
 #include "web/daemon_link.h"
 #include "common/fileio.h"
 #include "common/macro.h"
+#include "planner/output/gcode.h" /* GCODE_MIN_DEPTH: a header constant, nothing linked */
 #include "planner/plan_options.h"
 #include "protocol/base64.h"
 
@@ -173,7 +175,9 @@ static enum MHD_Result get_events(web_request_t *req)
 /* The job's plan as the plate canvas needs it: plate size, pit diameter and
  * [x, y, depth] of every pit in drilling order (a job's pits_done counts
  * pits from the start of that order), flat, in mm; and the albedo range
- * the pits span (the contrast the plan uses) and the deepest pit. */
+ * the pits span (the contrast the plan uses) and the deepest pit. Pits
+ * shallower than min_depth get no plunge in the program (they count in
+ * pits_done all the same): the canvas shows them as never cut. */
 static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
 {
 	char path[PATH_MAX];
@@ -212,11 +216,11 @@ static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
 	}
 	used += (size_t)snprintf(out + used, cap - used,
 				 "],\"width\":%.3f,\"height\":%.3f,\"diameter\":%.3f,\"albedo_min\":%.4f,\"albedo_max\":%.4f,"
-				 "\"depth_max\":%.4f}",
+				 "\"depth_max\":%.4f,\"min_depth\":%.4f}",
 				 json_number_value(json_object_get(plate, "width")),
 				 json_number_value(json_object_get(plate, "height")),
 				 json_number_value(json_object_get(json_object_get(plan, "pit"), "diameter")),
-				 n ? albedo_min : 0, n ? albedo_max : 0, depth_max);
+				 n ? albedo_min : 0, n ? albedo_max : 0, depth_max, GCODE_MIN_DEPTH);
 	json_decref(plan);
 	/* The parsed plan was large; give its memory back now, not at exit. */
 	malloc_trim(0);
@@ -327,9 +331,46 @@ static enum MHD_Result post_submit(web_request_t *req)
 /* The protocol commands a page may send as POST /api/cmd/NAME with a JSON
  * object body of the command's arguments, and the web role each needs. */
 static const struct { const char *cmd; enum web_role role; } commands[] = {
-	{ "hold", ROLE_OPERATOR },   { "resume", ROLE_OPERATOR }, { "cancel", ROLE_OPERATOR },
-	{ "approve", ROLE_OPERATOR }, { "move", ROLE_OPERATOR },
+	{ "hold", ROLE_OPERATOR },    { "resume", ROLE_OPERATOR }, { "cancel", ROLE_OPERATOR },
+	{ "approve", ROLE_OPERATOR }, { "move", ROLE_OPERATOR },   { "machine", ROLE_OPERATOR },
+	{ "ready", ROLE_OPERATOR },
 };
+
+/* A continuous jog keeps its connection (web/jog.h); its jog_stop goes on
+ * that connection. Returns true when it handled the request. */
+static bool jog_command(web_request_t *req, json_t *args, const char *what, enum MHD_Result *res)
+{
+	const char *action = json_string_value(json_object_get(args, "action"));
+	json_t *reply = NULL;
+	int r;
+	if (action && !strcmp(action, "jog") && json_is_true(json_object_get(args, "continuous"))) {
+		char busy[64];
+		r = jog_begin(&req->srv->jog, req->session.user, json_incref(args), &reply, busy, sizeof busy);
+		if (r == -EBUSY) {
+			log_action(req, what, "refused: another continuous jog runs");
+			*res = reply_error(req, 409, "bad_state", "%s is jogging the machine; wait until they let go", busy);
+			return true;
+		}
+	} else if (action && !strcmp(action, "jog_stop")) {
+		r = jog_end(&req->srv->jog, &reply);
+		if (r == -ENOENT)
+			return false; /* no jog of ours: the daemon stops whichever runs */
+	} else {
+		return false;
+	}
+	const char *code = r < 0 ? "daemon unreachable" : daemon_reply_error_code(reply);
+	log_action(req, what, code ? code : "ok");
+	*res = reply_daemon(req, r, reply);
+	return true;
+}
+
+static enum MHD_Result post_jog_alive(web_request_t *req)
+{
+	if (jog_keep(&req->srv->jog) < 0)
+		return reply_error(req, 409, "bad_state", "no continuous jog runs (it ended: released, stopped by the "
+				   "machine, or its keep-alive came too late)");
+	return reply_json(req, 200, json_pack("{s:b}", "ok", 1));
+}
 
 static enum MHD_Result post_command(web_request_t *req)
 {
@@ -349,6 +390,11 @@ static enum MHD_Result post_command(web_request_t *req)
 	_cleanup_free_ char *args_text = json_dumps(args, JSON_COMPACT);
 	char what[256];
 	snprintf(what, sizeof what, "%s %.200s", cmd, args_text ? args_text : "");
+	enum MHD_Result res;
+	if (!strcmp(cmd, "machine") && jog_command(req, args, what, &res)) {
+		json_decref(args);
+		return res;
+	}
 	json_t *reply;
 	int r = daemon_link_once(req->srv->cfg->socket_path, cmd, args, -1, &reply);
 	const char *code = r < 0 ? "daemon unreachable" : daemon_reply_error_code(reply);
@@ -367,5 +413,6 @@ const web_route_t api_routes[] = {
 	{ "GET", "/api/events", ROLE_VIEWER, false, get_events },
 	{ "POST", "/api/submit", ROLE_SUBMIT, true, post_submit },
 	{ "POST", "/api/cmd/", ROLE_VIEWER, false, post_command },
+	{ "POST", "/api/jog/alive", ROLE_OPERATOR, false, post_jog_alive },
 	{ NULL, NULL, ROLE_NONE, false, NULL },
 };

@@ -36,8 +36,6 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
-#define PLAN_ORDER_KICKS 50000
-
 typedef struct plan_cli {
 	planner_options_t opt;
 	const char *command;   /* "plan" or "compare" */
@@ -49,6 +47,7 @@ typedef struct plan_cli {
 	int report_fd;          /* `job`: where progress and the error go, else -1 */
 	bool quiet;
 	bool tty;
+	unsigned load_tenths;   /* the tenths of a large image's rows reported decoded */
 } plan_cli_t;
 
 /* A refusal of the command line: the message, then -EINVAL. */
@@ -148,10 +147,12 @@ static int opt_method(plan_cli_t *c, const char *opt, const char *v)
 
 static int opt_order_budget(plan_cli_t *c, const char *opt, const char *v)
 {
-	int r = cli_real(c->command, opt, v, 0.001, 86400, "a number of seconds", &c->order.budget_s);
-	if (r >= 0)
-		c->order.max_kicks = 0;
-	return r;
+	return cli_real(c->command, opt, v, 0.001, 86400, "a number of seconds", &c->order.budget_s);
+}
+
+static int opt_order_kicks(plan_cli_t *c, const char *opt, const char *v)
+{
+	return cli_count(c->command, opt, v, 0, 1000000000000ull, "a kick count", &c->order.max_kicks);
 }
 
 typedef struct option_spec {
@@ -173,7 +174,7 @@ static const option_spec_t options[] = {
 	{ "--margin", NULL, "MM", opt_shared, false, NULL },
 	{ "--fit", NULL, "contain|cover|stretch", opt_shared, false, NULL },
 	{ "--method", NULL, "ccpd|paper|hex", opt_method, true, "placement (default ccpd)" },
-	{ "--lambda", NULL, "L", opt_lambda, false, "edge avoidance exp(-L E) (default 4)" },
+	{ "--lambda", NULL, "L", opt_lambda, false, "edge avoidance exp(-L E / mean E) (default 4)" },
 	{ "--iterations", NULL, "K", opt_shared, false, NULL },
 	{ "--seed", NULL, "S", opt_seed, false, "random seed (default 1)" },
 	{ "--tone", NULL, "linear|local", opt_shared, false, NULL },
@@ -185,7 +186,8 @@ static const option_spec_t options[] = {
 	{ "--metrics", NULL, "M.json", opt_metrics, false, "metrics as JSON" },
 	{ "--order", NULL, "none|serpentine|tsp", opt_shared, true, NULL },
 	{ "--machine", NULL, "NAME|FILE", opt_machine, true, "machine profile the order is timed on (default desktop-mill)" },
-	{ "--order-budget", NULL, "S", opt_order_budget, true, "seconds for the tsp search (default: 50000 kicks, reproducible)" },
+	{ "--order-kicks", NULL, "N", opt_order_kicks, true, "the tsp search's work (default 50000: the same order every run)" },
+	{ "--order-budget", NULL, "S", opt_order_budget, true, "cap the tsp search at S seconds (reported when it cuts)" },
 	{ "--quiet", "-q", NULL, opt_quiet, false, "no progress on stderr" },
 	{ "--report-fd", NULL, "FD", opt_report_fd, true, NULL }, /* `job` only: pitmilld's pipe */
 };
@@ -286,13 +288,25 @@ static void report_progress(const plan_cli_t *c, const char *stage, double withi
 
 static void on_progress(void *ud, const char *stage, unsigned step, unsigned total, double capacity_error)
 {
-	const plan_cli_t *c = ud;
+	plan_cli_t *c = ud;
 	if (c->report_fd >= 0) {
 		report_progress(c, stage, total ? (double)step / total : 0);
 		return;
 	}
 	if (c->quiet)
 		return;
+	if (!strcmp(stage, "load") && step > 0) {
+		/* a large image decodes band by band; one band needs no report */
+		if (step == total && c->tty)
+			fprintf(stderr, "\r\033[K");
+		else if (c->tty)
+			fprintf(stderr, "\r\033[Kload: row %u of %u", step, total);
+		else if (step < total && step * 10ull / total > c->load_tenths) {
+			c->load_tenths = (unsigned)(step * 10ull / total);
+			fprintf(stderr, "load: row %u of %u\n", step, total);
+		}
+		return;
+	}
 	if (!strcmp(stage, "place")) {
 		if (c->tty)
 			fprintf(stderr, "\r\033[Kplace: iteration %u/%u, capacity error %.3g", step, total, capacity_error);
@@ -319,7 +333,9 @@ static void image_source_for(const char *image, image_source_t *src)
 static void announce_fifo_wait(const plan_cli_t *c)
 {
 	struct stat st;
-	if (c->report_fd < 0 && strcmp(c->image, "-") && stat(c->image, &st) == 0 && S_ISFIFO(st.st_mode))
+	/* a process substitution, <(...), always has its writer */
+	if (c->report_fd < 0 && strcmp(c->image, "-") && strncmp(c->image, "/dev/fd/", 8) &&
+	    strncmp(c->image, "/proc/self/fd/", 14) && stat(c->image, &st) == 0 && S_ISFIFO(st.st_mode))
 		fprintf(stderr, "pitmill %s: %s is a FIFO: waiting for a program to write the image into it "
 			"(Ctrl-C to stop)\n", c->command, c->image);
 }
@@ -337,11 +353,11 @@ static int cli_setup(plan_cli_t *c, const char *command, int argc, char **argv, 
 {
 	*c = (plan_cli_t){ .command = command, .tty = isatty(STDERR_FILENO), .report_fd = -1 };
 	planner_options_init(&c->opt);
+	if (strcmp(command, "job"))
+		c->opt.max_pixels_hint = "--max-pixels N";
 	/* a plan is reproducible: the same image and options give the same plan,
-	 * so the search is bounded by kicks unless a time budget is asked for */
+	 * so the search is bounded by its kicks; a time budget is only a cap */
 	order_options_init(&c->order);
-	c->order.budget_s = 0;
-	c->order.max_kicks = PLAN_ORDER_KICKS;
 	int r = parse_args(c, argc, argv);
 	if (r != 0)
 		return r > 0 ? EXIT_OK : EXIT_USAGE;
@@ -406,6 +422,9 @@ static int run_plan(plan_cli_t *c, const image_source_t *src)
 	order_report_t rep;
 	if (order_plan(&plan, &c->order, &rep, err, sizeof err) < 0)
 		return plan_failed(c, "%s", err);
+	order_budget_note(&rep, &c->order, err, sizeof err);
+	if (err[0] && c->report_fd < 0)
+		fprintf(stderr, "%spitmill %s: %s\n", c->tty ? "\r\033[K" : "", c->command, err);
 	on_progress(c, "save", 0, 1, 0);
 	if ((r = plan_save(&plan, c->output)) < 0)
 		return plan_failed(c, "%s: cannot write: %s", c->output, strerror(-r));
@@ -414,10 +433,17 @@ static int run_plan(plan_cli_t *c, const image_source_t *src)
 		return c->report_fd >= 0 ? plan_failed(c, "%s: cannot write", c->metrics_path) : EXIT_FAILED;
 	if (!c->quiet && c->report_fd < 0) {
 		json_t *m = json_loads(plan.metrics_json, 0, NULL);
-		fprintf(stderr, "%s%s: %zu pits (%s, lambda %g, %s depths), eye-filtered RMSE %.4f, %lld clamped\n",
-			c->tty ? "\r\033[K" : "", c->output, plan.n_pits, plan.method, plan.lambda,
+		fprintf(stderr, "%s%s: %zu pit%s (%s, lambda %g, %s depths), eye-filtered RMSE %.4f, %lld clamped\n",
+			c->tty ? "\r\033[K" : "", c->output, plan.n_pits, plan.n_pits == 1 ? "" : "s", plan.method, plan.lambda,
 			c->opt.depth == DEPTH_FIT ? "fit" : "cell-mean", json_number_value(json_object_get(m, "rmse_eye_0.5")),
 			(long long)json_integer_value(json_object_get(m, "clamped")));
+		const double used = json_number_value(json_object_get(m, "albedo_range_used"));
+		if (used < 0.5)
+			fprintf(stderr, "warning: %s uses %.0f %% of the %s albedo range (less than half): expect a flat, "
+				"low-contrast plate\n", c->image, 100 * used, plan.material);
+		if (c->opt.n_pits && plan.n_pits != c->opt.n_pits && c->opt.method == PLACE_HEX)
+			fprintf(stderr, "%s: %zu pits, not the %zu asked for: the hex grid lays whole rows\n", c->output,
+				plan.n_pits, c->opt.n_pits);
 		json_decref(m);
 	}
 	return EXIT_OK;
@@ -457,14 +483,16 @@ static void print_table(const compare_row_t *rows, size_t n, const planner_targe
 {
 	printf("%zu pits planned on %.4g x %.4g mm (pitch %.3f mm, albedo %.3f-%.3f)\n\n", t->n_nominal,
 	       t->x1 - t->x0, t->y1 - t->y0, t->pitch, t->albedo_lo, t->albedo_hi);
-	printf("%-6s %-9s %6s %8s %8s %8s %8s %8s %9s %7s %8s %7s\n", "method", "depth", "pits", "rmse", "eye0.5",
-	       "eye1", "ssim0.5", "ssim1", "cap.err", "deltaX", "E@pits", "clamped");
+	printf("%-6s %-9s %6s %8s %8s %8s %8s %8s %8s %8s %9s %7s %8s %7s %7s\n", "method", "depth", "pits", "rmse",
+	       "eye0.5", "interior", "border", "eye1", "ssim0.5", "ssim1", "cap.err", "deltaX", "E@pits", "pattern",
+	       "clamped");
 	for (size_t i = 0; i < n; i++) {
 		const metrics_t *m = &rows[i].m;
-		printf("%-6s %-9s %6zu %8.5f %8.5f %8.5f %8.4f %8.4f %9.2e %7.3f %8.5f %7zu\n",
+		printf("%-6s %-9s %6zu %8.5f %8.5f %8.5f %8.5f %8.5f %8.4f %8.4f %9.2e %7.3f %8.5f %7.1f %7zu\n",
 		       place_method_name(rows[i].method), rows[i].depth == DEPTH_FIT ? "fit" : "cell-mean", m->pits, m->rmse,
-		       m->rmse_eye_half, m->rmse_eye_one, m->ssim_eye_half, m->ssim_eye_one, m->capacity_error, m->delta_x,
-		       m->mean_error_at_pits, m->clamped);
+		       m->rmse_eye_half, m->rmse_eye_interior, m->rmse_eye_border, m->rmse_eye_one, m->ssim_eye_half,
+		       m->ssim_eye_one, m->capacity_error, m->delta_x, m->mean_error_at_pits, m->pattern_visibility,
+		       m->clamped);
 	}
 }
 
@@ -495,6 +523,7 @@ int cmd_compare(int argc, char **argv)
 	planner_progress_t progress = { on_progress, &c };
 	char err[1024] = "";
 	planner_target_t t;
+	c.opt.pattern_metrics = true;
 	if ((r = planner_prepare(&c.opt, &src, &progress, &t, err, sizeof err)) < 0) {
 		fprintf(stderr, "pitmill compare: %s\n", err[0] ? err : strerror(-r));
 		return EXIT_FAILED;
