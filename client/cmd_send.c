@@ -128,7 +128,7 @@ static void on_event(void *userdata, const mill_event_t *ev)
 		break;
 	case MILL_EVENT_ALARM:
 		s->alarms++;
-		say(s, "%s", ev->text);
+		say(s, "ALARM:%d: %s", ev->code, ev->text);
 		s->failure = "alarm";
 		s->finished = true;
 		break;

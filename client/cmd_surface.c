@@ -163,7 +163,7 @@ static void on_event(void *userdata, const mill_event_t *ev)
 	case MILL_EVENT_CONNECTED: visit_next(s); break;
 	case MILL_EVENT_COMMAND_DONE: on_command_done(s, ev); break;
 	case MILL_EVENT_PROBE: on_probe(s, ev); break;
-	case MILL_EVENT_ALARM: fail(s, "%s", ev->text); break;
+	case MILL_EVENT_ALARM: fail(s, "ALARM:%d: %s", ev->code, ev->text); break;
 	case MILL_EVENT_RESET:
 	case MILL_EVENT_DISCONNECTED:
 	case MILL_EVENT_STALLED: fail(s, "%s", ev->text); break;
