@@ -92,9 +92,10 @@ start_sim 100
 python3 -c 'import fcntl, os, sys, time
 fd = os.open(sys.argv[1], os.O_RDWR | os.O_NOCTTY)
 fcntl.flock(fd, fcntl.LOCK_EX)
-time.sleep(30)' "$dir/tty" &
+open(sys.argv[2], "w").close()
+time.sleep(30)' "$dir/tty" "$dir/locked" &
 holder=$!
-sleep 0.5
+for _ in $(seq 100); do [ -e "$dir/locked" ] && break; sleep 0.1; done  # the lock is held (python starts slowly)
 "$B/pitmill" send "$dir/ok.nc" --device "$dir/tty" >"$dir/out" 2>"$dir/err"; rc=$?
 kill $holder; wait $holder 2>/dev/null
 stop_sim
