@@ -11,6 +11,7 @@
 #include "daemon/program.h"
 #include "daemon/spool.h"
 #include "common/fileio.h"
+#include "common/log.h"
 #include "common/macro.h"
 #include "common/planner_program.h"
 
@@ -49,7 +50,9 @@ int plan_job_prepare(daemon_t *d, const job_t *job, plan_job_ctx_t *ctx, char *e
 	*ctx = (plan_job_ctx_t){ .argc = 0 };
 	int r = planner_program_path(ctx->planner, sizeof ctx->planner);
 	if (r < 0) {
-		snprintf(err, errsz, "pitmill-planner is not installed: looked for %s", ctx->planner);
+		/* the reason reaches clients, which are told no server path */
+		log_error(r, "pitmill-planner is not installed: looked for %s", ctx->planner);
+		snprintf(err, errsz, "pitmill-planner is not installed (pitmilld's log says where it looked)");
 		return r;
 	}
 	char dir[PATH_MAX];
