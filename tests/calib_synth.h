@@ -10,8 +10,8 @@
  * quantisation, written as a PNG that is decoded like any photo.
  *
  * The bad photos a measurement must refuse are the same camera with one
- * thing wrong: the plate replaced by random noise or by large blotches
- * (`scene`), a colour cast that clips one or two channels (`tint`), or a
+ * thing wrong: the plate replaced by random noise (the fiducials kept) or
+ * by large blotches (`scene`), a colour cast that clips one or two channels (`tint`), or a
  * rectangle of dark cloth laid over part of the photo (`cover`).
  */
 #ifndef PITMILL_TESTS_CALIB_SYNTH_H
@@ -102,6 +102,16 @@ static inline double synth_blobs_at(const double (*blob)[4], double x, double y)
 	return CLAMP(a, 0.05, 0.6);
 }
 
+/* The noise scene keeps the four rosettes: the corners are real, only the
+ * pattern between them is noise. */
+static inline bool synth_near_fiducial(const calib_layout_t *l, double x, double y)
+{
+	for (size_t f = 0; f < CALIB_FIDUCIALS; f++)
+		if (hypot(x - l->fiducials[f].x, y - l->fiducials[f].y) < 2.6 * l->pitch)
+			return true;
+	return false;
+}
+
 static inline double synth_gaussian(uint64_t *s)
 {
 	double u1 = ((double)((*s = *s * 6364136223846793005ull + 1442695040888963407ull) >> 11) + 1) * 0x1.0p-53;
@@ -159,7 +169,8 @@ static inline int synth_photo(const calib_layout_t *l, double (*truth)(double), 
 					sum += c->reference_albedo;
 				else if (homography_apply(&Hinv, u, v, &x, &y) == 0 && x >= 0 && y >= 0 && x <= l->width &&
 					 y <= l->height)
-					sum += c->scene == SYNTH_NOISE ? 0.1 + 0.5 * (synth_gaussian(&seed) * 0.25 + 0.5)
+					sum += c->scene == SYNTH_NOISE && !synth_near_fiducial(l, x, y)
+						       ? 0.1 + 0.5 * (synth_gaussian(&seed) * 0.25 + 0.5)
 					       : c->scene == SYNTH_BLOBS ? synth_blobs_at((const double(*)[4])blob, x, y)
 									 : raster_sample(&plate, x, y);
 				else

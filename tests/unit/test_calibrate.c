@@ -446,10 +446,11 @@ TEST(measure_refuses_noise_with_hand_corners)
 	cam.scene = SYNTH_NOISE;
 	char err[512] = "";
 	int r = measure_bad_photo(&cam, NULL, false, err, sizeof err);
-	EXPECT_MSG(r == -EDOM && (strstr(err, "large fiducial") || strstr(err, "show darker")), "r = %d: %s", r, err);
-	cam.falloff = 0; /* and following the falloff message's advice changes nothing */
+	EXPECT_MSG(r == -EDOM && strstr(err, "deepest pits and fiducial pits show darker than the bare surface"),
+		   "r = %d: %s", r, err);
+	cam.falloff = 0; /* a flat photo of noise, as --vignette none would take it */
 	r = measure_bad_photo(&cam, NULL, false, err, sizeof err);
-	EXPECT_MSG(r == -EDOM, "vignette none: r = %d: %s", r, err);
+	EXPECT_MSG(r == -EDOM && strstr(err, "show darker"), "flat: r = %d: %s", r, err);
 }
 
 TEST(measure_refuses_blotches)
