@@ -8,7 +8,10 @@
  * 2 degrees off square with perspective, cos^4 vignetting and noise. The
  * photo is decoded, measured with given corners and with `auto`, and the
  * material written; each step's time and the RMS error of the recovered
- * curve against the truth are printed.
+ * curve against the truth are printed. Then the same camera's bad photos
+ * (noise, blotches, red and green clipped, a third of the reference
+ * covered, crossed corners) are measured, each refusal timed: the goal is
+ * a refusal within 2 s.
  *
  *   build/bench/calibrate [WIDTHxHEIGHT]
  */
@@ -38,6 +41,51 @@ static void report(const char *what, stopwatch_t t)
 {
 	printf("%-34s %7.2f s wall %7.2f s CPU\n", what, clock_s(CLOCK_MONOTONIC) - t.wall,
 	       clock_s(CLOCK_PROCESS_CPUTIME_ID) - t.cpu);
+}
+
+/* Each bad photo of `good`'s camera, decoded and measured as `calibrate
+ * measure` does: the time to the refusal, and the refusal's first words. */
+static void refusals(const calib_layout_t *l, const synth_camera_t *good, const char *path)
+{
+	static const char *const names[] = { "noise", "blotches", "red+green clipped", "reference 1/3 covered",
+					     "crossed corners" };
+	for (size_t k = 0; k < ARRAY_SIZE(names); k++) {
+		synth_camera_t cam = *good;
+		double c[CALIB_FIDUCIALS][2];
+		cam.scene = k == 0 ? SYNTH_NOISE : k == 1 ? SYNTH_BLOBS : SYNTH_PATTERN;
+		if (k == 2) {
+			cam.reference_albedo = 0.3;
+			cam.tint[0] = 2.4, cam.tint[1] = 2.1, cam.tint[2] = 0.5;
+		}
+		if (k == 3) {
+			memcpy(cam.cover, cam.reference, sizeof cam.cover);
+			cam.cover[2] /= 3;
+			cam.cover_albedo = 0.035;
+		}
+		if (synth_photo(l, synth_truth_smooth, &cam, path, c) < 0)
+			return (void)fprintf(stderr, "cannot synthesise the %s photo\n", names[k]);
+		if (k == 4)
+			for (int a = 0; a < 2; a++) {
+				double t = c[1][a];
+				c[1][a] = c[2][a], c[2][a] = t;
+			}
+		char err[1024] = "";
+		_cleanup_raster_ raster_t photo = { 0 }, clipped = { 0 };
+		image_source_t src = { .path = path, .fd = -1 };
+		calib_measure_options_t o = { .reference_albedo = cam.reference_albedo, .vignette = CALIB_VIGNETTE_RADIAL,
+					      .clipped = &clipped };
+		memcpy(o.reference, cam.reference, sizeof o.reference);
+		memcpy(o.corners, c, sizeof o.corners);
+		_cleanup_calib_result_ calib_result_t res = { 0 };
+		stopwatch_t t = start();
+		int r = image_load_luminance_clipped(&src, NULL, &photo, &clipped, NULL, err, sizeof err);
+		if (r >= 0)
+			r = calib_measure(l, &photo, &o, &res, err, sizeof err);
+		char what[64];
+		snprintf(what, sizeof what, "refuse: %s", names[k]);
+		report(what, t);
+		printf("    %s: %.70s%s\n", r < 0 ? "refused" : "ACCEPTED", err, strlen(err) > 70 ? "..." : "");
+	}
 }
 
 int main(int argc, char **argv)
@@ -98,6 +146,7 @@ int main(int argc, char **argv)
 			report("write material + sprites", t);
 		}
 	}
+	refusals(&l, &cam, photo_path);
 	for (size_t k = 0; k < MATERIAL_MAX_SPRITES; k++) {
 		char sprite[160];
 		snprintf(sprite, sizeof sprite, "%s/bench.sprite-%zu.png", dir, k);
