@@ -321,7 +321,7 @@ static int check_pits_show(const calib_layout_t *l, const photo_view_t *pv, doub
 		return -ENOMEM;
 	const size_t n = landmarks(l, xy);
 	const double inner = l->diameter / 4, corner = (l->diameter / 2 + l->pitch / sqrt(3)) / 2;
-	const double margin = NOISE_SIGMAS * noise * sqrt(2.0 / 7);
+	const double margin = NOISE_SIGMAS * noise * sqrt(1.0 / 7 + 1.0 / 6); /* 7 samples against 6 */
 	size_t showing = 0;
 	for (size_t i = 0; i < n; i++) {
 		double centre = plate_raw(pv, xy[i][0], xy[i][1]), around = 0;
