@@ -157,6 +157,7 @@ int planner_prepare(const planner_options_t *opt, const image_source_t *src, con
 	report(progress, "tone", 0, 1, 0);
 	if ((r = tone_map(&img, opt->tone, t->albedo_lo, t->albedo_hi)) < 0)
 		return fail(err, errsz, r, "tone mapping failed: %s", strerror(-r));
+	t->range_used = tone_range_used(&img, t->albedo_lo, t->albedo_hi);
 	if ((r = fit_image(&img, opt->fit, t->x0, t->y0, t->x1, t->y1, t->albedo_hi, t->pitch / 8, t->pitch / 4,
 			   WORKING_MAX_PIXELS, &t->target)) < 0)
 		return fail(err, errsz, r, "fitting the image onto the plate failed: %s", strerror(-r));
@@ -260,8 +261,8 @@ static int fill_plan(const planner_options_t *opt, const planner_target_t *t, co
 	return 0;
 }
 
-static int measure(const planner_target_t *t, const place_result_t *pl, const coverage_t *cov, const plan_t *plan,
-		   size_t clamped, const depth_fit_report_t *fit, metrics_t *m)
+static int measure(const planner_options_t *opt, const planner_target_t *t, const place_result_t *pl,
+		   const coverage_t *cov, const plan_t *plan, size_t clamped, const depth_fit_report_t *fit, metrics_t *m)
 {
 	_cleanup_free_ double *albedo = malloc((pl->n ? pl->n : 1) * sizeof *albedo);
 	_cleanup_free_ float *P = malloc(cov->n_pixels * sizeof *P);
@@ -272,13 +273,16 @@ static int measure(const planner_target_t *t, const place_result_t *pl, const co
 	coverage_predict(cov, albedo, t->albedo_hi, P);
 	memset(m, 0, sizeof *m);
 	int r = metrics_images(&t->target, P, t->pitch, t->albedo_hi - t->albedo_lo, m);
-	if (r < 0)
+	if (r < 0 || (opt->pattern_metrics &&
+		      (r = metrics_pattern_visibility(&t->target, P, &t->errmap, t->error_scale, t->pitch, m)) < 0))
 		return r;
 	m->pits = pl->n;
 	m->clamped = clamped;
 	m->capacity_error = metrics_capacity_error(pl->area, pl->n, (t->x1 - t->x0) * (t->y1 - t->y0));
 	m->delta_x = pl->min_spacing_norm;
 	m->mean_error_at_pits = metrics_mean_at(&t->errmap, pl->x, pl->y, pl->n);
+	m->error_scale = t->error_scale;
+	m->albedo_range_used = t->range_used;
 	m->fit_start_error = fit->start_error;
 	m->fit_end_error = fit->end_error;
 	m->fit_iterations = fit->iterations;
@@ -310,7 +314,7 @@ int planner_finish(const planner_options_t *opt, const planner_target_t *t, cons
 		return fail(err, errsz, r, "choosing depths failed: %s", strerror(-r));
 	}
 	report(progress, "metrics", 0, 1, 0);
-	r = measure(t, pl, &cov, out, clamped, &fit, &m);
+	r = measure(opt, t, pl, &cov, out, clamped, &fit, &m);
 	coverage_free(&cov);
 	if (r < 0 || (r = metrics_to_json(&m, &out->metrics_json)) < 0) {
 		plan_free(out);
