@@ -8,11 +8,13 @@
  * who the web user is and what their role lets them ask (server.h).
  *
  * One route reads a job's file: the pit positions for the plate canvas
- * (plan.json, in the spool directory the daemon names in its `job` reply —
- * the protocol has no command that returns them, and the plan is large);
- * the watcher reads the running job's journal (web/journal.h). pitmill-web
- * therefore runs on the daemon's machine with read access to the spool
- * (pitmill-web.service: the pitmill group).
+ * (SPOOL/jobs/ID/plan.json, the daemon's spool layout, daemon/spool.h — the
+ * protocol has no command that returns them, and the plan is large); the
+ * watcher reads the running job's journal (web/journal.h). The daemon names
+ * no path in its replies, so --spool says where the spool is; pitmill-web
+ * runs on the daemon's machine with read access to it (pitmill-web.service:
+ * the pitmill group). The path is built from a job id the daemon knows,
+ * never from text a browser sent.
  */
 #include "web/server.h"
 #include "web/daemon_link.h"
@@ -235,16 +237,17 @@ static enum MHD_Result get_job_pits(web_request_t *req, json_int_t id)
 	int r = daemon_link_once(req->srv->cfg->socket_path, "job", json_pack("{s:I}", "job", id), -1, &reply);
 	if (r < 0 || daemon_reply_error_code(reply))
 		return reply_daemon(req, r, reply);
-	json_t *job = json_object_get(reply, "job");
-	const char *spool = json_string_value(json_object_get(job, "spool"));
-	const char *state = json_string_value(json_object_get(job, "state"));
+	const char *state = json_string_value(json_object_get(json_object_get(reply, "job"), "state"));
+	char dir[PATH_MAX];
+	web_job_dir(req->srv->cfg, (unsigned)id, dir, sizeof dir);
 	char *text = NULL;
 	size_t len = 0;
-	r = spool ? pits_json(spool, &text, &len) : -ENOENT;
+	r = pits_json(dir, &text, &len);
 	if (r < 0) {
 		enum MHD_Result res = reply_error(req, r == -ENOENT ? 409 : 500, r == -ENOENT ? "bad_state" : "internal",
 						  "job %lld has no plan to show%s%s (%s)", (long long)id, state ? ": it is " : "",
-						  state ? state : "", r == -ENOENT ? "no plan.json in its spool yet" : strerror(-r));
+						  state ? state : "", r == -ENOENT ? "no plan.json in its spool directory yet; is "
+						  "--spool pitmilld's [daemon] spool?" : strerror(-r));
 		json_decref(reply);
 		return res;
 	}

@@ -27,18 +27,21 @@
 
 #define DEFAULT_LISTEN "127.0.0.1:8080"
 #define DEFAULT_CONFIG PITMILL_SYSCONFDIR "/web.conf"
-/* pitmilld's own default (PITMILL_DEFAULT_SOCKET in daemon/config.h, which
- * pitmill-web does not include: it would bring the daemon's headers along). */
+/* pitmilld's own defaults (daemon/config.h, which pitmill-web does not
+ * include: it would bring the daemon's headers along). */
 #define PITMILL_DEFAULT_SOCKET "/run/pitmill/pitmill.sock"
+#define PITMILL_DEFAULT_SPOOL "/var/lib/pitmill" /* [daemon] spool's default (daemon/config.h) */
 
 static const char usage_text[] =
-	"usage: pitmill-web [--listen HOST:PORT] [--socket PATH] [--users FILE] [--anonymous-role ROLE]\n"
+	"usage: pitmill-web [--listen HOST:PORT] [--socket PATH] [--spool DIR] [--users FILE] [--anonymous-role ROLE]\n"
 	"                   [--tls-cert PEM --tls-key PEM] [--static DIR] [--max-upload BYTES] [--config FILE]\n"
 	"       pitmill-web --hash-password    (reads a password on stdin, prints its yescrypt hash)\n"
 	"\n"
 	"  --listen HOST:PORT     where browsers connect (default " DEFAULT_LISTEN "); beyond\n"
 	"                         localhost --users is required\n"
 	"  --socket PATH          pitmilld's socket (default $PITMILL_SOCKET, else " PITMILL_DEFAULT_SOCKET ")\n"
+	"  --spool DIR            pitmilld's spool ([daemon] spool), read for the plate canvas (default\n"
+	"                         " PITMILL_DEFAULT_SPOOL ")\n"
 	"  --users FILE           accounts, NAME:ROLE:HASH a line (roles viewer, submit, operator)\n"
 	"  --anonymous-role ROLE  what a browser may do without accounts (default operator)\n"
 	"  --tls-cert, --tls-key  serve HTTPS with this certificate and key (PEM files)\n"
@@ -47,11 +50,12 @@ static const char usage_text[] =
 	"  --config FILE          NAME = VALUE lines with the names above (default " DEFAULT_CONFIG ",\n"
 	"                         read when it exists)\n";
 
-enum { OPT_LISTEN = 256, OPT_SOCKET, OPT_USERS, OPT_ANON, OPT_CERT, OPT_KEY, OPT_STATIC, OPT_UPLOAD, OPT_CONFIG,
+enum { OPT_LISTEN = 256, OPT_SOCKET, OPT_SPOOL, OPT_USERS, OPT_ANON, OPT_CERT, OPT_KEY, OPT_STATIC, OPT_UPLOAD, OPT_CONFIG,
        OPT_HASH, OPT_HELP };
 
 static const struct option long_options[] = {
 	{ "listen", required_argument, NULL, OPT_LISTEN },   { "socket", required_argument, NULL, OPT_SOCKET },
+	{ "spool", required_argument, NULL, OPT_SPOOL },
 	{ "users", required_argument, NULL, OPT_USERS },     { "anonymous-role", required_argument, NULL, OPT_ANON },
 	{ "tls-cert", required_argument, NULL, OPT_CERT },   { "tls-key", required_argument, NULL, OPT_KEY },
 	{ "static", required_argument, NULL, OPT_STATIC },   { "max-upload", required_argument, NULL, OPT_UPLOAD },
@@ -94,6 +98,7 @@ static int apply(web_config_t *cfg, int opt, const char *value, const char *wher
 	switch (opt) {
 	case OPT_LISTEN: return set_string(&cfg->listen, value);
 	case OPT_SOCKET: return set_string(&cfg->socket_path, value);
+	case OPT_SPOOL: return set_string(&cfg->spool_dir, value);
 	case OPT_USERS: return set_string(&cfg->users_file, value);
 	case OPT_CERT: return set_string(&cfg->tls_cert, value);
 	case OPT_KEY: return set_string(&cfg->tls_key, value);
@@ -137,7 +142,7 @@ static int load_config(web_config_t *cfg, const char *path)
 		while (o->name && (strlen(o->name) != (size_t)(end - p) || strncmp(o->name, p, (size_t)(end - p))))
 			o++;
 		if (!eq || !o->name || o->has_arg != required_argument || o->val == OPT_CONFIG) {
-			fprintf(stderr, "pitmill-web: %s:%u: expected NAME = VALUE with NAME one of listen, socket, users, "
+			fprintf(stderr, "pitmill-web: %s:%u: expected NAME = VALUE with NAME one of listen, socket, spool, users, "
 				"anonymous-role, tls-cert, tls-key, static, max-upload\n", path, lineno);
 			return -EINVAL;
 		}
@@ -208,6 +213,7 @@ static void web_config_free(web_config_t *cfg)
 {
 	free(cfg->listen);
 	free(cfg->socket_path);
+	free(cfg->spool_dir);
 	free(cfg->users_file);
 	free(cfg->tls_cert);
 	free(cfg->tls_key);
@@ -227,6 +233,8 @@ static int check_config(web_config_t *cfg)
 		const char *env = getenv("PITMILL_SOCKET");
 		r = set_string(&cfg->socket_path, env && *env ? env : PITMILL_DEFAULT_SOCKET);
 	}
+	if (r == 0 && !cfg->spool_dir)
+		r = set_string(&cfg->spool_dir, PITMILL_DEFAULT_SPOOL);
 	if (r == 0 && !cfg->static_dir)
 		r = default_static_dir(cfg);
 	return r;

@@ -111,6 +111,11 @@ enum MHD_Result reply_daemon(web_request_t *req, int r, json_t *reply)
 	return reply_json(req, code ? status_of_daemon_error(code) : 200, reply);
 }
 
+void web_job_dir(const web_config_t *cfg, unsigned job, char *buf, size_t bufsz)
+{
+	snprintf(buf, bufsz, "%s/jobs/%u", cfg->spool_dir, job);
+}
+
 void log_action(const web_request_t *req, const char *what, const char *outcome)
 {
 	log_notice("web user %s (%s) from %s: %s: %s", req->session.user[0] ? req->session.user : "-",
@@ -457,7 +462,7 @@ int web_server_start(web_server_t *srv, const web_config_t *cfg)
 		}
 		srv->tls = true;
 	}
-	r = watcher_start(&srv->watcher, cfg->socket_path);
+	r = watcher_start(&srv->watcher, cfg);
 	if (r < 0)
 		return start_failed(srv, r);
 	r = jog_holder_start(&srv->jog, cfg->socket_path);

@@ -33,6 +33,7 @@
 typedef struct web_config {
 	char *listen;             /* HOST:PORT or [V6]:PORT */
 	char *socket_path;        /* pitmilld's socket */
+	char *spool_dir;          /* pitmilld's spool, read for plans and journals (SPOOL/jobs/ID/) */
 	char *static_dir;         /* the page, stylesheet and scripts */
 	char *users_file;         /* NULL: no accounts (loopback only) */
 	enum web_role anonymous_role;
@@ -93,6 +94,9 @@ enum MHD_Result reply_daemon(web_request_t *req, int r, json_t *reply /* stolen 
 enum MHD_Result reply_bytes(web_request_t *req, unsigned status, const char *content_type, void *data /* stolen, malloc'd */,
 			    size_t len);
 enum MHD_Result reply_events(web_request_t *req);
+
+/* SPOOL/jobs/ID: where pitmilld keeps a job's files (daemon/spool.h). */
+void web_job_dir(const web_config_t *cfg, unsigned job, char *buf, size_t bufsz);
 
 /* Logs one action with the web user and address (every state change is). */
 void log_action(const web_request_t *req, const char *what, const char *outcome);

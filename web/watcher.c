@@ -4,6 +4,7 @@
 #include "web/watcher.h"
 #include "web/daemon_link.h"
 #include "web/journal.h"
+#include "web/server.h"
 #include "common/log.h"
 #include "common/macro.h"
 
@@ -171,39 +172,30 @@ static bool wait_for_stop(watcher_t *w, int timeout_ms)
 	return poll(&p, 1, timeout_ms) > 0;
 }
 
-/* Follows the journal of the job now on the machine (its spool directory
- * from a `job` request), or none. */
-static int retarget(watch_state_t *st, daemon_link_t *l)
+/* Follows the journal of the job now on the machine, or none. */
+static void retarget(watch_state_t *st)
 {
 	unsigned job = st->want_job;
 	st->followed_job = job;
 	journal_stop(&st->journal);
 	if (!job)
-		return 0;
-	json_t *reply;
-	int r = daemon_link_call(l, "job", json_pack("{s:I}", "job", (json_int_t)job), -1, on_event, st, &reply);
+		return;
+	char dir[PATH_MAX];
+	web_job_dir(st->w->cfg, job, dir, sizeof dir);
+	int r = journal_follow(&st->journal, job, dir);
 	if (r < 0)
-		return r;
-	const char *spool = json_string_value(json_object_get(json_object_get(reply, "job"), "spool"));
-	int f = spool ? journal_follow(&st->journal, job, spool) : -ENOENT;
-	if (f < 0)
-		log_warning(f, "watcher: cannot follow job %u's journal in %s: %s; drilled pits show with the progress "
-			    "events only", job, spool ? spool : "(no spool in the job reply)", strerror(-f));
+		log_warning(r, "watcher: cannot follow job %u's journal in %s: %s (is --spool pitmilld's [daemon] spool?); "
+			    "drilled pits show with the progress events only", job, dir, strerror(-r));
 	else if (st->journal.pits_done)
 		publish_pits(st);
-	json_decref(reply);
-	return 0;
 }
 
 /* Waits for the daemon, the journal or the status deadline, and handles
  * what came. A negative errno when the connection is lost. */
 static int follow_once(watch_state_t *st, daemon_link_t *l)
 {
-	if (st->want_job != st->followed_job) {
-		int r = retarget(st, l);
-		if (r < 0)
-			return r;
-	}
+	if (st->want_job != st->followed_job)
+		retarget(st);
 	int timeout = st->status_due ? (int)MAX(0, st->status_due - now_ms()) : 60000;
 	struct pollfd p[2] = { { .fd = l->fd, .events = POLLIN }, { .fd = st->journal.inotify_fd, .events = POLLIN } };
 	if (poll(p, st->journal.inotify_fd >= 0 ? 2 : 1, timeout) < 0 && errno != EINTR)
@@ -296,10 +288,10 @@ static void *watcher_main(void *userdata)
 	return NULL;
 }
 
-int watcher_start(watcher_t *w, const char *socket_path)
+int watcher_start(watcher_t *w, const struct web_config *cfg)
 {
-	*w = (watcher_t){ .next_seq = 1, .link_fd = -1 };
-	w->socket_path = strdup(socket_path);
+	*w = (watcher_t){ .cfg = cfg, .next_seq = 1, .link_fd = -1 };
+	w->socket_path = strdup(cfg->socket_path);
 	if (!w->socket_path)
 		return -ENOMEM;
 	if (pipe2(w->wake_fd, O_CLOEXEC) < 0)

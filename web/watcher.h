@@ -28,7 +28,10 @@
 
 #define WATCHER_RING 512
 
+struct web_config;
+
 typedef struct watcher {
+	const struct web_config *cfg; /* the socket, and the spool for journals */
 	char *socket_path;
 	pthread_t thread;
 	int wake_fd[2];            /* a byte on [1] interrupts the wait between reconnects (stop) */
@@ -42,7 +45,7 @@ typedef struct watcher {
 	bool stopping;
 } watcher_t;
 
-int watcher_start(watcher_t *w, const char *socket_path);
+int watcher_start(watcher_t *w, const struct web_config *cfg);
 /* Ends the thread and wakes every stream (their watcher_next says -EPIPE
  * from now on); watcher_free once no stream reads any more. */
 void watcher_stop(watcher_t *w);

@@ -52,7 +52,7 @@ class Web:
             self.host = "127.0.0.1"
         self.url = "http://%s:%d" % (self.host, self.port)
         self.log = os.path.join(daemon.tmp, "pitmill-web-%d.log" % self.port)
-        self.args = ["--socket", daemon.socket, "--listen", self.listen] + list(args)
+        self.args = ["--socket", daemon.socket, "--spool", daemon.spool, "--listen", self.listen] + list(args)
         self.proc = None
 
     def start(self):
