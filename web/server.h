@@ -33,7 +33,7 @@
 typedef struct web_config {
 	char *listen;             /* HOST:PORT or [V6]:PORT */
 	char *socket_path;        /* pitmilld's socket */
-	char *spool_dir;          /* pitmilld's spool, read for plans and journals (SPOOL/jobs/ID/) */
+	char *spool_dir;          /* pitmilld's spool, where journals are followed (SPOOL/jobs/ID/pits.log) */
 	char *static_dir;         /* the page, stylesheet and scripts */
 	char *users_file;         /* NULL: no accounts (loopback only) */
 	enum web_role anonymous_role;

@@ -773,7 +773,7 @@ TEST(file_driver_writes_the_program)
 TEST(config_set_names_key_value_and_what_is_allowed)
 {
 	static const struct { const char *key, *value, *allowed; } bad[] = {
-		{ "driver", "linuxcnc", "grbl, file" }, { "baud", "12345", "115200" }, { "baud", "fast", "115200" },
+		{ "driver", "mach3", "grbl, file, linuxcnc" }, { "baud", "12345", "115200" }, { "baud", "fast", "115200" },
 		{ "dtr", "maybe", "keep" }, { "protocol", "xon", "counting" }, { "check", "perhaps", "yes or no" },
 		{ "status_hz", "10", "1 to 5" }, { "status_hz", "0", "1 to 5" }, { "stall_timeout", "-1", "duration" },
 		{ "stall_timeout", "2 minutes", "duration" }, { "device", "", "path" },
@@ -1285,9 +1285,8 @@ TEST(a_probe_that_misses_raises_alarm_5_and_unlock_clears_it)
 		EXPECT(strstr(r.text[MILL_EVENT_PROBE], "ALARM:5") != NULL);
 		EXPECT(run_until(&r, MILL_EVENT_ALARM, 1, 5));
 		EXPECT_INT_EQ(r.last[MILL_EVENT_ALARM].code, 5);
-		EXPECT_MSG(!strncmp(r.text[MILL_EVENT_ALARM], "ALARM:5: Probe fail", 19) &&
-			   !strstr(r.text[MILL_EVENT_ALARM] + 5, "ALARM"), "the alarm's text names it once: %s",
-			   r.text[MILL_EVENT_ALARM]);
+		EXPECT_MSG(!strncmp(r.text[MILL_EVENT_ALARM], "Probe fail", 10) && !strstr(r.text[MILL_EVENT_ALARM], "ALARM"),
+			   "the alarm's text is GRBL's words, the number is its code: %s", r.text[MILL_EVENT_ALARM]);
 		run_until(&r, -1, 0, 0.5);  /* a report after the alarm */
 		EXPECT_NEAR(mill_status(r.m)->mpos[2], -10, 1e-3);  /* it went the whole travel */
 		EXPECT_INT_EQ(mill_status(r.m)->state, MILL_ALARM);
