@@ -67,15 +67,15 @@ export class Queue {
   row(j) {
     let r = this.rows.get(j.id);
     if (!r || r.state !== j.state) {
-      const cells = Array.from({ length: 10 }, () => el('td'));
+      const cells = Array.from({ length: 11 }, () => el('td'));
       r = { state: j.state, tr: el('tr', { 'data-job': j.id, 'data-state': j.state }, ...cells), cells };
       cells[0].textContent = String(j.id);
       cells[1].append(el('button', { class: 'link', title: 'details and metrics', onclick: () => this.toggle(j.id) }, j.name));
       cells[2].append(el('span', { class: `state ${j.state}` }, j.state));
       if (j.reason) cells[2].append(el('small', {}, ` ${j.reason}`));
       const preview = this.thumb(j);
-      if (preview) cells[8].append(preview);
-      cells[9].append(this.actions(j));
+      if (preview) cells[9].append(preview);
+      cells[10].append(this.actions(j));
       this.rows.get(j.id)?.tr.replaceWith(r.tr);
       this.rows.set(j.id, r);
     }
@@ -96,8 +96,10 @@ export class Queue {
     c[4].textContent = p.eta_seconds != null && !done ? duration(p.eta_seconds)
       : j.state === 'planned' || j.state === 'awaiting_approval' ? `≈ ${duration(j.estimate_seconds)}` : '–';
     c[5].textContent = clock(j.created_usec);
-    c[6].textContent = clock(j.finished_usec);
-    c[7].textContent = j.finished_usec ? duration((j.finished_usec - j.created_usec) / 1e6) : '–';
+    c[6].textContent = clock(j.started_usec);
+    c[7].textContent = clock(j.finished_usec);
+    // time on the machine (the daemon's run_seconds), not time in the queue
+    c[8].textContent = j.run_seconds ? duration(j.run_seconds) : '–';
     return r.tr;
   }
 
@@ -108,19 +110,20 @@ export class Queue {
       this.schedule();
       return;
     }
-    const tr = el('tr', { class: 'details', 'data-details': id }, el('td', { colspan: 10 }, 'loading…'));
+    const tr = el('tr', { class: 'details', 'data-details': id }, el('td', { colspan: 11 }, 'loading…'));
     this.details.set(id, tr);
     this.schedule();
     try {
       const j = await api.job(id);
       const m = j.metrics || {}, pl = m.planner || {}, est = m.estimate || {}, ord = m.order || {};
       const took = j.finished_usec ? (j.finished_usec - j.created_usec) / 1e6 : null;
+      const ran = j.run_seconds || null;
       const facts = [
         ['pits', `${j.pits_done} of ${j.pits_total} drilled`],
         ['plate', `${j.params.size} mm, ${j.params.material}, ${j.params.method}`],
         ['options', Object.entries(j.params.options || {}).map(([k, v]) => `${k} ${v}`).join(', ') || 'defaults'],
         ['estimate', est.total_s != null ? `${duration(est.total_s)} (cutting ${duration(est.cutting_s)}, travel ${duration(est.travel_s)})` : '–'],
-        ['took', took != null ? `${duration(took)} from submit to ${j.state}` : '–'],
+        ['took', took != null ? `${duration(took)} from submit to ${j.state}${ran ? `, ${duration(ran)} of it on the machine` : ''}` : '–'],
         ['drilling path', ord.length_mm != null ? `${ord.length_mm.toFixed(0)} mm (${ord.ratio.toFixed(3)} × the bound)` : '–'],
         ['image error', pl.rmse != null ? `rmse ${pl.rmse.toFixed(4)}, as seen ${pl['rmse_eye_0.5']?.toExponential(2) ?? '–'}, SSIM ${pl['ssim_eye_0.5']?.toFixed(4) ?? '–'}` : '–'],
       ];
