@@ -3,6 +3,7 @@
  */
 #include "web/daemon_link.h"
 #include "common/macro.h"
+#include "web/clock.h"
 #include "protocol/message.h"
 
 #include <poll.h>
@@ -10,13 +11,6 @@
 #include <sys/socket.h>
 #include <sys/un.h>
 #include <time.h>
-
-static long long now_ms(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
-}
 
 int daemon_link_open(daemon_link_t *l, const char *socket_path)
 {

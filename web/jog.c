@@ -4,16 +4,10 @@
 #include "web/jog.h"
 #include "common/log.h"
 #include "common/macro.h"
+#include "web/clock.h"
 
 #include <string.h>
 #include <time.h>
-
-static long long now_ms(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
-}
 
 static bool running_locked(const jog_holder_t *j)
 {
@@ -31,15 +25,7 @@ static void *deadman(void *userdata)
 			daemon_link_close(&j->link);
 			continue;
 		}
-		struct timespec until;
-		clock_gettime(CLOCK_MONOTONIC, &until);
-		long long wait = running_locked(j) ? MAX(1, j->deadline_ms - now_ms()) : 60000;
-		until.tv_sec += wait / 1000;
-		until.tv_nsec += (wait % 1000) * 1000000;
-		if (until.tv_nsec >= 1000000000) {
-			until.tv_sec++;
-			until.tv_nsec -= 1000000000;
-		}
+		struct timespec until = monotonic_in(running_locked(j) ? MAX(1, j->deadline_ms - now_ms()) : 60000);
 		pthread_cond_timedwait(&j->changed, &j->lock, &until);
 	}
 	if (running_locked(j))
@@ -52,11 +38,7 @@ int jog_holder_start(jog_holder_t *j, const char *socket_path)
 {
 	*j = (jog_holder_t){ .socket_path = socket_path, .link = { .fd = -1 } };
 	pthread_mutex_init(&j->lock, NULL);
-	pthread_condattr_t ca;
-	pthread_condattr_init(&ca);
-	pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
-	pthread_cond_init(&j->changed, &ca);
-	pthread_condattr_destroy(&ca);
+	cond_init_monotonic(&j->changed);
 	return -pthread_create(&j->thread, NULL, deadman, j);
 }
 

@@ -7,6 +7,7 @@
 #include "web/server.h"
 #include "common/log.h"
 #include "common/macro.h"
+#include "web/clock.h"
 
 #include <fcntl.h>
 #include <jansson.h>
@@ -21,13 +22,6 @@
 #define STATUS_AFTER_EVENT_MS 50
 #define STATUS_WHILE_MOVING_MS 500
 #define RECONNECT_MS 1000
-
-static long long now_ms(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
-}
 
 static char *sse_text(const char *event, const json_t *data)
 {
@@ -297,11 +291,7 @@ int watcher_start(watcher_t *w, const struct web_config *cfg)
 	if (pipe2(w->wake_fd, O_CLOEXEC) < 0)
 		return negative_errno();
 	pthread_mutex_init(&w->lock, NULL);
-	pthread_condattr_t ca;
-	pthread_condattr_init(&ca);
-	pthread_condattr_setclock(&ca, CLOCK_MONOTONIC);
-	pthread_cond_init(&w->changed, &ca);
-	pthread_condattr_destroy(&ca);
+	cond_init_monotonic(&w->changed);
 	int r = -pthread_create(&w->thread, NULL, watcher_main, w);
 	return r;
 }
@@ -333,14 +323,7 @@ void watcher_free(watcher_t *w)
 int watcher_next(watcher_t *w, uint64_t *seq, int timeout_ms, char **text)
 {
 	*text = NULL;
-	struct timespec until;
-	clock_gettime(CLOCK_MONOTONIC, &until);
-	until.tv_sec += timeout_ms / 1000;
-	until.tv_nsec += (long)(timeout_ms % 1000) * 1000000;
-	if (until.tv_nsec >= 1000000000) {
-		until.tv_sec++;
-		until.tv_nsec -= 1000000000;
-	}
+	struct timespec until = monotonic_in(timeout_ms);
 	pthread_mutex_lock(&w->lock);
 	int r = 0;
 	for (;;) {
