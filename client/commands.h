@@ -17,6 +17,8 @@
 
 /* mill: client/cmd_send.c */
 PITMILL_COMMAND(cmd_send);
+/* surface probing: client/cmd_surface.c */
+PITMILL_COMMAND(cmd_surface);
 /* usb: client/cmd_devices.c */
 PITMILL_COMMAND(cmd_devices);
 /* daemon: client/cmd_daemon.c */
@@ -31,5 +33,7 @@ PITMILL_COMMAND(cmd_cancel);
 PITMILL_COMMAND(cmd_approve);
 PITMILL_COMMAND(cmd_move);
 PITMILL_COMMAND(cmd_preview);
+PITMILL_COMMAND(cmd_ready);
+PITMILL_COMMAND(cmd_machine);
 
 #endif

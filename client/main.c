@@ -32,8 +32,10 @@ static const struct command commands[] = {
 	{ "order", NULL, "PLAN.json -o PLAN.json   reorder the pits for a short drilling path" },
 	{ "gcode", NULL, "PLAN.json -o OUT.nc   write RS274 G-code" },
 	{ "estimate", NULL, "PLAN.json|OUT.nc   estimate machine time" },
+	{ "probe", NULL, "PLAN.json -o probe.nc --grid G.json   a program that probes the plate's surface" },
 	{ "stl", NULL, "PLAN.json -o plate.stl   write the plate as a binary STL" },
 	{ "send", cmd_send, "PROGRAM.nc --device TTY   stream a program to a controller" },
+	{ "surface", cmd_surface, "GRID.json --device TTY -o MAP.json   probe the plate at every node of a grid" },
 	{ "devices", cmd_devices, "                   list USB controllers and their ttys" },
 	{ "calibrate", NULL, "pattern|measure ...   make a material table" },
 	{ "submit", cmd_submit, "IMAGE [--wait]      submit a job to pitmilld" },
@@ -47,6 +49,8 @@ static const struct command commands[] = {
 	{ "approve", cmd_approve, "ID                approve a planned job" },
 	{ "move", cmd_move, "ID POSITION         reorder the queue" },
 	{ "preview", cmd_preview, "ID -o P.png       fetch a job's preview" },
+	{ "ready", cmd_ready, "                   a fresh plate is loaded: the next job may start" },
+	{ "machine", cmd_machine, "unlock|home|goto|zero|spindle   set the machine up between jobs" },
 };
 
 static void usage(FILE *f)

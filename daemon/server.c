@@ -3,10 +3,12 @@
  */
 #include "daemon/server.h"
 #include "daemon/commands.h"
+#include "daemon/commands_machine.h"
 #include "common/log.h"
 #include "common/macro.h"
 
 #include <acl/libacl.h>
+#include <ctype.h>
 #include <fcntl.h>
 #include <grp.h>
 #include <stdarg.h>
@@ -15,6 +17,15 @@
 #include <sys/socket.h>
 #include <sys/stat.h>
 #include <sys/un.h>
+
+typedef size_t (*describe_path_fn)(const char *rest, const char *path, char *out, size_t outsz);
+
+/* A path of the daemon's as it reads inside a JSON string, and what a
+ * client reads instead. */
+typedef struct server_path {
+	char *text;
+	describe_path_fn describe;
+} server_path_t;
 
 struct server {
 	daemon_t *daemon;
@@ -25,7 +36,18 @@ struct server {
 	client_t *clients;
 	size_t n_clients;
 	unsigned next_serial;
+	log_ratelimit_t refusals;   /* client_log_refusal's */
+	server_path_t paths[2];     /* the spool and the config file, as no reply may name them */
 };
+
+/* Requests one client may have answered in one turn of the loop; the rest
+ * of what it sent waits for its next turn, after every other ready source
+ * has had one. */
+#define CLIENT_LINES_PER_TURN 16
+/* Unsent output past which a client's requests wait until it reads: half of
+ * max_output, at most 256 KiB. One reply may still go over it, events to a
+ * watcher may too, and only max_output drops a client. */
+#define CLIENT_OUTPUT_HIGH_WATER (256u * 1024)
 
 static void client_free(client_t *c)
 {
@@ -36,7 +58,9 @@ static void client_free(client_t *c)
 			break;
 		}
 	s->n_clients--;
+	commands_machine_client_gone(s->daemon, c);
 	sd_event_source_disable_unref(c->io);
+	sd_event_source_disable_unref(c->backlog_source);
 	close(c->fd);
 	frame_reader_free(&c->in);
 	frame_writer_free(&c->out);
@@ -44,12 +68,29 @@ static void client_free(client_t *c)
 	free(c);
 }
 
+/* Backpressure: a client that does not read its replies is not read from. */
+static bool client_output_full(const client_t *c)
+{
+	return c->out.len >= MIN(c->out.max_buffer / 2, (size_t)CLIENT_OUTPUT_HIGH_WATER);
+}
+
+/* Its next request waits: its output is full, or a reply still waits for
+ * the disk (replies go in request order). */
+static bool client_must_wait(const client_t *c)
+{
+	return client_output_full(c) || c->replies_awaiting_disk > 0;
+}
+
 static void client_update_events(client_t *c)
 {
-	uint32_t ev = c->closing ? 0 : EPOLLIN;
+	bool take_input = !c->closing && !c->dead && !client_must_wait(c);
+	uint32_t ev = take_input ? EPOLLIN : 0;
 	if (frame_pending(&c->out))
 		ev |= EPOLLOUT;
 	sd_event_source_set_io_events(c->io, ev);
+	/* Lines already read wait for no socket event: a turn of their own
+	 * serves them. */
+	sd_event_source_set_enabled(c->backlog_source, take_input && c->backlog ? SD_EVENT_ONESHOT : SD_EVENT_OFF);
 }
 
 /* Writes what the socket takes; closes a client that is done or broken. */
@@ -62,6 +103,8 @@ static int client_flush(client_t *c)
 		client_free(c);
 		return -1;
 	}
+	if (r == 0)
+		frame_writer_release(&c->out);
 	client_update_events(c);
 	return 0;
 }
@@ -86,8 +129,87 @@ static int on_reap(sd_event_source *s, void *userdata)
 	return 0;
 }
 
+static bool path_char(char ch)
+{
+	return isalnum((unsigned char)ch) || strchr("._-/", ch);
+}
+
+/* What a client reads instead of a path under the spool: a path names the
+ * daemon's machine, not anything a client can use, and says more about the
+ * server than it needs to. The planner child's messages name the image it
+ * read ("…/spool/jobs/7/image"); any other spool path reads as the job's
+ * file or directory, or "the spool". */
+static size_t describe_spool_path(const char *rest, const char *path, char *out, size_t outsz)
+{
+	unsigned job;
+	int n = 0;
+	if (sscanf(rest, "/jobs/%u%n", &job, &n) == 1 && n > 6) {
+		const char *name = rest + n;
+		size_t name_len = 0;
+		if (*name == '/')
+			while (path_char(name[1 + name_len]) && name[1 + name_len] != '/')
+				name_len++;
+		size_t used = name_len ? 1 + name_len : 0;
+		if (name_len == strlen("image") && !strncmp(name + 1, "image", name_len))
+			snprintf(out, outsz, "the submitted image");
+		else if (name_len)
+			snprintf(out, outsz, "%.*s of job %u", (int)name_len, name + 1, job);
+		else
+			snprintf(out, outsz, "job %u's directory", job);
+		return (size_t)n + used;
+	}
+	size_t len = 0;
+	while (path_char(rest[len]))
+		len++;
+	snprintf(out, outsz, "the spool");
+	return len;
+}
+
+/* The config file by its name alone: a person on the daemon's machine
+ * knows where that is ("set [machine] driver in pitmill.conf"). */
+static size_t describe_config_path(const char *rest, const char *path, char *out, size_t outsz)
+{
+	const char *slash = strrchr(path, '/');
+	snprintf(out, outsz, "%s", slash ? slash + 1 : path);
+	return 0;
+}
+
+/* The line with every occurrence of one path replaced (stolen; a new line,
+ * or the same one when it names none; NULL when out of memory). */
+static char *without_path(const server_path_t *path, char *line)
+{
+	if (!line || !path->text || !strstr(line, path->text))
+		return line;
+	size_t plen = strlen(path->text);
+	_cleanup_free_ char *in = line;
+	char *out = NULL;
+	size_t out_len = 0;
+	FILE *f = open_memstream(&out, &out_len);
+	if (!f)
+		return NULL;
+	for (const char *p = in, *hit; *p; p = hit) {
+		hit = strstr(p, path->text);
+		if (!hit) {
+			fputs(p, f);
+			break;
+		}
+		fwrite(p, 1, (size_t)(hit - p), f);
+		char what[128];
+		hit += plen;
+		hit += path->describe(hit, path->text, what, sizeof what);
+		fputs(what, f);
+	}
+	if (fclose(f) != 0) {
+		free(out);
+		return NULL;
+	}
+	return out;
+}
+
 void client_send(client_t *c, char *line)
 {
+	for (size_t i = 0; i < ARRAY_SIZE(c->server->paths); i++)
+		line = without_path(&c->server->paths[i], line);
 	if (c->dead) {
 		free(line);
 		return;
@@ -117,6 +239,53 @@ void client_reply(client_t *c, const json_t *id, json_t *fields)
 	client_send(c, proto_encode_reply(id, fields));
 }
 
+typedef struct reply_awaiting_disk {
+	server_t *server;
+	unsigned serial;  /* the client, if it is still there when the disk is done */
+	char *line;
+} reply_awaiting_disk_t;
+
+static client_t *server_find_client(server_t *s, unsigned serial)
+{
+	for (client_t *c = s->clients; c; c = c->next)
+		if (c->serial == serial && !c->dead)
+			return c;
+	return NULL;
+}
+
+static void on_reply_durable(void *userdata, int result)
+{
+	reply_awaiting_disk_t *p = userdata;
+	client_t *c = server_find_client(p->server, p->serial);
+	/* A failed write was logged as it failed; the change holds in memory
+	 * and the client is told it happened, as it did. */
+	if (c) {
+		c->replies_awaiting_disk--;
+		client_send(c, TAKE_PTR(p->line));
+	}
+	free(p->line);
+	free(p);
+}
+
+void client_reply_durable(client_t *c, const json_t *id, json_t *fields)
+{
+	durable_t *w = c->server->daemon->durable;
+	if (!w || !durable_pending(w)) {
+		client_reply(c, id, fields);
+		return;
+	}
+	reply_awaiting_disk_t *p = calloc(1, sizeof *p);
+	char *line = proto_encode_reply(id, fields);
+	if (!p || !line || durable_barrier(w, on_reply_durable, p) < 0) {
+		free(p);
+		client_send(c, line); /* out of memory: better told now than never */
+		return;
+	}
+	*p = (reply_awaiting_disk_t){ .server = c->server, .serial = c->serial, .line = line };
+	c->replies_awaiting_disk++;
+	client_update_events(c);
+}
+
 void client_error(client_t *c, const json_t *id, const char *code, const char *fmt, ...)
 {
 	char msg[1024];
@@ -125,6 +294,16 @@ void client_error(client_t *c, const json_t *id, const char *code, const char *f
 	vsnprintf(msg, sizeof msg, fmt, ap);
 	va_end(ap);
 	client_send(c, proto_encode_error(id, code, msg));
+}
+
+void client_log_refusal(client_t *c, enum log_level level, const char *fmt, ...)
+{
+	char msg[1024];
+	va_list ap;
+	va_start(ap, fmt);
+	vsnprintf(msg, sizeof msg, fmt, ap);
+	va_end(ap);
+	log_ratelimited(&c->server->refusals, level, "client %u (uid %u): %s", c->serial, (unsigned)c->uid, msg);
 }
 
 void server_broadcast(server_t *s, const char *line)
@@ -139,6 +318,11 @@ void server_broadcast(server_t *s, const char *line)
 int client_take_fd(client_t *c)
 {
 	return frame_take_fd(&c->in);
+}
+
+size_t client_line_fds(const client_t *c)
+{
+	return frame_line_fds(&c->in);
 }
 
 static bool in_group(const client_t *c, gid_t gid)
@@ -169,7 +353,7 @@ static void client_handle_line(client_t *c, const char *line, size_t len)
 	char err[512];
 	int r = proto_decode_request(line, len, d->cfg.max_line, &req, &code, err, sizeof err);
 	if (r < 0) {
-		log_info("client %u (uid %u): rejected request: %s", c->serial, (unsigned)c->uid, err);
+		client_log_refusal(c, LOG_LEVEL_INFO, "rejected request: %s", err);
 		client_send(c, proto_encode_error(req.id, code, err));
 		if (r == -EMSGSIZE)
 			c->closing = true;
@@ -179,10 +363,49 @@ static void client_handle_line(client_t *c, const char *line, size_t len)
 	proto_request_done(&req);
 }
 
-static void client_read(client_t *c)
+/* Why the line loop stopped: the reader's verdict once no line is left. */
+static void client_check_input(client_t *c, int r)
 {
-	for (;;) {
-		int r = frame_read(&c->in, c->fd);
+	if (r == -EMSGSIZE) {
+		client_log_refusal(c, LOG_LEVEL_INFO, "request line over the limit, closing");
+		client_error(c, NULL, PROTO_E_TOO_LONG,
+			     "a request line may be at most %llu bytes (%llu with image_base64); closing",
+			     (unsigned long long)c->server->daemon->cfg.max_line,
+			     (unsigned long long)c->server->daemon->cfg.max_inline_line);
+		c->closing = true;
+	} else if (c->in.fd_overflow) {
+		client_error(c, NULL, PROTO_E_BAD_REQUEST,
+			     "too many file descriptors passed (at most %d pending); closing", FRAME_MAX_FDS);
+		c->closing = true;
+	}
+}
+
+/* One turn: the lines already read, then more from the socket, until the
+ * turn's budget is spent, the client's unsent output is full, or the socket
+ * has nothing more. Lines left over set `backlog` for a later turn. */
+static void client_serve(client_t *c)
+{
+	unsigned budget = CLIENT_LINES_PER_TURN;
+	c->backlog = false;
+	while (!c->closing && !c->dead) {
+		char *line;
+		size_t len;
+		int r = 0;
+		while (!(c->backlog = budget == 0 || client_must_wait(c)) &&
+		       (r = frame_next_line(&c->in, &line, &len)) == 1) {
+			budget--;
+			if (len > 0)
+				client_handle_line(c, line, len);
+			frame_drop_line_fds(&c->in);
+			if (c->closing || c->dead)
+				return;
+		}
+		if (c->backlog)
+			return;
+		client_check_input(c, r);
+		if (c->closing)
+			return;
+		r = frame_read(&c->in, c->fd);
 		if (r == -EAGAIN)
 			break;
 		if (r <= 0) {
@@ -190,32 +413,9 @@ static void client_read(client_t *c)
 				log_debug("client %u: read failed: %s", c->serial, strerror(-r));
 			/* End of stream: answer nothing more, but let queued output go. */
 			c->closing = true;
-			break;
 		}
-		char *line;
-		size_t len;
-		while (!c->closing && (r = frame_next_line(&c->in, &line, &len)) == 1) {
-			if (len > 0)
-				client_handle_line(c, line, len);
-			frame_drop_line_fds(&c->in);
-		}
-		if (r == -EMSGSIZE && !c->closing) {
-			log_info("client %u (uid %u): request line over the limit, closing", c->serial,
-				 (unsigned)c->uid);
-			client_error(c, NULL, PROTO_E_TOO_LONG,
-				     "a request line may be at most %llu bytes (%llu with image_base64); closing",
-				     (unsigned long long)c->server->daemon->cfg.max_line,
-				     (unsigned long long)c->server->daemon->cfg.max_inline_line);
-			c->closing = true;
-		}
-		if (c->in.fd_overflow && !c->closing) {
-			client_error(c, NULL, PROTO_E_BAD_REQUEST,
-				     "too many file descriptors passed (at most %d pending); closing", FRAME_MAX_FDS);
-			c->closing = true;
-		}
-		if (c->closing)
-			break;
 	}
+	frame_reader_release(&c->in);
 }
 
 static int on_client(sd_event_source *s, int fd, uint32_t revents, void *userdata)
@@ -223,8 +423,18 @@ static int on_client(sd_event_source *s, int fd, uint32_t revents, void *userdat
 	client_t *c = userdata;
 	if (c->dead)
 		return 0;
-	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing)
-		client_read(c);
+	if ((revents & (EPOLLIN | EPOLLHUP | EPOLLERR)) && !c->closing && !client_must_wait(c))
+		client_serve(c);
+	client_flush(c);
+	return 0;
+}
+
+static int on_client_backlog(sd_event_source *s, void *userdata)
+{
+	client_t *c = userdata;
+	if (c->dead)
+		return 0;
+	client_serve(c);
 	client_flush(c);
 	return 0;
 }
@@ -251,7 +461,7 @@ static void read_credentials(client_t *c)
 	}
 }
 
-static void send_hello(client_t *c)
+json_t *client_hello_fields(client_t *c)
 {
 	const daemon_config_t *cfg = &c->server->daemon->cfg;
 	json_t *roles = json_array();
@@ -259,10 +469,14 @@ static void send_hello(client_t *c)
 		json_array_append_new(roles, json_string("submit"));
 	if (client_may_operate(c, cfg))
 		json_array_append_new(roles, json_string("operate"));
-	client_send(c, proto_encode_hello("pitmilld", json_pack("{s:I,s:I,s:I,s:o}", "max_line",
-								 (json_int_t)cfg->max_line, "max_inline_line",
-								 (json_int_t)cfg->max_inline_line, "uid",
-								 (json_int_t)c->uid, "roles", roles)));
+	return json_pack("{s:[i,i],s:s,s:I,s:I,s:I,s:o}", "version", PROTOCOL_VERSION_MAJOR, PROTOCOL_VERSION_MINOR,
+			 "server", "pitmilld", "max_line", (json_int_t)cfg->max_line, "max_inline_line",
+			 (json_int_t)cfg->max_inline_line, "uid", (json_int_t)c->uid, "roles", roles);
+}
+
+static void send_hello(client_t *c)
+{
+	client_send(c, proto_encode_hello(client_hello_fields(c)));
 }
 
 static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userdata)
@@ -290,13 +504,18 @@ static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userd
 		c->next = s->clients;
 		s->clients = c;
 		s->n_clients++;
-		if (sd_event_add_io(d->event, &c->io, cfd, EPOLLIN, on_client, c) < 0) {
+		if (sd_event_add_io(d->event, &c->io, cfd, EPOLLIN, on_client, c) < 0 ||
+		    sd_event_add_defer(d->event, &c->backlog_source, on_client_backlog, c) < 0 ||
+		    sd_event_source_set_enabled(c->backlog_source, SD_EVENT_OFF) < 0) {
 			client_free(c);
 			continue;
 		}
+		/* The hello first, even to a client refused: it says who answers
+		 * and which protocol, so the refusal that follows reads right. */
+		send_hello(c);
 		if (s->n_clients > d->cfg.max_clients) {
-			log_warning(0, "client %u (uid %u): refused, %u clients connected (max_clients)", c->serial,
-				    (unsigned)c->uid, d->cfg.max_clients);
+			client_log_refusal(c, LOG_LEVEL_WARNING, "refused, %u clients connected (max_clients)",
+					   d->cfg.max_clients);
 			client_error(c, NULL, PROTO_E_BUSY, "pitmilld already serves %u clients (max_clients); try again later",
 				     d->cfg.max_clients);
 			c->closing = true;
@@ -304,7 +523,6 @@ static int on_listen(sd_event_source *src, int fd, uint32_t revents, void *userd
 			continue;
 		}
 		log_debug("client %u: connected, uid %u pid %d", c->serial, (unsigned)c->uid, (int)c->pid);
-		send_hello(c);
 	}
 }
 
@@ -424,6 +642,28 @@ static int open_listener(server_t *s, daemon_t *d)
 	return 0;
 }
 
+/* A path as jansson writes it inside a string, to find it in encoded lines. */
+static void learn_path(server_path_t *p, const char *path, describe_path_fn describe)
+{
+	free(p->text);
+	p->text = NULL;
+	p->describe = describe;
+	json_t *str = path ? json_string(path) : NULL;
+	char *text = str ? json_dumps(str, JSON_ENCODE_ANY) : NULL;
+	json_decref(str);
+	if (text && strlen(text) > 2) {
+		text[strlen(text) - 1] = 0;
+		p->text = strdup(text + 1);
+	}
+	free(text);
+}
+
+static void server_learn_paths(server_t *s)
+{
+	learn_path(&s->paths[0], s->daemon->cfg.spool_dir, describe_spool_path);
+	learn_path(&s->paths[1], s->daemon->config_path, describe_config_path);
+}
+
 int server_new(daemon_t *d, server_t **ret)
 {
 	server_t *s = calloc(1, sizeof *s);
@@ -431,6 +671,7 @@ int server_new(daemon_t *d, server_t **ret)
 		return -ENOMEM;
 	s->daemon = d;
 	s->listen_fd = -1;
+	server_learn_paths(s);
 	int r = open_listener(s, d);
 	if (r >= 0)
 		r = sd_event_add_io(d->event, &s->listen_source, s->listen_fd, EPOLLIN, on_listen, s);
@@ -461,11 +702,14 @@ void server_free(server_t *s)
 		close(s->listen_fd);
 	if (s->owns_path)
 		unlink(s->daemon->cfg.socket_path);
+	for (size_t i = 0; i < ARRAY_SIZE(s->paths); i++)
+		free(s->paths[i].text);
 	free(s);
 }
 
 void server_reconfigure(server_t *s)
 {
+	server_learn_paths(s);
 	for (client_t *c = s->clients; c; c = c->next) {
 		c->in.max_line = s->daemon->cfg.max_line;
 		c->in.max_inline_line = MAX(s->daemon->cfg.max_line, s->daemon->cfg.max_inline_line);

@@ -39,7 +39,9 @@
  * machine on; mill_home ("$H") does that and homes all joints (`set home
  * -1`) unless every joint already is: LinuxCNC keeps its homes through an
  * e-stop, and re-homing a machine without home switches would move its
- * zero. Any other mill_command line is MDI. A job does not start unless
+ * zero. Any other mill_command line is MDI. mill_spindle_stop aborts a
+ * program on the machine (LinuxCNC takes no spindle command in auto mode,
+ * and its pause keeps the spindle on), then `set spindle off`. A job does not start unless
  * every joint is homed (-EPERM, with the reason in the log).
  *
  * linuxcncrsh obeys one session at a time, the last to `set enable`: an
@@ -90,6 +92,7 @@ typedef enum expect {
 	EX_START_ERROR,  /* get error after a refusal: ends the start with an alarm */
 	EX_COMMAND_SET,  /* a set of a home/unlock/MDI command */
 	EX_COMMAND_ERROR,/* get error after a refused command: ends it */
+	EX_SPINDLE_OFF,  /* set spindle off of mill_spindle_stop: answers it */
 } expect_t;
 
 typedef struct pending {
@@ -146,6 +149,7 @@ typedef struct lcnc {
 
 	/* a home, unlock or MDI command in progress */
 	command_kind_t command;
+	mill_request_t command_request;
 	bool command_acked, command_refused;
 	unsigned command_polls;
 
@@ -455,7 +459,8 @@ static void finish_command(mill_t *m, int code, const char *text)
 {
 	lcnc_t *l = L(m);
 	l->command = CMD_NONE;
-	mill_emit(m, MILL_EVENT_COMMAND_DONE, 0, code, text);
+	mill_event_t ev = { .kind = MILL_EVENT_COMMAND_DONE, .code = code, .text = text, .request = l->command_request };
+	mill_emit_event(m, &ev);
 }
 
 /* A home, unlock or MDI command waits for the reports to show it done. */
@@ -736,6 +741,13 @@ static void handle_reply(mill_t *m, const pending_t *p, const char *line)
 			queue_request(l, EX_COMMAND_ERROR, "get error");
 		}
 		break;
+	case EX_SPINDLE_OFF: {
+		mill_event_t ev = { .kind = MILL_EVENT_COMMAND_DONE, .request = MILL_REQUEST_SPINDLE_STOP,
+				    .code = rp.nak ? -EIO : 0,
+				    .text = rp.nak ? "LinuxCNC refused 'set spindle off'" : "spindle off" };
+		mill_emit_event(m, &ev);
+		break;
+	}
 	case EX_COMMAND_ERROR:
 		if (strcmp(rp.rest, "OK"))
 			snprintf(text, sizeof text, "LinuxCNC refused '%s': %s", l->refused, rp.rest);
@@ -996,14 +1008,14 @@ static int lcnc_cancel(mill_t *m)
 	return 0;
 }
 
-static int lcnc_command(mill_t *m, const char *line)
+static int lcnc_command(mill_t *m, const char *line, mill_request_t request)
 {
 	lcnc_t *l = L(m);
 	if (!l->connected)
 		return -ENOTCONN;
 	if (l->command != CMD_NONE || l->running || l->starting)
 		return -EBUSY;
-	bool home = !strcmp(line, "$H"), unlock = !strcmp(line, "$X");
+	bool home = request == MILL_REQUEST_HOME, unlock = request == MILL_REQUEST_UNLOCK;
 	if (!home && !unlock && strpbrk(line, "\r\n"))
 		return -EINVAL;
 	int r = take_control(l);
@@ -1027,9 +1039,32 @@ static int lcnc_command(mill_t *m, const char *line)
 	if (r < 0)
 		return r;
 	l->command = home ? CMD_HOME : unlock ? CMD_UNLOCK : CMD_MDI;
+	l->command_request = request;
 	l->command_acked = l->command_refused = false;
 	l->command_polls = 0;
 	return 0;
+}
+
+/* LinuxCNC takes no spindle command while a program runs or is paused
+ * (auto mode), and its pause keeps the spindle turning: a program on the
+ * machine is aborted (the job resumes from its journal), then the spindle
+ * is stopped in manual mode. Answered by the `set spindle off`. */
+static int lcnc_spindle_stop(mill_t *m)
+{
+	lcnc_t *l = L(m);
+	if (!l->connected)
+		return -ENOTCONN;
+	int r = take_control(l);
+	if (r >= 0 && (l->running || l->starting)) {
+		r = queue_request(l, EX_SET, "set abort");
+		l->starting = false;
+		l->running = l->cancelling = l->seen_running = true;
+	}
+	if (r >= 0)
+		r = queue_request(l, EX_SET, "set mode manual");
+	if (r >= 0)
+		r = queue_request(l, EX_SPINDLE_OFF, "set spindle off");
+	return r;
 }
 
 const struct mill_ops mill_linuxcnc_ops = {
@@ -1045,4 +1080,6 @@ const struct mill_ops mill_linuxcnc_ops = {
 	.resume = lcnc_resume,
 	.cancel = lcnc_cancel,
 	.command = lcnc_command,
+	.spindle_stop = lcnc_spindle_stop,
+	/* jog, jog_cancel, probe and set_work_zero: not mapped yet (-EOPNOTSUPP) */
 };

@@ -22,6 +22,7 @@
  */
 #include "planner/cli/commands.h"
 #include "common/cli_options.h"
+#include "common/fileio.h"
 #include "common/macro.h"
 #include "common/parse.h"
 #include "planner/calibrate/calibrate.h"
@@ -31,6 +32,7 @@
 #include "planner/material.h"
 
 #include <getopt.h>
+#include <limits.h>
 #include <math.h>
 #include <string.h>
 
@@ -138,6 +140,17 @@ static int bad_option(int c, char **argv)
 	return usage_error("unknown option '%s'", argv[optind - 1]);
 }
 
+/* Every output writable before the work starts; else the message, -EIO. */
+static int check_outputs(const char *const *paths, size_t n)
+{
+	char err[2 * PATH_MAX + 256];
+	if (output_paths_check(paths, n, err, sizeof err) < 0) {
+		failed("%s", err);
+		return -EIO;
+	}
+	return 0;
+}
+
 /* A known material's pit, cell and cutting data as the pattern's defaults. */
 static void material_defaults(const char *name, calib_pattern_options_t *o)
 {
@@ -226,6 +239,9 @@ static int calibrate_pattern(int argc, char **argv)
 				   "LAST, and at most %d depths", depths, CALIB_MAX_DEPTHS);
 	if (!output || !layout_path)
 		return usage_error("-o PATTERN.nc and --layout LAYOUT.json are required");
+	const char *outputs[] = { output, layout_path, sheet };
+	if (check_outputs(outputs, ARRAY_SIZE(outputs)) < 0)
+		return EXIT_FAILED;
 	material_defaults(o.material, &o);
 	o.diameter = diameter > 0 ? diameter : o.diameter;
 	o.pitch = pitch > 0 ? pitch : diameter > 0 ? diameter + 0.2 : o.pitch;
@@ -254,7 +270,8 @@ static int calibrate_pattern(int argc, char **argv)
 	if (calib_layout_save(&layout, layout_path, err, sizeof err) < 0 ||
 	    (sheet && calib_write_sheet(&layout, sheet, err, sizeof err) < 0))
 		return failed("%s", err);
-	printf("%s: %zu pits (%zu depths x %zu rows x %zu) and 4 fiducials on a %.1f x %.1f mm plate, %s dialect, "
+	fprintf(strcmp(output, "-") ? stdout : stderr,
+		"%s: %zu pits (%zu depths x %zu rows x %zu) and 4 fiducials on a %.1f x %.1f mm plate, %s dialect, "
 	       "estimated %.0f s on %s\n", output, layout.n_pits, layout.n_depths, layout.rows_per_depth,
 	       layout.pits_per_row, layout.width, layout.height, gcode_dialect_to_string(g.dialect),
 	       prog.estimate.total_s, m.name);
@@ -322,6 +339,12 @@ static int calibrate_measure(int argc, char **argv)
 	const char *photo_path = argv[optind];
 	if (!layout_path || !have_corners || !have_reference || !have_albedo || !output)
 		return usage_error("--layout, --corners, --reference, --reference-albedo and -o are all required");
+	/* the sprites are written beside the material, so -o must name a file */
+	if (!strcmp(output, "-"))
+		return usage_error("-o -: the material's sprites are files beside it; name a NAME.material file");
+	const char *outputs[] = { output, plot };
+	if (check_outputs(outputs, ARRAY_SIZE(outputs)) < 0)
+		return EXIT_FAILED;
 
 	char err[1024];
 	_cleanup_calib_layout_ calib_layout_t layout = { 0 };
@@ -330,11 +353,12 @@ static int calibrate_measure(int argc, char **argv)
 	name = name ? name : layout.material;
 	if (!valid_name(name))
 		return usage_error("the layout's material name '%s' cannot name a material; give --name", name);
-	_cleanup_raster_ raster_t photo = { 0 };
+	_cleanup_raster_ raster_t photo = { 0 }, clipped = { 0 };
 	image_info_t info;
 	image_source_t src = { .path = photo_path, .fd = -1 };
-	if (image_load_luminance(&src, &photo_limits, &photo, &info, err, sizeof err) < 0)
+	if (image_load_luminance_clipped(&src, &photo_limits, &photo, &clipped, &info, err, sizeof err) < 0)
 		return failed("%s", err);
+	o.clipped = &clipped;
 	/* a photo reduced while decoding: the pixel coordinates given shrink with it */
 	for (size_t f = 0; info.reduction > 1 && f < CALIB_FIDUCIALS; f++)
 		for (int k = 0; k < 2; k++)
@@ -345,9 +369,11 @@ static int calibrate_measure(int argc, char **argv)
 	int r = calib_measure(&layout, &photo, &o, &res, err, sizeof err);
 	if (r < 0)
 		return failed("%s: %s", photo_path, err);
+	/* every refusal is behind us; the plot goes first, so that a plot that
+	 * cannot be written leaves the material as it was */
 	material_t m;
-	if (calib_write_material(&layout, &res, name, output, &m, err, sizeof err) < 0 ||
-	    (plot && calib_write_plot(&res, plot, err, sizeof err) < 0))
+	if ((plot && calib_write_plot(&res, plot, err, sizeof err) < 0) ||
+	    calib_write_material(&layout, &res, name, output, &m, err, sizeof err) < 0)
 		return failed("%s", err);
 	printf("%s: %s photo (%zu x %zu, %s), pits placed within %.3f mm RMS; albedo %.3f (bare) to %.3f at %g mm, "
 	       "%zu samples, %zu sprites\n", output, info.format, photo.width, photo.height, info.encoding,

@@ -1,8 +1,11 @@
 /*
  * placement.h — where the pits go: one interface, three methods.
  *
- *   hex    the hexagonal grid, the paper's baseline; cells are the grid's
- *          Voronoi cells (all weights 0).
+ *   hex    the hexagonal grid, the paper's baseline: for a requested count,
+ *          whole rows of equal length at the pitch whose count comes
+ *          nearest (the result's n says how many); cells are equal-area
+ *          power cells of the grid (regular hexagons inside, the border
+ *          cells adjusted to the same area).
  *   paper  the paper's Lloyd-type algorithm exactly as its MOVE pseudo-code
  *          states (§5.4): a triangle-fan centroid weighted by exp(-λE) and
  *          the ±dA² weight rule. Kept for comparison; its areas never
@@ -44,7 +47,7 @@ typedef struct place_params {
 	double pitch;                  /* mm, used when n_pits == 0: the count of a hex grid of this pitch */
 	double lambda;                 /* weight of the image term exp(-lambda E); 0 = image independent */
 	unsigned iterations;           /* Lloyd steps; 0 = the method's default */
-	uint64_t seed;                 /* initial jitter; same seed, same result */
+	uint64_t seed;                 /* the random start; same seed, same result */
 	unsigned threads;              /* worker threads; 0 = one per online CPU */
 	const raster_t *error_map;     /* E over the plate (planner/raster.h), NULL = no image term */
 	void (*progress)(void *ud, unsigned iteration, unsigned total, double capacity_error);
