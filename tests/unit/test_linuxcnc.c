@@ -107,6 +107,7 @@ TEST(ini_joints)
 struct rec {
 	int n[16];
 	int last_code, alarm_code, command_code;
+	mill_request_t command_request;
 	size_t executed;
 	bool went_back;
 	char text[512], alarm_text[512], command_text[512];
@@ -128,6 +129,7 @@ static void on_event(void *userdata, const mill_event_t *ev)
 	}
 	if (ev->kind == MILL_EVENT_COMMAND_DONE) {
 		r->command_code = ev->code;
+		r->command_request = ev->request;
 		snprintf(r->command_text, sizeof r->command_text, "%s", ev->text);
 	}
 }
@@ -755,6 +757,32 @@ TEST(linuxcnc_estop_mid_program_then_resume_from_first_unconfirmed_pit)
 	expect_only_planned(&p, got, n);
 	expect_only_planned(&p, got2, n2);
 	program_free(&rest);
+	program_free(&p);
+	mill_close(m);
+}
+
+TEST(linuxcnc_spindle_stop_mid_program)
+{
+	NEED_LINUXCNC();
+	struct rec r = { 0 };
+	mill_t *m = ready_driver(&r);
+	ASSERT(m);
+	struct program p;
+	grid_program(&p, 0);
+	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
+	int done = r.n[MILL_EVENT_COMMAND_DONE];
+	ASSERT_OK(mill_spindle_stop(m));
+	ASSERT(run_until(m, &r.n[MILL_EVENT_COMMAND_DONE], done, 20));
+	EXPECT_INT_EQ(r.command_request, MILL_REQUEST_SPINDLE_STOP);
+	EXPECT_INT_EQ(r.command_code, 0);
+	/* LinuxCNC takes no spindle command in auto mode: the program was aborted. */
+	EXPECT(run_until(m, &r.n[MILL_EVENT_CANCELLED], 0, 20));
+	EXPECT_INT_EQ(r.n[MILL_EVENT_DONE], 0);
+	char on[64];
+	ASSERT_OK(halcmd("getp", "spindle.0.on", NULL, on, sizeof on));
+	EXPECT(strstr(on, "FALSE"));
+	EXPECT_INT_EQ(mill_jog(m, (const double[3]){ 1, 0, 0 }, 1, true, 100), -EOPNOTSUPP);
 	program_free(&p);
 	mill_close(m);
 }
