@@ -88,6 +88,7 @@ typedef enum expect {
 	EX_SET,          /* a set in no sequence: only a NAK matters (logged) */
 	EX_START_SET,    /* a set of the start sequence */
 	EX_START_PROGRAM,/* get program: must name our file */
+	EX_START_LINE,   /* get program_line before the run: the old program's, stale */
 	EX_RUN,          /* set run */
 	EX_START_ERROR,  /* get error after a refusal: ends the start with an alarm */
 	EX_COMMAND_SET,  /* a set of a home/unlock/MDI command */
@@ -143,6 +144,8 @@ typedef struct lcnc {
 	unsigned path_serial;
 	size_t n_lines, last_motion_line; /* 1-based LinuxCNC line of the last moving line */
 	bool starting, running, seen_running, cancelling, hold_requested;
+	size_t stale_line;      /* program_line as the run began: the previous program's last */
+	bool line_fresh;        /* program_line has moved off stale_line: it is this program's */
 	unsigned idle_polls_after_run;
 	char refused[96];
 	char found_program[PATH_MAX]; /* the file LinuxCNC had open as we connected */
@@ -502,8 +505,13 @@ static void advance_program(mill_t *m, const report_t *rp, int alarm)
 	bool active = !strcmp(rp->program_status, "RUNNING") || !strcmp(rp->program_status, "PAUSED");
 	if (active)
 		l->seen_running = true;
-	if (rp->line > 0)
-		mill_set_executed(m, MIN(rp->line - 1, l->n_lines));
+	/* After a program that ran to its end, program_line keeps its last line
+	 * until the next program's first motion: never progress of this one. */
+	if (rp->line != l->stale_line)
+		l->line_fresh = true;
+	size_t line = l->line_fresh ? rp->line : 0;
+	if (line > 0)
+		mill_set_executed(m, MIN(line - 1, l->n_lines));
 	if (l->cancelling && !active) {
 		l->running = l->cancelling = false;
 		mill_emit(m, MILL_EVENT_CANCELLED, 0, 0, alarm && alarm != LINUXCNC_ALARM_NOT_HOMED
@@ -517,20 +525,19 @@ static void advance_program(mill_t *m, const report_t *rp, int alarm)
 	}
 	if (active)
 		return;
-	if (!l->seen_running && rp->line == 0 && !rp->error[0] && ++l->idle_polls_after_run < 10)
+	if (!l->seen_running && line == 0 && !rp->error[0] && ++l->idle_polls_after_run < 10)
 		return;  /* task has not taken the run yet */
 	l->running = false;
 	if (rp->error[0]) {
-		size_t line = rp->line > 0 ? rp->line - 1 : 0;
-		mill_emit(m, MILL_EVENT_LINE_ERROR, line, 0, rp->error);
-	} else if (rp->line >= l->last_motion_line) {
+		mill_emit(m, MILL_EVENT_LINE_ERROR, line > 0 ? line - 1 : 0, 0, rp->error);
+	} else if (line >= l->last_motion_line) {
 		mill_set_executed(m, l->n_lines);
 		m->status.state = MILL_IDLE;
 		mill_emit(m, MILL_EVENT_DONE, 0, 0, "program ended");
 	} else {
 		char text[256];
 		snprintf(text, sizeof text, "LinuxCNC stopped the program at line %zu of %zu without an error "
-			 "(aborted from another LinuxCNC screen?)", rp->line, l->n_lines);
+			 "(aborted from another LinuxCNC screen?)", line, l->n_lines);
 		mill_emit(m, MILL_EVENT_ALARM, 0, LINUXCNC_ALARM_STOPPED, text);
 	}
 }
@@ -720,6 +727,10 @@ static void handle_reply(mill_t *m, const pending_t *p, const char *line)
 			l->seen_running = false;
 			l->idle_polls_after_run = 0;
 		}
+		break;
+	case EX_START_LINE:
+		l->stale_line = rp.n_words ? (size_t)strtoul(rp.word[0], NULL, 10) : 0;
+		l->line_fresh = l->stale_line == 0;
 		break;
 	case EX_START_PROGRAM:
 		if (strcmp(rp.rest, l->path)) {
@@ -955,6 +966,8 @@ static int lcnc_start(mill_t *m, const char *const *lines, size_t n_lines)
 		r = queue_request(l, EX_START_SET, "set open %s", l->path);
 	if (r >= 0)
 		r = queue_request(l, EX_START_PROGRAM, "get program");
+	if (r >= 0)
+		r = queue_request(l, EX_START_LINE, "get program_line");
 	if (r >= 0)
 		r = queue_request(l, EX_RUN, "set run");
 	if (r < 0)

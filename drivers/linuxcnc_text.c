@@ -13,20 +13,9 @@
 
 #include <ctype.h>
 #include <errno.h>
-#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
-
-_printf_(3, 4) static int address_error(char *err, size_t errsz, const char *fmt, ...)
-{
-	va_list ap;
-	va_start(ap, fmt);
-	if (err && errsz)
-		vsnprintf(err, errsz, fmt, ap);
-	va_end(ap);
-	return -EINVAL;
-}
 
 /* Copies [from, to) into dst (size dstsz); false if it does not fit or is empty. */
 static bool copy_span(char *dst, size_t dstsz, const char *from, const char *to)
@@ -39,33 +28,41 @@ static bool copy_span(char *dst, size_t dstsz, const char *from, const char *to)
 	return true;
 }
 
-int linuxcnc_parse_address(const char *device, linuxcnc_address_t *ret, char *err, size_t errsz)
+/* The problem with `device`, or NULL; the parts go into *a. */
+static const char *address_problem(const char *device, linuxcnc_address_t *a)
 {
-	static const char *const form = "expected [CONNECTPW:ENABLEPW@]HOST[:PORT], e.g. 'localhost:5007'";
-	linuxcnc_address_t a = { .connect_pw = "EMC", .enable_pw = "EMCTOO" };
-	snprintf(a.port, sizeof a.port, "%d", LINUXCNC_DEFAULT_PORT);
 	const char *p = device, *at = strrchr(device, '@');
-	for (const char *c = device; *c; c++)
-		if (isspace((unsigned char)*c))
-			return address_error(err, errsz, "device = '%s': no spaces allowed; %s", device, form);
+	if (strpbrk(device, " \t\r\n"))
+		return "no spaces allowed";
 	if (at) {
 		const char *colon = memchr(device, ':', (size_t)(at - device));
-		if (!colon || !copy_span(a.connect_pw, sizeof a.connect_pw, device, colon) ||
-		    !copy_span(a.enable_pw, sizeof a.enable_pw, colon + 1, at))
-			return address_error(err, errsz, "device = '%s': the passwords before '@' must be CONNECTPW:ENABLEPW, "
-					     "both non-empty (linuxcncrsh's --connectpw and --enablepw); %s", device, form);
+		if (!colon || !copy_span(a->connect_pw, sizeof a->connect_pw, device, colon) ||
+		    !copy_span(a->enable_pw, sizeof a->enable_pw, colon + 1, at))
+			return "the passwords before '@' must be CONNECTPW:ENABLEPW, both non-empty (linuxcncrsh's "
+			       "--connectpw and --enablepw)";
 		p = at + 1;
 	}
 	const char *colon = strrchr(p, ':');
-	const char *host_end = colon ? colon : p + strlen(p);
-	if (!copy_span(a.host, sizeof a.host, p, host_end))
-		return address_error(err, errsz, "device = '%s': no host; %s", device, form);
-	if (colon) {
-		uint64_t port;
-		if (parse_unsigned(colon + 1, 10, 1, 65535, &port) < 0)
-			return address_error(err, errsz, "device = '%s': the port '%s' is not a number from 1 to 65535; %s",
-					     device, colon + 1, form);
-		snprintf(a.port, sizeof a.port, "%u", (unsigned)port);
+	if (!copy_span(a->host, sizeof a->host, p, colon ? colon : p + strlen(p)))
+		return "no host";
+	uint64_t port;
+	if (colon && parse_unsigned(colon + 1, 10, 1, 65535, &port) < 0)
+		return "the port is not a number from 1 to 65535";
+	if (colon)
+		snprintf(a->port, sizeof a->port, "%u", (unsigned)port);
+	return NULL;
+}
+
+int linuxcnc_parse_address(const char *device, linuxcnc_address_t *ret, char *err, size_t errsz)
+{
+	linuxcnc_address_t a = { .connect_pw = "EMC", .enable_pw = "EMCTOO" };
+	snprintf(a.port, sizeof a.port, "%d", LINUXCNC_DEFAULT_PORT);
+	const char *problem = address_problem(device, &a);
+	if (problem) {
+		if (err && errsz)
+			snprintf(err, errsz, "device = '%s': %s; expected [CONNECTPW:ENABLEPW@]HOST[:PORT], e.g. "
+				 "'localhost:5007'", device, problem);
+		return -EINVAL;
 	}
 	*ret = a;
 	return 0;

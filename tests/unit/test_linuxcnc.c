@@ -56,7 +56,7 @@ TEST(address_defaults_and_passwords)
 	EXPECT_STR_EQ(a.connect_pw, "secret");
 	EXPECT_STR_EQ(a.enable_pw, "more");
 	EXPECT_INT_EQ(linuxcnc_parse_address("localhost:99999", &a, err, sizeof err), -EINVAL);
-	EXPECT(strstr(err, "'99999'") && strstr(err, "1 to 65535"));
+	EXPECT(strstr(err, "'localhost:99999'") && strstr(err, "1 to 65535"));
 	EXPECT_INT_EQ(linuxcnc_parse_address("onlyone@localhost", &a, err, sizeof err), -EINVAL);
 	EXPECT(strstr(err, "CONNECTPW:ENABLEPW"));
 	EXPECT_INT_EQ(linuxcnc_parse_address(":5007", &a, err, sizeof err), -EINVAL);
@@ -548,6 +548,23 @@ static mill_t *ready_driver(struct rec *r)
 	return m;
 }
 
+/* A homed driver running the grid program from its first pit; `from` is
+ * where its samples begin. NULL (the driver closed) if any step failed. */
+static mill_t *start_grid(struct rec *r, struct program *p, size_t *from)
+{
+	mill_t *m = ready_driver(r);
+	if (!m)
+		return NULL;
+	grid_program(p, 0);
+	*from = samples_size();
+	if (mill_start(m, (const char *const *)p->lines, p->n) < 0) {
+		program_free(p);
+		mill_close(m);
+		return NULL;
+	}
+	return m;
+}
+
 #define NEED_LINUXCNC()                                                       \
 	do {                                                                  \
 		if (!linuxcnc_up())                                           \
@@ -613,12 +630,10 @@ TEST(linuxcnc_program_completes_every_pit_in_place)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	size_t from = samples_size();
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	EXPECT(run_until(m, &r.n[MILL_EVENT_DONE], 0, 120));
 	EXPECT_INT_EQ(r.n[MILL_EVENT_ALARM], 0);
 	EXPECT_INT_EQ(r.n[MILL_EVENT_LINE_ERROR], 0);
@@ -638,12 +653,10 @@ TEST(linuxcnc_hold_then_resume)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	size_t from = samples_size();
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
 	EXPECT_INT_EQ(mill_resume(m), -EAGAIN);  /* nothing is held */
 	steal_control();  /* the hold must take it back */
@@ -673,11 +686,10 @@ TEST(linuxcnc_cancel_aborts_with_spindle_off)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
 	char on[64];
 	ASSERT_OK(halcmd("getp", "spindle.0.on", NULL, on, sizeof on));
@@ -700,12 +712,10 @@ TEST(linuxcnc_estop_mid_program_then_resume_from_first_unconfirmed_pit)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	size_t from = samples_size();
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 4, 60));
 	ASSERT_OK(halcmd("setp", "estop_button.in1", "0", NULL, 0));
 	EXPECT(run_until(m, &r.n[MILL_EVENT_ALARM], 0, 20));
@@ -765,11 +775,10 @@ TEST(linuxcnc_spindle_stop_mid_program)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
 	int done = r.n[MILL_EVENT_COMMAND_DONE];
 	ASSERT_OK(mill_spindle_stop(m));
