@@ -8,14 +8,16 @@
  * else $TMPDIR or /tmp, mode 0644 so LinuxCNC's user can read it), then
  * asks for `set mode auto`, `set abort` (which closes a file the
  * interpreter still holds), `set open FILE`, checks `get program` names it,
- * and `set run`. The file holds exactly the caller's lines, so LinuxCNC's
+ * reads `get program_line`, and `set run`. The file holds exactly the caller's lines, so LinuxCNC's
  * 1-based program line L is the caller's 0-based line L-1.
  *
  * Progress: `get program_line` is the line of the motion being executed
  * (the trajectory planner's, not the interpreter's read-ahead), so every
  * line before it has been executed: lines_executed = L - 1. A canned-cycle
  * line is one pit, so a pit counts once the motion of the next line has
- * begun. When the program goes idle the driver checks that no line after L
+ * begun. The previous program's last line, which program_line shows
+ * until the new program's first motion, is read before `set run` and never
+ * counted. When the program goes idle the driver checks that no line after L
  * moves the machine before it calls the program DONE: a program aborted
  * from another LinuxCNC screen stops with lines still to run, and is an
  * alarm, never a finished plate.
