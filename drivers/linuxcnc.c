@@ -122,6 +122,7 @@ typedef struct report {
 } report_t;
 
 typedef struct lcnc {
+	mill_request_t request;     /* what the command in flight answers (COMMAND_DONE) */
 	linuxcnc_address_t addr;
 	int fd;
 	bool tcp_connecting, connected;
@@ -154,7 +155,6 @@ typedef struct lcnc {
 
 	/* a home, unlock or MDI command in progress */
 	command_kind_t command;
-	mill_request_t command_request;
 	bool command_acked, command_refused;
 	unsigned command_polls;
 
@@ -464,7 +464,7 @@ static void finish_command(mill_t *m, int code, const char *text)
 {
 	lcnc_t *l = L(m);
 	l->command = CMD_NONE;
-	mill_event_t ev = { .kind = MILL_EVENT_COMMAND_DONE, .code = code, .text = text, .request = l->command_request };
+	mill_event_t ev = { .kind = MILL_EVENT_COMMAND_DONE, .request = l->request, .code = code, .text = text };
 	mill_emit_event(m, &ev);
 }
 
@@ -1054,7 +1054,7 @@ static int lcnc_command(mill_t *m, const char *line, mill_request_t request)
 	if (r < 0)
 		return r;
 	l->command = home ? CMD_HOME : unlock ? CMD_UNLOCK : CMD_MDI;
-	l->command_request = request;
+	l->request = request;
 	l->command_acked = l->command_refused = false;
 	l->command_polls = 0;
 	return 0;

@@ -7,16 +7,14 @@
  * repeats none of those checks; it checks only what is its own business —
  * who the web user is and what their role lets them ask (server.h).
  *
- * Two routes read a job's files: the pit positions for the plate canvas
- * (plan.json, in the spool directory the daemon names in its `job` reply —
- * the protocol has no command that returns them, and the plan is large),
- * and nothing else. pitmill-web therefore runs on the daemon's machine with
- * read access to the spool (pitmill-web.service: the pitmill group).
+ * The pit positions for the plate canvas come from the daemon's `plan`
+ * command and are flattened here into the few numbers the page draws.
  */
 #include "web/server.h"
 #include "web/daemon_link.h"
 #include "common/fileio.h"
 #include "common/macro.h"
+#include "planner/output/gcode.h" /* GCODE_MIN_DEPTH: a header constant, nothing linked */
 #include "planner/plan_options.h"
 #include "protocol/base64.h"
 
@@ -24,7 +22,6 @@
 #include <malloc.h>
 #include <string.h>
 
-#define PLAN_MAX_BYTES (1u << 30)
 
 /* A job id from the URL ("/api/jobs/7..."): the number, or 0. */
 static json_int_t job_id_of(const char *tail, const char **rest)
@@ -173,32 +170,20 @@ static enum MHD_Result get_events(web_request_t *req)
 /* The job's plan as the plate canvas needs it: plate size, pit diameter and
  * [x, y, depth] of every pit in drilling order (a job's pits_done counts
  * pits from the start of that order), flat, in mm; and the albedo range
- * the pits span (the contrast the plan uses) and the deepest pit. */
-static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
+ * the pits span (the contrast the plan uses) and the deepest pit. Pits
+ * shallower than min_depth get no plunge in the program (they count in
+ * pits_done all the same): the canvas shows them as never cut. */
+static int pits_json(json_t *plan, char **ret, size_t *ret_len)
 {
-	char path[PATH_MAX];
-	if ((size_t)snprintf(path, sizeof path, "%s/plan.json", spool_dir) >= sizeof path)
-		return -ENAMETOOLONG;
-	_cleanup_free_ char *text = NULL;
-	size_t len;
-	int r = read_file_full(path, PLAN_MAX_BYTES, &text, &len);
-	if (r < 0)
-		return r;
-	json_t *plan = json_loadb(text, len, 0, NULL);
-	free(TAKE_PTR(text));
 	json_t *pits = json_object_get(plan, "pits"), *plate = json_object_get(plan, "plate");
-	if (!json_is_array(pits) || !json_is_object(plate)) {
-		json_decref(plan);
+	if (!json_is_array(pits) || !json_is_object(plate))
 		return -EBADMSG;
-	}
 	/* Each number is printed with %.3f of a value the plan checked to lie
 	 * on the plate (and so below 1e6 mm): at most 11 characters and a comma. */
 	size_t n = json_array_size(pits), cap = 512 + n * 3 * 13, used = 0;
 	char *out = malloc(cap);
-	if (!out) {
-		json_decref(plan);
+	if (!out)
 		return -ENOMEM;
-	}
 	used += (size_t)snprintf(out, cap, "{\"ok\":true,\"pits\":[");
 	double albedo_min = 1, albedo_max = 0, depth_max = 0;
 	for (size_t i = 0; i < n && cap - used > 64; i++) {
@@ -212,14 +197,11 @@ static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
 	}
 	used += (size_t)snprintf(out + used, cap - used,
 				 "],\"width\":%.3f,\"height\":%.3f,\"diameter\":%.3f,\"albedo_min\":%.4f,\"albedo_max\":%.4f,"
-				 "\"depth_max\":%.4f}",
+				 "\"depth_max\":%.4f,\"min_depth\":%.4f}",
 				 json_number_value(json_object_get(plate, "width")),
 				 json_number_value(json_object_get(plate, "height")),
 				 json_number_value(json_object_get(json_object_get(plan, "pit"), "diameter")),
-				 n ? albedo_min : 0, n ? albedo_max : 0, depth_max);
-	json_decref(plan);
-	/* The parsed plan was large; give its memory back now, not at exit. */
-	malloc_trim(0);
+				 n ? albedo_min : 0, n ? albedo_max : 0, depth_max, GCODE_MIN_DEPTH);
 	*ret = out;
 	*ret_len = MIN(used, cap - 1);
 	return 0;
@@ -228,23 +210,18 @@ static int pits_json(const char *spool_dir, char **ret, size_t *ret_len)
 static enum MHD_Result get_job_pits(web_request_t *req, json_int_t id)
 {
 	json_t *reply;
-	int r = daemon_link_once(req->srv->cfg->socket_path, "job", json_pack("{s:I}", "job", id), -1, &reply);
+	/* The plan comes over the socket: the daemon names no path of its spool. */
+	int r = daemon_link_once(req->srv->cfg->socket_path, "plan", json_pack("{s:I}", "job", id), -1, &reply);
 	if (r < 0 || daemon_reply_error_code(reply))
 		return reply_daemon(req, r, reply);
-	json_t *job = json_object_get(reply, "job");
-	const char *spool = json_string_value(json_object_get(job, "spool"));
-	const char *state = json_string_value(json_object_get(job, "state"));
 	char *text = NULL;
 	size_t len = 0;
-	r = spool ? pits_json(spool, &text, &len) : -ENOENT;
-	if (r < 0) {
-		enum MHD_Result res = reply_error(req, r == -ENOENT ? 409 : 500, r == -ENOENT ? "bad_state" : "internal",
-						  "job %lld has no plan to show%s%s (%s)", (long long)id, state ? ": it is " : "",
-						  state ? state : "", r == -ENOENT ? "no plan.json in its spool yet" : strerror(-r));
-		json_decref(reply);
-		return res;
-	}
+	r = pits_json(json_object_get(reply, "plan"), &text, &len);
 	json_decref(reply);
+	/* The parsed plan was large; give its memory back now, not at exit. */
+	malloc_trim(0);
+	if (r < 0)
+		return reply_error(req, 500, "internal", "job %lld's plan cannot be shown: %s", (long long)id, strerror(-r));
 	return reply_bytes(req, 200, "application/json", text, len);
 }
 
@@ -327,9 +304,46 @@ static enum MHD_Result post_submit(web_request_t *req)
 /* The protocol commands a page may send as POST /api/cmd/NAME with a JSON
  * object body of the command's arguments, and the web role each needs. */
 static const struct { const char *cmd; enum web_role role; } commands[] = {
-	{ "hold", ROLE_OPERATOR },   { "resume", ROLE_OPERATOR }, { "cancel", ROLE_OPERATOR },
-	{ "approve", ROLE_OPERATOR }, { "move", ROLE_OPERATOR },
+	{ "hold", ROLE_OPERATOR },    { "resume", ROLE_OPERATOR }, { "cancel", ROLE_OPERATOR },
+	{ "approve", ROLE_OPERATOR }, { "move", ROLE_OPERATOR },   { "machine", ROLE_OPERATOR },
+	{ "ready", ROLE_OPERATOR },
 };
+
+/* A continuous jog keeps its connection (web/jog.h); its jog_stop goes on
+ * that connection. Returns true when it handled the request. */
+static bool jog_command(web_request_t *req, json_t *args, const char *what, enum MHD_Result *res)
+{
+	const char *action = json_string_value(json_object_get(args, "action"));
+	json_t *reply = NULL;
+	int r;
+	if (action && !strcmp(action, "jog") && json_is_true(json_object_get(args, "continuous"))) {
+		char busy[64];
+		r = jog_begin(&req->srv->jog, req->session.user, json_incref(args), &reply, busy, sizeof busy);
+		if (r == -EBUSY) {
+			log_action(req, what, "refused: another continuous jog runs");
+			*res = reply_error(req, 409, "bad_state", "%s is jogging the machine; wait until they let go", busy);
+			return true;
+		}
+	} else if (action && !strcmp(action, "jog_stop")) {
+		r = jog_end(&req->srv->jog, &reply);
+		if (r == -ENOENT)
+			return false; /* no jog of ours: the daemon stops whichever runs */
+	} else {
+		return false;
+	}
+	const char *code = r < 0 ? "daemon unreachable" : daemon_reply_error_code(reply);
+	log_action(req, what, code ? code : "ok");
+	*res = reply_daemon(req, r, reply);
+	return true;
+}
+
+static enum MHD_Result post_jog_alive(web_request_t *req)
+{
+	if (jog_keep(&req->srv->jog) < 0)
+		return reply_error(req, 409, "bad_state", "no continuous jog runs (it ended: released, stopped by the "
+				   "machine, or its keep-alive came too late)");
+	return reply_json(req, 200, json_pack("{s:b}", "ok", 1));
+}
 
 static enum MHD_Result post_command(web_request_t *req)
 {
@@ -349,6 +363,11 @@ static enum MHD_Result post_command(web_request_t *req)
 	_cleanup_free_ char *args_text = json_dumps(args, JSON_COMPACT);
 	char what[256];
 	snprintf(what, sizeof what, "%s %.200s", cmd, args_text ? args_text : "");
+	enum MHD_Result res;
+	if (!strcmp(cmd, "machine") && jog_command(req, args, what, &res)) {
+		json_decref(args);
+		return res;
+	}
 	json_t *reply;
 	int r = daemon_link_once(req->srv->cfg->socket_path, cmd, args, -1, &reply);
 	const char *code = r < 0 ? "daemon unreachable" : daemon_reply_error_code(reply);
@@ -367,5 +386,6 @@ const web_route_t api_routes[] = {
 	{ "GET", "/api/events", ROLE_VIEWER, false, get_events },
 	{ "POST", "/api/submit", ROLE_SUBMIT, true, post_submit },
 	{ "POST", "/api/cmd/", ROLE_VIEWER, false, post_command },
+	{ "POST", "/api/jog/alive", ROLE_OPERATOR, false, post_jog_alive },
 	{ NULL, NULL, ROLE_NONE, false, NULL },
 };

@@ -23,13 +23,19 @@ export class Live {
     });
     // keyboard users reach the button too (Enter); space is the page-wide key below
     $('hold').addEventListener('keydown', (e) => e.key === 'Enter' && this.hold());
-    document.addEventListener('keydown', (e) => {
-      if (e.code !== 'Space' || e.repeat) return;
+    const spaceIsHold = (e) => {
       const t = e.target;
-      if (t instanceof HTMLInputElement || t instanceof HTMLTextAreaElement || t instanceof HTMLSelectElement) return;
+      return e.code === 'Space' &&
+        !(t instanceof HTMLInputElement || t instanceof HTMLTextAreaElement || t instanceof HTMLSelectElement);
+    };
+    document.addEventListener('keydown', (e) => {
+      if (!spaceIsHold(e)) return;
       e.preventDefault();
-      this.hold();
+      if (!e.repeat) this.hold();
     });
+    // A focused button (resume, after a click) would take the space's keyup
+    // as a press of its own: the space is the hold key and nothing else.
+    document.addEventListener('keyup', (e) => spaceIsHold(e) && e.preventDefault());
     $('resume').addEventListener('click', () => this.act('resume', this.jobId ? { job: this.jobId } : {}));
     $('cancel-live').addEventListener('click', () => {
       if (this.jobId && confirm(`Cancel job ${this.jobId}? The machine stops it safely.`))
@@ -65,6 +71,7 @@ export class Live {
     $('live').dataset.state = job.state;
     if (job.id !== this.jobId) {
       this.jobId = job.id;
+      this.pitsDone = 0;
       this.plate.clear();
       const id = job.id;
       this.loading = api.pits(id).then((plan) => {
@@ -77,16 +84,32 @@ export class Live {
 
   // {pits_done, pits_total, pits_per_second?, eta_seconds?}
   progress(p) {
-    this.plate.setDone(p.pits_done);
-    $('live-progress').max = Math.max(1, p.pits_total);
-    $('live-progress').value = p.pits_done;
-    $('live-pits').textContent = `${p.pits_done} / ${p.pits_total}`;
-    $('live-rate').textContent = p.pits_per_second ? `${p.pits_per_second.toFixed(1)} pits/s` : '–';
-    $('live-eta').textContent = p.eta_seconds != null ? duration(p.eta_seconds) : '–';
+    this.total = p.pits_total;
+    if (p.pits_per_second !== undefined)
+      $('live-rate').textContent = p.pits_per_second ? `${p.pits_per_second.toFixed(1)} pits/s` : '–';
+    if (p.eta_seconds !== undefined || p.pits_per_second !== undefined)
+      $('live-eta').textContent = p.eta_seconds != null ? duration(p.eta_seconds) : '–';
+    this.done(p.pits_done);
+  }
+
+  // The drilled count only grows while a job is on the machine; the
+  // journal's `pits` events and the `progress` events both carry it, and
+  // either may be the newer, so the larger wins.
+  done(n) {
+    this.pitsDone = Math.max(this.pitsDone ?? 0, n);
+    const total = this.total ?? 0;
+    this.plate.setDone(this.pitsDone);
+    $('live-progress').max = Math.max(1, total);
+    $('live-progress').value = this.pitsDone;
+    $('live-pits').textContent = `${this.pitsDone} / ${total}`;
   }
 
   onProgress(ev) {
     if (ev.job === this.jobId && ev.progress && 'pits_done' in ev.progress) this.progress(ev.progress);
+  }
+
+  onPits(ev) {
+    if (ev.job === this.jobId) this.done(ev.pits_done);
   }
 
   tool(machine) {
