@@ -53,11 +53,11 @@ static int write_profile(const char *path)
 	size_t len;
 	if (read_file_full("etc/machines/grbl-default.machine", 1 << 20, &text, &len) < 0)
 		return -1;
-	char *at = strstr(text, "spindle_max = 1000\n");
+	char *at = strstr(text, "spindle_max = 1000");
 	char out[1 << 16];
 	if (at)
-		snprintf(out, sizeof out, "%.*sspindle_max = 24000\n%s", (int)(at - text), text,
-			 at + strlen("spindle_max = 1000\n"));
+		snprintf(out, sizeof out, "%.*sspindle_max = 24000%s", (int)(at - text), text,
+			 at + strlen("spindle_max = 1000"));
 	else
 		snprintf(out, sizeof out, "%s", text);
 	return write_file_atomic(path, out, strlen(out), 0644);
@@ -152,7 +152,11 @@ int main(void)
 	       strcmp(state, "failed"))
 		bench_sleep_ms(100);
 	if (strcmp(state, "running")) {
-		printf("the job did not start running (%s)\n", state);
+		json_t *why = NULL;
+		daemon_conn_call(&c, "job", json_pack("{s:I}", "job", job), -1, &why);
+		printf("the job did not start running (%s: %s)\n", state,
+		       json_string_value(json_object_get(json_object_get(why, "job"), "reason")) ?: "");
+		json_decref(why);
 		bench_daemon_stop(&d);
 		return 1;
 	}
