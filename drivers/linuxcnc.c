@@ -8,14 +8,16 @@
  * else $TMPDIR or /tmp, mode 0644 so LinuxCNC's user can read it), then
  * asks for `set mode auto`, `set abort` (which closes a file the
  * interpreter still holds), `set open FILE`, checks `get program` names it,
- * and `set run`. The file holds exactly the caller's lines, so LinuxCNC's
+ * reads `get program_line`, and `set run`. The file holds exactly the caller's lines, so LinuxCNC's
  * 1-based program line L is the caller's 0-based line L-1.
  *
  * Progress: `get program_line` is the line of the motion being executed
  * (the trajectory planner's, not the interpreter's read-ahead), so every
  * line before it has been executed: lines_executed = L - 1. A canned-cycle
  * line is one pit, so a pit counts once the motion of the next line has
- * begun. When the program goes idle the driver checks that no line after L
+ * begun. The previous program's last line, which program_line shows
+ * until the new program's first motion, is read before `set run` and never
+ * counted. When the program goes idle the driver checks that no line after L
  * moves the machine before it calls the program DONE: a program aborted
  * from another LinuxCNC screen stops with lines still to run, and is an
  * alarm, never a finished plate.
@@ -39,7 +41,9 @@
  * machine on; mill_home ("$H") does that and homes all joints (`set home
  * -1`) unless every joint already is: LinuxCNC keeps its homes through an
  * e-stop, and re-homing a machine without home switches would move its
- * zero. Any other mill_command line is MDI. A job does not start unless
+ * zero. Any other mill_command line is MDI. mill_spindle_stop aborts a
+ * program on the machine (LinuxCNC takes no spindle command in auto mode,
+ * and its pause keeps the spindle on), then `set spindle off`. A job does not start unless
  * every joint is homed (-EPERM, with the reason in the log).
  *
  * linuxcncrsh obeys one session at a time, the last to `set enable`: an
@@ -86,10 +90,12 @@ typedef enum expect {
 	EX_SET,          /* a set in no sequence: only a NAK matters (logged) */
 	EX_START_SET,    /* a set of the start sequence */
 	EX_START_PROGRAM,/* get program: must name our file */
+	EX_START_LINE,   /* get program_line before the run: the old program's, stale */
 	EX_RUN,          /* set run */
 	EX_START_ERROR,  /* get error after a refusal: ends the start with an alarm */
 	EX_COMMAND_SET,  /* a set of a home/unlock/MDI command */
 	EX_COMMAND_ERROR,/* get error after a refused command: ends it */
+	EX_SPINDLE_OFF,  /* set spindle off of mill_spindle_stop: answers it */
 } expect_t;
 
 typedef struct pending {
@@ -141,6 +147,8 @@ typedef struct lcnc {
 	unsigned path_serial;
 	size_t n_lines, last_motion_line; /* 1-based LinuxCNC line of the last moving line */
 	bool starting, running, seen_running, cancelling, hold_requested;
+	size_t stale_line;      /* program_line as the run began: the previous program's last */
+	bool line_fresh;        /* program_line has moved off stale_line: it is this program's */
 	unsigned idle_polls_after_run;
 	char refused[96];
 	char found_program[PATH_MAX]; /* the file LinuxCNC had open as we connected */
@@ -499,8 +507,13 @@ static void advance_program(mill_t *m, const report_t *rp, int alarm)
 	bool active = !strcmp(rp->program_status, "RUNNING") || !strcmp(rp->program_status, "PAUSED");
 	if (active)
 		l->seen_running = true;
-	if (rp->line > 0)
-		mill_set_executed(m, MIN(rp->line - 1, l->n_lines));
+	/* After a program that ran to its end, program_line keeps its last line
+	 * until the next program's first motion: never progress of this one. */
+	if (rp->line != l->stale_line)
+		l->line_fresh = true;
+	size_t line = l->line_fresh ? rp->line : 0;
+	if (line > 0)
+		mill_set_executed(m, MIN(line - 1, l->n_lines));
 	if (l->cancelling && !active) {
 		l->running = l->cancelling = false;
 		mill_emit(m, MILL_EVENT_CANCELLED, 0, 0, alarm && alarm != LINUXCNC_ALARM_NOT_HOMED
@@ -514,20 +527,19 @@ static void advance_program(mill_t *m, const report_t *rp, int alarm)
 	}
 	if (active)
 		return;
-	if (!l->seen_running && rp->line == 0 && !rp->error[0] && ++l->idle_polls_after_run < 10)
+	if (!l->seen_running && line == 0 && !rp->error[0] && ++l->idle_polls_after_run < 10)
 		return;  /* task has not taken the run yet */
 	l->running = false;
 	if (rp->error[0]) {
-		size_t line = rp->line > 0 ? rp->line - 1 : 0;
-		mill_emit(m, MILL_EVENT_LINE_ERROR, line, 0, rp->error);
-	} else if (rp->line >= l->last_motion_line) {
+		mill_emit(m, MILL_EVENT_LINE_ERROR, line > 0 ? line - 1 : 0, 0, rp->error);
+	} else if (line >= l->last_motion_line) {
 		mill_set_executed(m, l->n_lines);
 		m->status.state = MILL_IDLE;
 		mill_emit(m, MILL_EVENT_DONE, 0, 0, "program ended");
 	} else {
 		char text[256];
 		snprintf(text, sizeof text, "LinuxCNC stopped the program at line %zu of %zu without an error "
-			 "(aborted from another LinuxCNC screen?)", rp->line, l->n_lines);
+			 "(aborted from another LinuxCNC screen?)", line, l->n_lines);
 		mill_emit(m, MILL_EVENT_ALARM, 0, LINUXCNC_ALARM_STOPPED, text);
 	}
 }
@@ -718,6 +730,10 @@ static void handle_reply(mill_t *m, const pending_t *p, const char *line)
 			l->idle_polls_after_run = 0;
 		}
 		break;
+	case EX_START_LINE:
+		l->stale_line = rp.n_words ? (size_t)strtoul(rp.word[0], NULL, 10) : 0;
+		l->line_fresh = l->stale_line == 0;
+		break;
 	case EX_START_PROGRAM:
 		if (strcmp(rp.rest, l->path)) {
 			snprintf(text, sizeof text, "get program (LinuxCNC has '%.200s' open, not '%.200s')", rp.rest, l->path);
@@ -738,6 +754,13 @@ static void handle_reply(mill_t *m, const pending_t *p, const char *line)
 			queue_request(l, EX_COMMAND_ERROR, "get error");
 		}
 		break;
+	case EX_SPINDLE_OFF: {
+		mill_event_t ev = { .kind = MILL_EVENT_COMMAND_DONE, .request = MILL_REQUEST_SPINDLE_STOP,
+				    .code = rp.nak ? -EIO : 0,
+				    .text = rp.nak ? "LinuxCNC refused 'set spindle off'" : "spindle off" };
+		mill_emit_event(m, &ev);
+		break;
+	}
 	case EX_COMMAND_ERROR:
 		if (strcmp(rp.rest, "OK"))
 			snprintf(text, sizeof text, "LinuxCNC refused '%s': %s", l->refused, rp.rest);
@@ -946,6 +969,8 @@ static int lcnc_start(mill_t *m, const char *const *lines, size_t n_lines)
 	if (r >= 0)
 		r = queue_request(l, EX_START_PROGRAM, "get program");
 	if (r >= 0)
+		r = queue_request(l, EX_START_LINE, "get program_line");
+	if (r >= 0)
 		r = queue_request(l, EX_RUN, "set run");
 	if (r < 0)
 		return r;
@@ -1005,7 +1030,7 @@ static int lcnc_command(mill_t *m, const char *line, mill_request_t request)
 		return -ENOTCONN;
 	if (l->command != CMD_NONE || l->running || l->starting)
 		return -EBUSY;
-	bool home = !strcmp(line, "$H"), unlock = !strcmp(line, "$X");
+	bool home = request == MILL_REQUEST_HOME, unlock = request == MILL_REQUEST_UNLOCK;
 	if (!home && !unlock && strpbrk(line, "\r\n"))
 		return -EINVAL;
 	int r = take_control(l);
@@ -1035,6 +1060,28 @@ static int lcnc_command(mill_t *m, const char *line, mill_request_t request)
 	return 0;
 }
 
+/* LinuxCNC takes no spindle command while a program runs or is paused
+ * (auto mode), and its pause keeps the spindle turning: a program on the
+ * machine is aborted (the job resumes from its journal), then the spindle
+ * is stopped in manual mode. Answered by the `set spindle off`. */
+static int lcnc_spindle_stop(mill_t *m)
+{
+	lcnc_t *l = L(m);
+	if (!l->connected)
+		return -ENOTCONN;
+	int r = take_control(l);
+	if (r >= 0 && (l->running || l->starting)) {
+		r = queue_request(l, EX_SET, "set abort");
+		l->starting = false;
+		l->running = l->cancelling = l->seen_running = true;
+	}
+	if (r >= 0)
+		r = queue_request(l, EX_SET, "set mode manual");
+	if (r >= 0)
+		r = queue_request(l, EX_SPINDLE_OFF, "set spindle off");
+	return r;
+}
+
 const struct mill_ops mill_linuxcnc_ops = {
 	.name = "linuxcnc",
 	.open = lcnc_open,
@@ -1048,4 +1095,6 @@ const struct mill_ops mill_linuxcnc_ops = {
 	.resume = lcnc_resume,
 	.cancel = lcnc_cancel,
 	.command = lcnc_command,
+	.spindle_stop = lcnc_spindle_stop,
+	/* jog, jog_cancel, probe and set_work_zero: not mapped yet (-EOPNOTSUPP) */
 };

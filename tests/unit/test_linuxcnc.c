@@ -56,7 +56,7 @@ TEST(address_defaults_and_passwords)
 	EXPECT_STR_EQ(a.connect_pw, "secret");
 	EXPECT_STR_EQ(a.enable_pw, "more");
 	EXPECT_INT_EQ(linuxcnc_parse_address("localhost:99999", &a, err, sizeof err), -EINVAL);
-	EXPECT(strstr(err, "'99999'") && strstr(err, "1 to 65535"));
+	EXPECT(strstr(err, "'localhost:99999'") && strstr(err, "1 to 65535"));
 	EXPECT_INT_EQ(linuxcnc_parse_address("onlyone@localhost", &a, err, sizeof err), -EINVAL);
 	EXPECT(strstr(err, "CONNECTPW:ENABLEPW"));
 	EXPECT_INT_EQ(linuxcnc_parse_address(":5007", &a, err, sizeof err), -EINVAL);
@@ -107,6 +107,7 @@ TEST(ini_joints)
 struct rec {
 	int n[16];
 	int last_code, alarm_code, command_code;
+	mill_request_t command_request;
 	size_t executed;
 	bool went_back;
 	char text[512], alarm_text[512], command_text[512];
@@ -128,6 +129,7 @@ static void on_event(void *userdata, const mill_event_t *ev)
 	}
 	if (ev->kind == MILL_EVENT_COMMAND_DONE) {
 		r->command_code = ev->code;
+		r->command_request = ev->request;
 		snprintf(r->command_text, sizeof r->command_text, "%s", ev->text);
 	}
 }
@@ -546,6 +548,23 @@ static mill_t *ready_driver(struct rec *r)
 	return m;
 }
 
+/* A homed driver running the grid program from its first pit; `from` is
+ * where its samples begin. NULL (the driver closed) if any step failed. */
+static mill_t *start_grid(struct rec *r, struct program *p, size_t *from)
+{
+	mill_t *m = ready_driver(r);
+	if (!m)
+		return NULL;
+	grid_program(p, 0);
+	*from = samples_size();
+	if (mill_start(m, (const char *const *)p->lines, p->n) < 0) {
+		program_free(p);
+		mill_close(m);
+		return NULL;
+	}
+	return m;
+}
+
 #define NEED_LINUXCNC()                                                       \
 	do {                                                                  \
 		if (!linuxcnc_up())                                           \
@@ -611,12 +630,10 @@ TEST(linuxcnc_program_completes_every_pit_in_place)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	size_t from = samples_size();
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	EXPECT(run_until(m, &r.n[MILL_EVENT_DONE], 0, 120));
 	EXPECT_INT_EQ(r.n[MILL_EVENT_ALARM], 0);
 	EXPECT_INT_EQ(r.n[MILL_EVENT_LINE_ERROR], 0);
@@ -636,12 +653,10 @@ TEST(linuxcnc_hold_then_resume)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	size_t from = samples_size();
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
 	EXPECT_INT_EQ(mill_resume(m), -EAGAIN);  /* nothing is held */
 	steal_control();  /* the hold must take it back */
@@ -671,11 +686,10 @@ TEST(linuxcnc_cancel_aborts_with_spindle_off)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
 	char on[64];
 	ASSERT_OK(halcmd("getp", "spindle.0.on", NULL, on, sizeof on));
@@ -698,12 +712,10 @@ TEST(linuxcnc_estop_mid_program_then_resume_from_first_unconfirmed_pit)
 {
 	NEED_LINUXCNC();
 	struct rec r = { 0 };
-	mill_t *m = ready_driver(&r);
-	ASSERT(m);
 	struct program p;
-	grid_program(&p, 0);
-	size_t from = samples_size();
-	ASSERT_OK(mill_start(m, (const char *const *)p.lines, p.n));
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
 	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 4, 60));
 	ASSERT_OK(halcmd("setp", "estop_button.in1", "0", NULL, 0));
 	EXPECT(run_until(m, &r.n[MILL_EVENT_ALARM], 0, 20));
@@ -755,6 +767,31 @@ TEST(linuxcnc_estop_mid_program_then_resume_from_first_unconfirmed_pit)
 	expect_only_planned(&p, got, n);
 	expect_only_planned(&p, got2, n2);
 	program_free(&rest);
+	program_free(&p);
+	mill_close(m);
+}
+
+TEST(linuxcnc_spindle_stop_mid_program)
+{
+	NEED_LINUXCNC();
+	struct rec r = { 0 };
+	struct program p;
+	size_t from;
+	mill_t *m = start_grid(&r, &p, &from);
+	ASSERT(m);
+	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
+	int done = r.n[MILL_EVENT_COMMAND_DONE];
+	ASSERT_OK(mill_spindle_stop(m));
+	ASSERT(run_until(m, &r.n[MILL_EVENT_COMMAND_DONE], done, 20));
+	EXPECT_INT_EQ(r.command_request, MILL_REQUEST_SPINDLE_STOP);
+	EXPECT_INT_EQ(r.command_code, 0);
+	/* LinuxCNC takes no spindle command in auto mode: the program was aborted. */
+	EXPECT(run_until(m, &r.n[MILL_EVENT_CANCELLED], 0, 20));
+	EXPECT_INT_EQ(r.n[MILL_EVENT_DONE], 0);
+	char on[64];
+	ASSERT_OK(halcmd("getp", "spindle.0.on", NULL, on, sizeof on));
+	EXPECT(strstr(on, "FALSE"));
+	EXPECT_INT_EQ(mill_jog(m, (const double[3]){ 1, 0, 0 }, 1, true, 100), -EOPNOTSUPP);
 	program_free(&p);
 	mill_close(m);
 }
