@@ -17,7 +17,8 @@
  * line is one pit, so a pit counts once the motion of the next line has
  * begun. The previous program's last line, which program_line shows
  * until the new program's first motion, is read before `set run` and never
- * counted. When the program goes idle the driver checks that no line after L
+ * counted, and neither is an idle report's line (the interpreter's, read
+ * ahead of the motion). When the program goes idle the driver checks that no line after L
  * moves the machine before it calls the program DONE: a program aborted
  * from another LinuxCNC screen stops with lines still to run, and is an
  * alarm, never a finished plate.
@@ -146,6 +147,8 @@ typedef struct lcnc {
 	char path[PATH_MAX];
 	unsigned path_serial;
 	size_t n_lines, last_motion_line; /* 1-based LinuxCNC line of the last moving line */
+	size_t prev_motion_line;          /* and of the moving line before it */
+	size_t max_active_line;           /* the furthest line a running report showed */
 	bool starting, running, seen_running, cancelling, hold_requested;
 	size_t stale_line;      /* program_line as the run began: the previous program's last */
 	bool line_fresh;        /* program_line has moved off stale_line: it is this program's */
@@ -512,8 +515,13 @@ static void advance_program(mill_t *m, const report_t *rp, int alarm)
 	if (rp->line != l->stale_line)
 		l->line_fresh = true;
 	size_t line = l->line_fresh ? rp->line : 0;
-	if (line > 0)
+	/* Only a running or paused program's line is its motion's: once idle
+	 * (ended, aborted, e-stopped) LinuxCNC shows the interpreter's line,
+	 * which reads ahead of the motion. */
+	if (line > 0 && active) {
+		l->max_active_line = MAX(l->max_active_line, line);
 		mill_set_executed(m, MIN(line - 1, l->n_lines));
+	}
 	if (l->cancelling && !active) {
 		l->running = l->cancelling = false;
 		mill_emit(m, MILL_EVENT_CANCELLED, 0, 0, alarm && alarm != LINUXCNC_ALARM_NOT_HOMED
@@ -532,7 +540,7 @@ static void advance_program(mill_t *m, const report_t *rp, int alarm)
 	l->running = false;
 	if (rp->error[0]) {
 		mill_emit(m, MILL_EVENT_LINE_ERROR, line > 0 ? line - 1 : 0, 0, rp->error);
-	} else if (line >= l->last_motion_line) {
+	} else if (line >= l->last_motion_line && l->max_active_line >= l->prev_motion_line) {
 		mill_set_executed(m, l->n_lines);
 		m->status.state = MILL_IDLE;
 		mill_emit(m, MILL_EVENT_DONE, 0, 0, "program ended");
@@ -916,14 +924,16 @@ static int write_program(mill_t *m, const char *const *lines, size_t n_lines)
 	if (!text)
 		return -ENOMEM;
 	size_t at = 0;
-	l->last_motion_line = 0;
+	l->last_motion_line = l->prev_motion_line = l->max_active_line = 0;
 	for (size_t i = 0; i < n_lines; i++) {
 		size_t n = strlen(lines[i]);
 		memcpy(text + at, lines[i], n);
 		at += n;
 		text[at++] = '\n';
-		if (linuxcnc_line_moves(lines[i]))
+		if (linuxcnc_line_moves(lines[i])) {
+			l->prev_motion_line = l->last_motion_line;
 			l->last_motion_line = i + 1;
+		}
 	}
 	remove_program_file(l);
 	char dir[PATH_MAX - 64];

@@ -199,7 +199,7 @@ static void *fake_serve(void *arg)
 				snprintf(reply, sizeof reply, "SET VERBOSE ACK\n\r");
 			else
 				snprintf(reply, sizeof reply, "%.3s %s NAK\n\r", buf, "ENABLE");
-			if (write(c, reply, strlen(reply)) < 0)
+			if (send(c, reply, strlen(reply), MSG_NOSIGNAL) < 0)
 				break;
 			len -= (size_t)(nl + 2 - buf);
 			memmove(buf, nl + 2, len + 1);
@@ -319,7 +319,7 @@ static void linuxcnc_shutdown(void)
 	int fd = tcp_connect(lc.port);
 	if (fd >= 0) {
 		static const char bye[] = "hello EMC test 1.0\r\nset enable EMCTOO\r\nshutdown\r\n";
-		if (write(fd, bye, sizeof bye - 1) < 0)
+		if (send(fd, bye, sizeof bye - 1, MSG_NOSIGNAL) < 0)
 			perror("linuxcnc shutdown");
 		char buf[256];
 		struct pollfd p = { .fd = fd, .events = POLLIN };
@@ -398,7 +398,7 @@ static void steal_control(void)
 	if (fd < 0)
 		return;
 	static const char take[] = "hello EMC operator 1.0\r\nset verbose on\r\nset enable EMCTOO\r\n";
-	if (write(fd, take, sizeof take - 1) < 0)
+	if (send(fd, take, sizeof take - 1, MSG_NOSIGNAL) < 0)
 		perror("steal_control");
 	char buf[512] = "";
 	size_t len = 0;
@@ -779,7 +779,11 @@ TEST(linuxcnc_spindle_stop_mid_program)
 	size_t from;
 	mill_t *m = start_grid(&r, &p, &from);
 	ASSERT(m);
-	ASSERT(run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60));
+	bool moving = run_until(m, &r.n[MILL_EVENT_PROGRESS], 2, 60);
+	EXPECT_MSG(moving, "no progress: %d alarms (%s), %d line errors, %d done, last event text '%s'",
+		   r.n[MILL_EVENT_ALARM], r.alarm_text, r.n[MILL_EVENT_LINE_ERROR], r.n[MILL_EVENT_DONE], r.text);
+	if (!moving)
+		return;
 	int done = r.n[MILL_EVENT_COMMAND_DONE];
 	ASSERT_OK(mill_spindle_stop(m));
 	ASSERT(run_until(m, &r.n[MILL_EVENT_COMMAND_DONE], done, 20));
