@@ -9,6 +9,8 @@
  *
  * The pit positions for the plate canvas come from the daemon's `plan`
  * command and are flattened here into the few numbers the page draws.
+ * (The watcher reads the running job's journal below --spool: see
+ * web/journal.h.)
  */
 #include "web/server.h"
 #include "web/daemon_link.h"
