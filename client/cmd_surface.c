@@ -22,6 +22,7 @@
 #include "common/macro.h"
 #include "drivers/mill.h"
 #include "planner/output/heightmap.h"
+#include "planner/output/probe.h"
 
 #include <getopt.h>
 #include <math.h>
@@ -41,7 +42,7 @@ enum surface_step {
 struct surface {
 	mill_t *mill;
 	heightmap_t *grid;
-	double height, depth, feed;
+	probe_options_t probe;     /* probe_height, probe_depth, probe_feed */
 	size_t node;               /* 0 .. nx*ny, in serpentine order */
 	enum surface_step step;
 	bool probe_wanted;         /* STEP_PROBE: mill_probe() not yet accepted */
@@ -85,7 +86,7 @@ static void command(struct surface *s, enum surface_step step, const char *fmt, 
 /* The next node, or the last rise once every node is measured. */
 static void visit_next(struct surface *s)
 {
-	command(s, s->node < s->grid->nx * s->grid->ny ? STEP_RISE : STEP_LEAVE, "G21 G90 G0 Z%.3f", s->height);
+	command(s, s->node < s->grid->nx * s->grid->ny ? STEP_RISE : STEP_LEAVE, "G21 G90 G0 Z%.3f", s->probe.probe_height);
 }
 
 /* The retries of a probe the driver is not ready for: the status may still
@@ -97,7 +98,7 @@ static void try_probe(struct surface *s)
 {
 	if (mill_status(s->mill)->state != MILL_IDLE && ++s->probe_tries < PROBE_TRIES_MAX)
 		return; /* the report after the motion has not come yet */
-	int r = mill_probe(s->mill, s->height + s->depth, s->feed, s->height);
+	int r = mill_probe(s->mill, s->probe.probe_height + s->probe.probe_depth, s->probe.probe_feed, s->probe.probe_height);
 	if ((r == -EBUSY || r == -EAGAIN) && ++s->probe_tries < PROBE_TRIES_MAX)
 		return;
 	s->probe_wanted = false;
@@ -176,33 +177,34 @@ static const char usage[] = "pitmill surface GRID.json --device TTY -o MAP.json 
 
 int cmd_surface(int argc, char **argv)
 {
-	enum { O_DEVICE = 256, O_BAUD, O_HEIGHT, O_DEPTH, O_FEED };
+	enum { O_DEVICE = 256, O_BAUD };
 	static const struct option longopts[] = {
 		{ "device", required_argument, NULL, O_DEVICE }, { "baud", required_argument, NULL, O_BAUD },
-		{ "probe-height", required_argument, NULL, O_HEIGHT }, { "probe-depth", required_argument, NULL, O_DEPTH },
-		{ "probe-feed", required_argument, NULL, O_FEED }, { "help", no_argument, NULL, 'h' }, { 0 },
+		PROBE_LONGOPTS, { "help", no_argument, NULL, 'h' }, { 0 },
 	};
 	mill_config_t cfg;
 	mill_config_defaults(&cfg);
 	cfg.check_first = false;
-	struct surface s = { .height = 2.0, .depth = 1.0, .feed = 100 };
+	struct surface s = { 0 };
+	probe_options_init(&s.probe);
 	const char *output = NULL;
 	bool have_device = false;
 	char err[512];
 	optind = 0;
 	opterr = 0;
 	for (int c, idx = -1; (c = getopt_long(argc, argv, ":o:h", longopts, &idx)) != -1; idx = -1) {
-		char opt[32];
-		snprintf(opt, sizeof opt, "--%s", idx >= 0 ? longopts[idx].name : "");
-		int r = 0;
+		int r = probe_option_set(&s.probe, "surface", c, optarg);
+		if (r != -ENOENT) {
+			if (r < 0)
+				return EXIT_USAGE;
+			continue;
+		}
+		r = 0;
 		switch (c) {
 		case 'o': output = optarg; break;
 		case 'h': printf("usage: %s\n", usage); return EXIT_OK;
 		case O_DEVICE: r = mill_config_set(&cfg, "device", optarg, err, sizeof err); have_device = true; break;
 		case O_BAUD: r = mill_config_set(&cfg, "baud", optarg, err, sizeof err); break;
-		case O_HEIGHT: r = cli_real("surface", opt, optarg, 0.1, 100, "a height in mm", &s.height); break;
-		case O_DEPTH: r = cli_real("surface", opt, optarg, 0.1, 20, "a depth in mm", &s.depth); break;
-		case O_FEED: r = cli_real("surface", opt, optarg, 1, 5000, "a feed in mm/min", &s.feed); break;
 		case ':': return cli_error("surface", EXIT_USAGE, "option '%s' needs a value", argv[optind - 1]);
 		default: return cli_error("surface", EXIT_USAGE, "unknown option '%s'", argv[optind - 1]);
 		}

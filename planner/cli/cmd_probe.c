@@ -51,14 +51,12 @@ static int drilled_area(const plan_t *plan, double box[4])
 
 int cmd_probe(int argc, char **argv)
 {
-	enum { OPT_STEP = 1000, OPT_GRID, OPT_MACHINE, OPT_HEIGHT, OPT_DEPTH, OPT_FEED };
+	enum { OPT_STEP = 1000, OPT_GRID, OPT_MACHINE };
 	static const struct option longopts[] = {
 		{ "step", required_argument, NULL, OPT_STEP },
 		{ "grid", required_argument, NULL, OPT_GRID },
 		{ "machine", required_argument, NULL, OPT_MACHINE },
-		{ "probe-height", required_argument, NULL, OPT_HEIGHT },
-		{ "probe-depth", required_argument, NULL, OPT_DEPTH },
-		{ "probe-feed", required_argument, NULL, OPT_FEED },
+		PROBE_LONGOPTS,
 		{ "help", no_argument, NULL, 'h' },
 		{ 0 },
 	};
@@ -71,16 +69,19 @@ int cmd_probe(int argc, char **argv)
 	for (int c, idx = -1; (c = getopt_long(argc, argv, ":o:h", longopts, &idx)) != -1; idx = -1) {
 		char opt[32];
 		snprintf(opt, sizeof opt, "--%s", idx >= 0 ? longopts[idx].name : "");
-		int r = 0;
+		int r = probe_option_set(&po, "probe", c, optarg);
+		if (r != -ENOENT) {
+			if (r < 0)
+				return EXIT_USAGE;
+			continue;
+		}
+		r = 0;
 		switch (c) {
 		case 'o': output = optarg; break;
 		case 'h': printf("usage: %s\n", usage); return EXIT_OK;
 		case OPT_GRID: grid_path = optarg; break;
 		case OPT_MACHINE: machine_name = optarg; break;
 		case OPT_STEP: r = cli_real("probe", opt, optarg, 1, 1000, "a node spacing in mm", &step); break;
-		case OPT_HEIGHT: r = cli_real("probe", opt, optarg, 0.1, 100, "a height in mm", &po.probe_height); break;
-		case OPT_DEPTH: r = cli_real("probe", opt, optarg, 0.1, 20, "a depth in mm", &po.probe_depth); break;
-		case OPT_FEED: r = cli_real("probe", opt, optarg, 1, 5000, "a feed in mm/min", &po.probe_feed); break;
 		case ':': return cli_error("probe", EXIT_USAGE, "option '%s' needs a value", argv[optind - 1]);
 		default: return cli_error("probe", EXIT_USAGE, "unknown option '%s'", argv[optind - 1]);
 		}

@@ -3,9 +3,11 @@
  */
 #include "planner/output/probe.h"
 #include "planner/errmsg.h"
+#include "common/cli_options.h"
 #include "common/macro.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -15,6 +17,20 @@ void probe_options_init(probe_options_t *o)
 {
 	*o = (probe_options_t){ .probe_height = 2.0, .probe_depth = 1.0, .probe_feed = 100, .safe_height = 5.0,
 				.work_offset = 54 };
+}
+
+int probe_option_set(probe_options_t *o, const char *command, int c, const char *value)
+{
+	static const struct { const char *name; size_t offset; double lo, hi; const char *what; } rows[] = {
+		{ "--probe-height", offsetof(probe_options_t, probe_height), 0.1, 100, "a height in mm" },
+		{ "--probe-depth", offsetof(probe_options_t, probe_depth), 0.1, 20, "a depth in mm" },
+		{ "--probe-feed", offsetof(probe_options_t, probe_feed), 1, 5000, "a feed in mm/min" },
+	};
+	if (!PROBE_OPTION(c))
+		return -ENOENT;
+	const size_t k = (size_t)(c - PROBE_OPTION_BASE);
+	return cli_real(command, rows[k].name, value, rows[k].lo, rows[k].hi, rows[k].what,
+			(double *)((char *)o + rows[k].offset));
 }
 
 int probe_grid_for_area(heightmap_t *ret, double x0, double y0, double x1, double y1, double step)

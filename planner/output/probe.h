@@ -30,6 +30,19 @@ typedef struct probe_options {
 
 void probe_options_init(probe_options_t *o);
 
+/* The options `pitmill probe` and `pitmill surface` both take, one table:
+ * --probe-height, --probe-depth, --probe-feed. The long options to put in a
+ * getopt table (values PROBE_OPTION_BASE + 0..2), and the one that parses
+ * them: 0, or -EINVAL after cli_error()'s message naming the option, the
+ * value and the range. */
+#define PROBE_OPTION_BASE 0x200
+#define PROBE_LONGOPTS                                                          \
+	{ "probe-height", required_argument, NULL, PROBE_OPTION_BASE + 0 },     \
+	{ "probe-depth", required_argument, NULL, PROBE_OPTION_BASE + 1 },      \
+	{ "probe-feed", required_argument, NULL, PROBE_OPTION_BASE + 2 }
+#define PROBE_OPTION(c) ((c) >= PROBE_OPTION_BASE && (c) < PROBE_OPTION_BASE + 3)
+int probe_option_set(probe_options_t *o, const char *command, int c, const char *value);
+
 /* A grid of nodes over the drilled area [x0, x1] x [y0, y1] (plate mm),
  * about `step` mm apart (at least 2 x 2 nodes), every height 0. */
 int probe_grid_for_area(heightmap_t *ret, double x0, double y0, double x1, double y1, double step);
