@@ -347,12 +347,19 @@ static bool rapid_approach_is_sooner(const struct ctx *c, double gap, double dep
 	return estimate_rapid_time(c->m, delta) < gap / (c->feed / 60.0);
 }
 
+/* Is the hop from the last pit drilled (none yet: `from` NULL) to (x, y) one
+ * to make at the safe height? */
+static bool long_hop(const gcode_options_t *o, const double *from, double x, double y)
+{
+	return o->long_move > 0 && from && hypot(x - from[0], y - from[1]) > o->long_move;
+}
+
 /* With a probed surface, the height of the hop from pit a to pit b (b NULL:
  * the end of the program): the clearance over the highest surface the hop
  * crosses, or the safe height for a long hop and the last one. */
 static double hop_height(const struct ctx *c, const pit_t *a, const pit_t *b)
 {
-	if (!b || (c->o->long_move > 0 && hypot(b->x - a->x, b->y - a->y) > c->o->long_move))
+	if (!b || long_hop(c->o, (const double[2]){ a->x, a->y }, b->x, b->y))
 		return c->safe_z;
 	return heightmap_max_over(c->o->surface, a->x, a->y, b->x, b->y) + c->o->clearance;
 }
@@ -376,13 +383,6 @@ static void emit_pit_cycle(struct writer *w, const struct ctx *c, double x, doub
 	emit(w, "G%d G%d X%s Y%s Z%s R%s%s F%s", o->retract_to_safe ? 98 : 99, kind, mm(x).s, mm(y).s,
 	     mm(-depth).s, mm(o->retract).s, extra, feed(c->feed).s);
 	*cycle = kind;
-}
-
-/* Is the hop from the last pit drilled (none yet: `from` NULL) to (x, y) one
- * to make at the safe height? */
-static bool long_hop(const gcode_options_t *o, const double *from, double x, double y)
-{
-	return o->long_move > 0 && from && hypot(x - from[0], y - from[1]) > o->long_move;
 }
 
 static int generate(const struct ctx *c, const char *estimate, gcode_program_t *p)
