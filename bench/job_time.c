@@ -42,13 +42,8 @@ static int run(const plan_t *plan, const char *machine_name)
 		fprintf(stderr, "%s\n", err);
 		return 1;
 	}
-	double box[4] = { plan->width, plan->height, 0, 0 };
-	for (size_t i = 0; i < plan->n_pits; i++) {
-		box[0] = MIN(box[0], plan->pits[i].x), box[1] = MIN(box[1], plan->pits[i].y);
-		box[2] = MAX(box[2], plan->pits[i].x), box[3] = MAX(box[3], plan->pits[i].y);
-	}
 	_cleanup_heightmap_ heightmap_t map = { 0 };
-	if (probe_grid_for_area(&map, box[0], box[1], box[2], box[3], 20) < 0)
+	if (probe_grid_for_plan(&map, plan, 20) < 0)
 		return 1;
 	synth_warped_board(&map, 0.3, 0.1, -0.15);
 	probe_options_t po;

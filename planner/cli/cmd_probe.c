@@ -20,34 +20,11 @@
 #include "planner/plan.h"
 
 #include <getopt.h>
-#include <math.h>
 #include <stdio.h>
 #include <string.h>
 
 static const char usage[] = "pitmill probe PLAN.json -o probe.nc --grid GRID.json [--step MM] [--machine PROFILE]\n"
 			    "       [--probe-height MM] [--probe-depth MM] [--probe-feed MM_PER_MIN]";
-
-/* The drilled pits' bounding box, plate mm: -ENOENT when nothing is drilled. */
-static int drilled_area(const plan_t *plan, double box[4])
-{
-	box[0] = box[1] = INFINITY;
-	box[2] = box[3] = -INFINITY;
-	for (size_t i = 0; i < plan->n_pits; i++) {
-		const pit_t *p = &plan->pits[i];
-		if (p->depth < GCODE_MIN_DEPTH)
-			continue;
-		box[0] = MIN(box[0], p->x), box[1] = MIN(box[1], p->y);
-		box[2] = MAX(box[2], p->x), box[3] = MAX(box[3], p->y);
-	}
-	if (!(box[2] >= box[0]))
-		return -ENOENT;
-	/* a single row or column still needs a 2 x 2 grid of some size */
-	if (box[2] - box[0] < 1)
-		box[0] -= 0.5, box[2] += 0.5;
-	if (box[3] - box[1] < 1)
-		box[1] -= 0.5, box[3] += 0.5;
-	return 0;
-}
 
 int cmd_probe(int argc, char **argv)
 {
@@ -98,14 +75,13 @@ int cmd_probe(int argc, char **argv)
 	if (plan_load(&plan, input, err, sizeof err) < 0 || machine_load(&m, machine_name, err, sizeof err) < 0)
 		return cli_error("probe", EXIT_FAILED, "%s", err);
 	po.safe_height = MAX(po.safe_height, po.probe_height);
-	double box[4];
-	if (drilled_area(&plan, box) < 0)
-		return cli_error("probe", EXIT_FAILED, "%s: no pit is drilled, so there is no surface to probe", input);
 	_cleanup_heightmap_ heightmap_t grid = { 0 };
-	int r = probe_grid_for_area(&grid, box[0], box[1], box[2], box[3], step);
+	int r = probe_grid_for_plan(&grid, &plan, step);
+	if (r == -ENOENT)
+		return cli_error("probe", EXIT_FAILED, "%s: no pit is drilled, so there is no surface to probe", input);
 	if (r < 0)
-		return cli_error("probe", EXIT_FAILED, "--step %g mm over %.1f x %.1f mm makes more than %d nodes", step,
-				 box[2] - box[0], box[3] - box[1], HEIGHTMAP_MAX_NODES);
+		return cli_error("probe", EXIT_FAILED, "--step %g mm over the drilled %.1f x %.1f mm plate makes more than "
+				 "%d nodes: give a larger step", step, plan.width, plan.height, HEIGHTMAP_MAX_NODES);
 	_cleanup_free_ char *text = NULL;
 	size_t len;
 	estimate_t e;

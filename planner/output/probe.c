@@ -2,6 +2,7 @@
  * probe.c — the surface-probing program (see probe.h).
  */
 #include "planner/output/probe.h"
+#include "planner/output/gcode.h"
 #include "planner/errmsg.h"
 #include "common/cli_options.h"
 #include "common/macro.h"
@@ -39,6 +40,26 @@ int probe_grid_for_area(heightmap_t *ret, double x0, double y0, double x1, doubl
 		return -EINVAL;
 	size_t nx = (size_t)MAX(2.0, ceil((x1 - x0) / step) + 1), ny = (size_t)MAX(2.0, ceil((y1 - y0) / step) + 1);
 	return heightmap_init_grid(ret, x0, y0, x1, y1, nx, ny);
+}
+
+int probe_grid_for_plan(heightmap_t *ret, const plan_t *plan, double step)
+{
+	double box[4] = { INFINITY, INFINITY, -INFINITY, -INFINITY };
+	for (size_t i = 0; i < plan->n_pits; i++) {
+		const pit_t *p = &plan->pits[i];
+		if (p->depth < GCODE_MIN_DEPTH)
+			continue;
+		box[0] = MIN(box[0], p->x), box[1] = MIN(box[1], p->y);
+		box[2] = MAX(box[2], p->x), box[3] = MAX(box[3], p->y);
+	}
+	if (!(box[2] >= box[0]))
+		return -ENOENT;
+	/* a single row or column still needs a 2 x 2 grid of some size */
+	if (box[2] - box[0] < 1)
+		box[0] -= 0.5, box[2] += 0.5;
+	if (box[3] - box[1] < 1)
+		box[1] -= 0.5, box[3] += 0.5;
+	return probe_grid_for_area(ret, box[0], box[1], box[2], box[3], step);
 }
 
 struct text {

@@ -17,6 +17,7 @@
 #include "planner/machine.h"
 #include "planner/output/estimate.h"
 #include "planner/output/heightmap.h"
+#include "planner/plan.h"
 
 #include <stddef.h>
 
@@ -46,6 +47,10 @@ int probe_option_set(probe_options_t *o, const char *command, int c, const char 
 /* A grid of nodes over the drilled area [x0, x1] x [y0, y1] (plate mm),
  * about `step` mm apart (at least 2 x 2 nodes), every height 0. */
 int probe_grid_for_area(heightmap_t *ret, double x0, double y0, double x1, double y1, double step);
+/* The same over the bounding box of the plan's drilled pits (a single row
+ * or column widened to 1 mm), so every pit lies on the map: -ENOENT when no
+ * pit is drilled, -EINVAL for more than HEIGHTMAP_MAX_NODES nodes. */
+int probe_grid_for_plan(heightmap_t *ret, const plan_t *plan, double step);
 
 /* The probing program for `grid`'s nodes, in plate coordinates with the
  * origin at the plate's corner: '\n'-terminated GRBL lines (malloc'd),
