@@ -13,6 +13,7 @@
  * At the end it prints lines, errors, alarms and the elapsed time.
  */
 #include "client/commands.h"
+#include "client/interrupt.h"
 #include "drivers/mill.h"
 
 #include "common/fileio.h"
@@ -285,14 +286,9 @@ int cmd_send(int argc, char **argv)
 	s.checking = cfg.check_first;
 	s.bar = !s.quiet && isatty(STDERR_FILENO);
 
-	sigset_t mask;
-	sigemptyset(&mask);
-	sigaddset(&mask, SIGINT);
-	sigaddset(&mask, SIGTERM);
-	sigprocmask(SIG_BLOCK, &mask, NULL);
-	_cleanup_close_ int sfd = signalfd(-1, &mask, SFD_CLOEXEC | SFD_NONBLOCK);
+	_cleanup_close_ int sfd = interrupt_signalfd();
 	if (sfd < 0)
-		return log_error(negative_errno(), "signalfd: %m"), EXIT_FAILED;
+		return log_error(sfd, "signalfd: %s", strerror(-sfd)), EXIT_FAILED;
 
 	s.begin = now_usec();
 	r = mill_open(&cfg, on_event, &s, &s.mill);

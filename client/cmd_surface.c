@@ -17,6 +17,7 @@
  * and resets the controller (position kept) and writes nothing.
  */
 #include "client/commands.h"
+#include "client/interrupt.h"
 #include "common/cli_options.h"
 #include "common/log.h"
 #include "common/macro.h"
@@ -26,10 +27,8 @@
 
 #include <getopt.h>
 #include <math.h>
-#include <signal.h>
 #include <stdarg.h>
 #include <string.h>
-#include <sys/signalfd.h>
 
 enum surface_step {
 	STEP_RISE,     /* G0 Z<probe height> sent */
@@ -48,6 +47,7 @@ struct surface {
 	bool probe_wanted;         /* STEP_PROBE: mill_probe() not yet accepted */
 	unsigned probe_tries;      /* refusals for "not idle yet" / "work offset not reported yet" */
 	bool done, ok;
+	bool cancelled;            /* the driver finished the safe stop of a failed run */
 	char failure[512];
 };
 
@@ -93,6 +93,8 @@ static void visit_next(struct surface *s)
  * say Run just after the motion ended, and GRBL reports the work offset only
  * every few status reports. The main loop calls this every half second. */
 #define PROBE_TRIES_MAX 20
+/* The bound on the wait for a safe stop, in 100 ms turns (as `send`'s 30 s). */
+#define STOP_WAIT_TURNS 300
 
 static void try_probe(struct surface *s)
 {
@@ -165,6 +167,7 @@ static void on_event(void *userdata, const mill_event_t *ev)
 	case MILL_EVENT_COMMAND_DONE: on_command_done(s, ev); break;
 	case MILL_EVENT_PROBE: on_probe(s, ev); break;
 	case MILL_EVENT_ALARM: fail(s, "ALARM:%d: %s", ev->code, ev->text); break;
+	case MILL_EVENT_CANCELLED: s->cancelled = true; break;
 	case MILL_EVENT_RESET:
 	case MILL_EVENT_DISCONNECTED:
 	case MILL_EVENT_STALLED: fail(s, "%s", ev->text); break;
@@ -220,12 +223,7 @@ int cmd_surface(int argc, char **argv)
 		return cli_error("surface", EXIT_FAILED, "%s", err);
 	s.grid = &grid;
 
-	sigset_t mask;
-	sigemptyset(&mask);
-	sigaddset(&mask, SIGINT);
-	sigaddset(&mask, SIGTERM);
-	sigprocmask(SIG_BLOCK, &mask, NULL);
-	_cleanup_close_ int sfd = signalfd(-1, &mask, SFD_CLOEXEC | SFD_NONBLOCK);
+	_cleanup_close_ int sfd = interrupt_signalfd();
 	if (sfd < 0 || mill_open(&cfg, on_event, &s, &s.mill) < 0)
 		return cli_error("surface", EXIT_FAILED, "cannot open %s", cfg.device_buf);
 	bool interrupted = false;
@@ -240,9 +238,11 @@ int cmd_surface(int argc, char **argv)
 			try_probe(&s);
 		}
 	}
-	if (!s.ok && mill_cancel(s.mill) >= 0)
-		for (int k = 0; k < 100 && mill_poll_once(s.mill, -1, 100) >= 0 && mill_status(s.mill)->state == MILL_HOLD; k++)
-			;
+	/* a failed or interrupted run leaves the machine held and reset, as
+	 * `pitmill send` does: wait (bounded) for the driver's CANCELLED */
+	if (!s.ok && mill_fd(s.mill) >= 0 && mill_cancel(s.mill) >= 0)
+		for (int k = 0; k < STOP_WAIT_TURNS && !s.cancelled && mill_fd(s.mill) >= 0; k++)
+			mill_poll_once(s.mill, -1, 100);
 	mill_close(s.mill);
 	if (!s.ok)
 		return cli_error("surface", interrupted ? EXIT_INTERRUPTED : EXIT_FAILED, "%s; %s not written", s.failure, output);
